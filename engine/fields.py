@@ -30,6 +30,8 @@ class ParticleSet:
     normal: np.ndarray
     spacing: float
     warnings: list[str] = field(default_factory=list)
+    #: (2, 3) float64 simulation box [lo, hi] in m the particles were filled for (None: fit one).
+    domain: np.ndarray | None = None
 
     @property
     def n(self) -> int:

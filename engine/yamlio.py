@@ -130,7 +130,12 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
 
 def suggest(word: str, allowed: list[str] | tuple[str, ...]) -> str:
     """' (did you mean 'x'?)' for the closest allowed word, or ''."""
-    close = difflib.get_close_matches(str(word), list(allowed), n=1, cutoff=0.5)
+    w = str(word).lower()
+    close = difflib.get_close_matches(w, [a.lower() for a in allowed], n=1, cutoff=0.5)
+    if close:
+        close = [a for a in allowed if a.lower() == close[0]]
+    else:
+        close = [a for a in allowed if len(a) >= 2 and (w.startswith(a.lower()) or a.lower().startswith(w))]
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 

@@ -1,0 +1,1 @@
+"""PhysChoreo Studio application layer: command line, pipeline, predictor, export, benchmarks, viewer."""

@@ -1,0 +1,326 @@
+"""`export(...)`: conditioning videos, Rerun recording and PLY sequence from a rollout folder."""
+
+from __future__ import annotations
+
+import colorsys
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.io import atomic_path, write_json_atomic
+
+from ._camera import Camera, camera_from_scene, default_camera
+from ._render import SPLAT_FRACTION, SplatRenderer, depth_range, depth_to_gray, tracking_colors
+from ._trajectory import Trajectory, load_trajectory, output_times, sample_indices
+
+#: Defaults of the video model (Wan2.2-Fun-5B-Control): 121 frames at 24 fps, 1280 x 704.
+DEFAULT_FRAMES = 121
+DEFAULT_FPS = 24.0
+DEFAULT_SIZE = (1280, 704)
+RENDERS = ("both", "tracking", "depth")
+MAX_SIDE = 8192
+
+
+def depth_video_path(video: str | Path) -> Path:
+    """Where the depth video goes beside a tracking video: F.mp4 -> F_depth.mp4."""
+    video = Path(video)
+    return video.with_name(video.stem + "_depth" + (video.suffix or ".mp4"))
+
+
+def check_video_settings(
+    frames: int, fps: float, size: tuple[int, int], render: str, where: str = "command line"
+) -> None:
+    """Raise InputError unless frames = 4k+1 (>= 5), size a multiple of 16, fps > 0."""
+    from engine.yamlio import InputError, Problem
+
+    probs = []
+    if isinstance(frames, bool) or not isinstance(frames, int | np.integer) or frames < 5 or (frames - 1) % 4:
+        probs.append(
+            Problem(where, None, "--frames", f"must be 4k+1 and >= 5 (e.g. 49, 81, 121), got {frames!r}")
+        )
+    if not (isinstance(fps, int | float) and np.isfinite(fps) and fps > 0):
+        probs.append(Problem(where, None, "--fps", f"must be a number > 0, got {fps!r}"))
+    try:
+        w, h = (int(size[0]), int(size[1]))
+        ok = w == size[0] and h == size[1] and w > 0 and h > 0
+    except (TypeError, ValueError, IndexError):
+        ok, w, h = False, 0, 0
+    if not ok or w % 16 or h % 16 or max(w, h) > MAX_SIDE:
+        probs.append(
+            Problem(
+                where,
+                None,
+                "--size",
+                f"must be WIDTHxHEIGHT, both multiples of 16 and <= {MAX_SIDE} (e.g. 1280x704), got {size!r}",
+            )
+        )
+    if render not in RENDERS:
+        probs.append(Problem(where, None, "--render", f"must be one of {', '.join(RENDERS)}, got {render!r}"))
+    if probs:
+        raise InputError(probs)
+
+
+def part_palette(n: int) -> np.ndarray:
+    """(n, 3) uint8 distinct colours (golden-ratio hues), the same for the rrd, PLY and viewer."""
+    out = np.empty((max(n, 1), 3), dtype=np.uint8)
+    for i in range(max(n, 1)):
+        r, g, b = colorsys.hsv_to_rgb((0.08 + 0.618034 * i) % 1.0, 0.65, 0.95)
+        out[i] = (round(255 * r), round(255 * g), round(255 * b))
+    return out[:n] if n else out[:0]
+
+
+def estimate_spacing(traj: Trajectory) -> float:
+    """Particle spacing in m: report.json's `spacing` when present, else the median distance to
+    the nearest neighbour in frame 0 (on a subsample)."""
+    sp = traj.report.get("spacing")
+    if isinstance(sp, int | float) and sp > 0:
+        return float(sp)
+    x = traj.positions[0]
+    x = x[np.all(np.isfinite(x), axis=1)]
+    if len(x) < 2:
+        return 0.01
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(0)
+    q = x[rng.choice(len(x), size=min(len(x), 4000), replace=False)]
+    d, _ = cKDTree(x).query(q, k=2)
+    s = float(np.median(d[:, 1]))
+    return s if s > 0 else 0.01
+
+
+def _resolve_scene(traj: Trajectory, scene_path: str | Path | None) -> Path | None:
+    cand = scene_path if scene_path is not None else traj.report.get("scene")
+    if not cand:
+        return None
+    p = Path(cand)
+    if p.is_absolute() or p.exists() or traj.folder is None:
+        return p
+    q = traj.folder / p
+    return q if q.exists() else p
+
+
+def choose_camera(
+    traj: Trajectory, scene_path: str | Path | None, width: int, height: int
+) -> tuple[Camera, str]:
+    """The scene's camera block when it has one, else a default framing of every frame's box."""
+    scene = _resolve_scene(traj, scene_path)
+    if scene is not None:
+        if scene.exists():
+            cam = camera_from_scene(scene)
+            if cam is not None:
+                return cam, f"scene camera ({scene})"
+        elif scene_path is not None:
+            from engine.yamlio import InputError, Problem
+
+            raise InputError([Problem(str(scene), None, "", "scene file not found")])
+        else:
+            warnings.warn(
+                f"scene {scene} from report.json not found; using the default framing", stacklevel=3
+            )
+    x = traj.positions.reshape(-1, 3)
+    x = x[np.all(np.isfinite(x), axis=1)]
+    lo, hi = (x.min(axis=0), x.max(axis=0)) if len(x) else (np.zeros(3), np.ones(3))
+    return default_camera(lo, hi, width, height), "default framing of the rollout's bounding box"
+
+
+def render_videos(
+    traj: Trajectory,
+    video: Path,
+    depth_video: Path | None,
+    frames: int,
+    fps: float,
+    size: tuple[int, int],
+    camera: Camera,
+    spacing: float,
+    stretch: bool = False,
+    tracking: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Render and encode the tracking video to `video` (when tracking) and the depth video to
+    `depth_video` (when given). Writes are atomic. Returns timings and the depth range."""
+    from ._video import VideoWriter
+
+    W, H = size
+    if stretch:
+        t_out = traj.times[0] + np.linspace(0.0, traj.duration, frames)
+    else:
+        t_out = traj.times[0] + output_times(frames, fps)
+    i0, i1, w = sample_indices(traj.times, t_out)
+    valid0 = np.all(np.isfinite(traj.positions[0]), axis=1)
+    lo = traj.positions[0][valid0].min(axis=0) if valid0.any() else np.zeros(3)
+    hi = traj.positions[0][valid0].max(axis=0) if valid0.any() else np.ones(3)
+    colors = tracking_colors(traj.positions[0], lo, hi)
+    renderer = SplatRenderer(camera, W, H, SPLAT_FRACTION * spacing)
+
+    def frame_positions(k: int) -> np.ndarray:
+        a, b = traj.positions[i0[k]], traj.positions[i1[k]]
+        return a + np.float32(w[k]) * (b - a)
+
+    near = far = 0.0
+    if depth_video is not None:
+        # One near/far range for the whole video (no flicker), from the visible surfaces of a
+        # few frames spread over it.
+        ks = np.unique(np.linspace(0, frames - 1, 6).round().astype(int))
+        zs = []
+        for k in ks:
+            d = renderer.render(frame_positions(k), colors)[1]
+            zs.append(d[np.isfinite(d)][::7])
+        near, far = depth_range(np.concatenate(zs))
+
+    t_render = t_encode = 0.0
+    with (
+        atomic_path(video) if tracking else _Null() as tv,
+        atomic_path(depth_video) if depth_video is not None else _Null() as dv,
+    ):
+        wt = VideoWriter(tv, W, H, fps) if tv is not None else None
+        wd = VideoWriter(dv, W, H, fps) if dv is not None else None
+        try:
+            for k in range(frames):
+                t0 = time.perf_counter()
+                rgb, depth = renderer.render(frame_positions(k), colors)
+                gray = depth_to_gray(depth, near, far) if wd is not None else None
+                t1 = time.perf_counter()
+                if wt is not None:
+                    wt.write(rgb)
+                if wd is not None:
+                    wd.write(gray)
+                t2 = time.perf_counter()
+                t_render += t1 - t0
+                t_encode += t2 - t1
+                if progress is not None:
+                    progress(k + 1, frames)
+        finally:
+            if wt is not None:
+                wt.close()
+            if wd is not None:
+                wd.close()
+    return {
+        "render_s": t_render,
+        "encode_s": t_encode,
+        "depth_near": near,
+        "depth_far": far,
+        "source_times": [float(t_out[0]), float(t_out[-1])],
+    }
+
+
+class _Null:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+
+def export(
+    rollout_dir: str | Path,
+    video: str | Path | None = None,
+    rrd: str | Path | None = None,
+    ply: str | Path | None = None,
+    frames: int = DEFAULT_FRAMES,
+    fps: float = DEFAULT_FPS,
+    size: tuple[int, int] = DEFAULT_SIZE,
+    render: str = "both",
+    scene_path: str | Path | None = None,
+    stretch: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Export a rollout folder (trajectory.npz + report.json).
+
+    video: tracking video path (mp4). With render="both" (default) the depth video goes beside
+    it as F_depth.mp4; render="depth" writes the depth video to `video` itself; "tracking"
+    writes only the tracking video. rrd: Rerun recording path. ply: folder for the PLY sequence.
+    With none of the three given, the videos go to DIR/control.mp4 and DIR/control_depth.mp4.
+    Video frame k shows the rollout at t = k / fps (linear interpolation of positions; past the
+    end of a shorter rollout the last frame is held, with a warning); stretch=True instead spreads
+    the whole rollout over the frames. Frames must be 4k+1, sizes multiples of 16 (InputError
+    otherwise). The camera is the scene's `camera` block (scene_path, or report.json's "scene"),
+    else a default framing. Returns a summary dict (also written to DIR/export.json).
+    """
+    check_video_settings(frames, fps, tuple(size), render)  # type: ignore[arg-type]
+    size = (int(size[0]), int(size[1]))
+    t_start = time.perf_counter()
+    traj = load_trajectory(rollout_dir)
+    folder = traj.folder or Path(rollout_dir)
+    if video is None and rrd is None and ply is None:
+        video = folder / "control.mp4"
+    summary: dict[str, Any] = {
+        "rollout": str(folder),
+        "particles": traj.n,
+        "rollout_frames": traj.n_frames,
+        "rollout_duration_s": traj.duration,
+        "warnings": [],
+    }
+    spacing = estimate_spacing(traj)
+    summary["spacing"] = spacing
+
+    def warn(msg: str) -> None:
+        summary["warnings"].append(msg)
+        warnings.warn(msg, stacklevel=3)
+
+    if not np.all(np.isfinite(traj.positions)):
+        warn("trajectory has non-finite positions; those particles are not drawn")
+
+    if video is not None:
+        from ._video import probe_video
+
+        need = (frames - 1) / float(fps)
+        if not stretch and traj.duration + 1e-9 < need:
+            warn(
+                f"rollout lasts {traj.duration:.3g} s, shorter than the video's {need:.3g} s "
+                f"({frames} frames at {fps:g} fps): the last frame is held for the rest "
+                f"(simulate with sim.duration >= {need:.3g}, or pass --stretch)"
+            )
+        video = Path(video)
+        if render == "both":
+            tracking_path, depth_path = video, depth_video_path(video)
+        elif render == "depth":
+            tracking_path, depth_path = video, video
+        else:
+            tracking_path, depth_path = video, None
+        camera, cam_source = choose_camera(traj, scene_path, *size)
+        info = render_videos(
+            traj,
+            tracking_path,
+            depth_path,
+            frames,
+            fps,
+            size,
+            camera,
+            spacing,
+            stretch=stretch,
+            tracking=render != "depth",
+            progress=progress,
+        )
+        summary["camera"] = {
+            "position": list(camera.position),
+            "look_at": list(camera.look_at),
+            "fov": camera.fov,
+            "source": cam_source,
+        }
+        summary["render"] = info
+        if render != "depth":
+            summary["video"] = {"path": str(tracking_path), **probe_video(tracking_path)}
+        if depth_path is not None:
+            summary["depth_video"] = {"path": str(depth_path), **probe_video(depth_path)}
+    if rrd is not None:
+        from ._rrd import write_rrd
+
+        t0 = time.perf_counter()
+        summary["rrd"] = write_rrd(traj, rrd, part_palette(len(traj.part_names)), spacing)
+        summary["rrd"]["wall_s"] = time.perf_counter() - t0
+    if ply is not None:
+        from ._ply import write_ply_sequence
+
+        t0 = time.perf_counter()
+        summary["ply"] = write_ply_sequence(traj, ply, part_palette(len(traj.part_names)))
+        summary["ply"]["wall_s"] = time.perf_counter() - t0
+    summary["wall_s"] = time.perf_counter() - t_start
+    try:
+        write_json_atomic(folder / "export.json", summary)
+    except OSError:
+        pass  # a read-only rollout folder still exports
+    return summary

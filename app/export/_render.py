@@ -1,0 +1,133 @@
+"""Software point-splat renderer (numpy only: no GPU, no display).
+
+Each particle is drawn as a screen-space disc whose radius follows its projected size; a
+z-buffer keeps the nearest splat per pixel. One pass gives both images of a frame:
+
+- the tracking image: each particle keeps one colour for the whole video, its initial 3D
+  position normalised to the scene box (x -> red, y -> green, z -> blue), as in
+  Diffusion-as-Shader tracking videos;
+- the depth image: distance along the view axis per pixel (inf where nothing is drawn), turned
+  into 8-bit grey by `depth_to_gray` with one near/far range for the whole video (near = bright).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._camera import Camera
+
+#: Largest splat radius in pixels (a particle right in front of the camera stays a small disc).
+MAX_RADIUS_PX = 6
+#: Splat world radius as a fraction of the particle spacing (a bit over half: surfaces look closed).
+SPLAT_FRACTION = 0.6
+#: Points nearer than this (m) along the view axis are not drawn.
+NEAR_CLIP = 1e-3
+
+
+def _disc_offsets(r: int) -> tuple[np.ndarray, np.ndarray]:
+    """Integer pixel offsets (dx, dy) of a disc of radius r (r = 0: the pixel itself), int32."""
+    d = np.arange(-r, r + 1, dtype=np.int32)
+    dx, dy = np.meshgrid(d, d)
+    keep = dx * dx + dy * dy <= r * r + r
+    return dx[keep], dy[keep]
+
+
+_OFFSETS = [_disc_offsets(r) for r in range(MAX_RADIUS_PX + 1)]
+
+
+def tracking_colors(x0: np.ndarray, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) uint8 colours from initial positions x0 (N, 3) normalised to the box [lo, hi]
+    (default: the bounding box of x0). A flat axis maps to mid-grey."""
+    x0 = np.asarray(x0, dtype=np.float64)
+    lo = x0.min(axis=0) if lo is None else np.asarray(lo, dtype=np.float64)
+    hi = x0.max(axis=0) if hi is None else np.asarray(hi, dtype=np.float64)
+    span = hi - lo
+    t = np.where(span > 1e-12, (x0 - lo) / np.where(span > 1e-12, span, 1.0), 0.5)
+    return np.clip(np.rint(255.0 * t), 0, 255).astype(np.uint8)
+
+
+@dataclass
+class SplatRenderer:
+    """Renders point clouds seen by `camera` into width x height images.
+
+    splat_radius: world radius of a splat in metres (typically SPLAT_FRACTION x spacing).
+    background: RGB of empty pixels in the tracking image.
+    """
+
+    camera: Camera
+    width: int
+    height: int
+    splat_radius: float
+    background: tuple[int, int, int] = (0, 0, 0)
+
+    def __post_init__(self) -> None:
+        self._f = self.camera.focal_px(self.height)
+
+    def render(self, x: np.ndarray, colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Render points x (N, 3) m with colours (N, 3) uint8.
+
+        Returns (rgb, depth): (H, W, 3) uint8 and (H, W) float32 metres (inf: empty pixel).
+        """
+        W, H = self.width, self.height
+        u, v, z = self.camera.project(x, W, H)
+        ok = (z > NEAR_CLIP) & np.isfinite(u) & np.isfinite(v)
+        # Cull points whose largest splat cannot touch the image.
+        m = MAX_RADIUS_PX
+        ok &= (u > -m) & (u < W + m) & (v > -m) & (v < H + m)
+        idx = np.nonzero(ok)[0]
+        z = z[idx]
+        # Draw into a buffer padded by MAX_RADIUS_PX on each side: no per-fragment bounds test.
+        Wp, Hp = W + 2 * m, H + 2 * m
+        base = (np.floor(v[idx]).astype(np.int64) + m) * Wp + (np.floor(u[idx]).astype(np.int64) + m)
+        rad = np.clip(np.rint(self._f * self.splat_radius / z - 0.5), 0, MAX_RADIUS_PX).astype(np.int8)
+
+        pix_parts, src_parts = [], []
+        for r in np.unique(rad):
+            sel = np.nonzero(rad == r)[0]
+            dx, dy = _OFFSETS[int(r)]
+            off = dy.astype(np.int64) * Wp + dx
+            pix_parts.append((base[sel, None] + off[None, :]).ravel())
+            src_parts.append(np.repeat(sel, off.size))
+        depth = np.full(Hp * Wp, np.inf, dtype=np.float32)
+        winner = np.full(Hp * Wp, -1, dtype=np.int64)
+        if pix_parts:
+            pix = np.concatenate(pix_parts)
+            src = np.concatenate(src_parts)
+            zz = z[src]
+            # Z-buffer: nearest depth per pixel, then a fragment that reaches it names the winner.
+            np.minimum.at(depth, pix, zz)
+            win = zz <= depth[pix]
+            winner[pix[win]] = idx[src[win]]
+        depth = depth.reshape(Hp, Wp)[m : m + H, m : m + W]
+        winner = winner.reshape(Hp, Wp)[m : m + H, m : m + W]
+        palette = np.concatenate(
+            [
+                np.asarray(colors, dtype=np.uint8).reshape(-1, 3),
+                np.asarray(self.background, dtype=np.uint8)[None],
+            ]
+        )
+        rgb = palette[winner]  # winner -1 picks the background row
+        return rgb, np.ascontiguousarray(depth)
+
+
+def depth_range(depths: np.ndarray) -> tuple[float, float]:
+    """(near, far) in m for a whole video from sampled point depths (robust percentiles)."""
+    d = np.asarray(depths, dtype=np.float64)
+    d = d[np.isfinite(d) & (d > NEAR_CLIP)]
+    if d.size == 0:
+        return 0.1, 1.0
+    near, far = np.percentile(d, [0.5, 99.5])
+    if not far > near:
+        far = near + 1e-3
+    pad = 0.05 * (far - near)
+    return float(max(near - pad, NEAR_CLIP)), float(far + pad)
+
+
+def depth_to_gray(depth: np.ndarray, near: float, far: float) -> np.ndarray:
+    """(H, W) depth in m -> (H, W, 3) uint8 grey: near = 255 (white), far = 1, empty = 0."""
+    t = (far - depth) / (far - near)
+    g = np.clip(np.rint(1.0 + 254.0 * t), 1, 255)
+    g = np.where(np.isfinite(depth), g, 0).astype(np.uint8)
+    return np.repeat(g[..., None], 3, axis=2)

@@ -1,0 +1,224 @@
+"""The part-aware physics predictor (paper Sec. 3.1) and the segmentation-prior point encoder.
+
+Shapes: B batch, N points, K part prompts (padded, ``prompt_mask`` marks real ones), Dt text dim.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+N_MATERIALS = 6
+
+
+@dataclass
+class ModelConfig:
+    """Dimensions and switches. ``cpu()`` trains here; ``paper()`` is Sec. 5's configuration."""
+
+    text_dim: int = 384  # MiniLM
+    point_dim: int = 96  # F_P, the lightweight point MLP
+    seg_dim: int = 96  # F_S, the frozen segmentation prior
+    align_dim: int = 64  # d_a
+    d_model: int = 96  # width after the concat is mapped
+    heads: int = 8  # cross-attention and transformer heads
+    layers: int = 2  # set-transformer encoder layers
+    ff_mult: int = 2
+    dropout: float = 0.0
+    tau: float = 0.07
+    region_bias: float = 30.0  # added to the logit of a point's known prompt
+    n_points: int = 384  # points the model sees (inputs are subsampled to this)
+    knn: int = 16  # neighbours of the segmentation encoder's edge layer
+    use_cross_attn: bool = True
+    dual_stage: bool = True
+    use_assignment: bool = True
+    use_seg_prior: bool = True
+    use_text: bool = True  # False: the no-text baseline (a) of Table 4
+
+    @staticmethod
+    def cpu() -> ModelConfig:
+        return ModelConfig()
+
+    @staticmethod
+    def paper() -> ModelConfig:
+        return ModelConfig(d_model=512, layers=6, heads=8, ff_mult=4, dropout=0.1, n_points=2048, align_dim=128)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class SegConfig:
+    out_dim: int = 96
+    hidden: int = 48
+    knn: int = 12
+    n_points: int = 384
+
+
+def knn_indices(x: torch.Tensor, k: int) -> torch.Tensor:
+    """(B, N, 3) -> (B, N, k) indices of the k nearest points (self included)."""
+    d = torch.cdist(x, x)
+    k = min(k, x.shape[1])
+    return d.topk(k, dim=-1, largest=False).indices
+
+
+def gather_neighbors(f: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """f (B, N, C), idx (B, N, k) -> (B, N, k, C)."""
+    B, N, k = idx.shape
+    flat = idx.reshape(B, N * k)
+    out = torch.gather(f, 1, flat.unsqueeze(-1).expand(-1, -1, f.shape[-1]))
+    return out.reshape(B, N, k, f.shape[-1])
+
+
+class SegPriorEncoder(nn.Module):
+    """Per-point part features: point MLP, one kNN edge layer, global context; (B, N, 3) -> (B, N, out_dim).
+
+    Pre-trained with a supervised contrastive loss on the dataset's part labels, then frozen.
+    Output rows are L2-normalized.
+    """
+
+    def __init__(self, cfg: SegConfig | None = None) -> None:
+        super().__init__()
+        self.cfg = cfg or SegConfig()
+        h = self.cfg.hidden
+        self.mlp1 = nn.Sequential(nn.Linear(3, h), nn.GELU(), nn.Linear(h, h))
+        self.edge = nn.Sequential(nn.Linear(2 * h + 3, h), nn.GELU(), nn.Linear(h, h))
+        self.edge2 = nn.Sequential(nn.Linear(2 * h + 3, h), nn.GELU(), nn.Linear(h, h))
+        self.out = nn.Sequential(nn.Linear(3 * h + 3, 2 * h), nn.GELU(), nn.Linear(2 * h, self.cfg.out_dim))
+
+    def _edge(self, layer, f, x, idx):
+        nf = gather_neighbors(f, idx)
+        nx = gather_neighbors(x, idx) - x.unsqueeze(2)
+        e = torch.cat([f.unsqueeze(2).expand_as(nf), nf - f.unsqueeze(2), nx], dim=-1)
+        return layer(e).max(dim=2).values
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        idx = knn_indices(x, self.cfg.knn)
+        f = self.mlp1(x)
+        f1 = self._edge(self.edge, f, x, idx)
+        f2 = self._edge(self.edge2, f1, x, idx)
+        g = f2.max(dim=1, keepdim=True).values.expand_as(f2)
+        return F.normalize(self.out(torch.cat([x, f1, f2, g], dim=-1)), dim=-1)
+
+
+def supcon_loss(feat: torch.Tensor, labels: torch.Tensor, temp: float = 0.1, n_anchor: int = 128) -> torch.Tensor:
+    """Supervised contrastive loss within each shape: same-part points attract. feat (B,N,C), labels (B,N)."""
+    B, N, _ = feat.shape
+    sel = torch.stack([torch.randperm(N, device=feat.device)[:n_anchor] for _ in range(B)])
+    f = torch.gather(feat, 1, sel.unsqueeze(-1).expand(-1, -1, feat.shape[-1]))
+    y = torch.gather(labels, 1, sel)
+    sim = f @ f.transpose(1, 2) / temp
+    eye = torch.eye(sim.shape[1], dtype=torch.bool, device=feat.device)
+    sim = sim.masked_fill(eye, -1e9)
+    logp = sim - torch.logsumexp(sim, dim=-1, keepdim=True)
+    pos = (y.unsqueeze(1) == y.unsqueeze(2)) & ~eye
+    npos = pos.sum(-1).clamp(min=1)
+    return -((logp * pos).sum(-1) / npos).mean()
+
+
+class _CrossAttn(nn.Module):
+    """Pre-norm multi-head cross-attention with a residual: points query text tokens."""
+
+    def __init__(self, d: int, heads: int, dropout: float) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(d)
+        self.mha = nn.MultiheadAttention(d, heads, dropout=dropout, batch_first=True)
+
+    def forward(self, h, tokens, key_padding_mask=None, bias=None):
+        q = self.norm(h)
+        mask = None
+        if bias is not None:  # (B, N, K) additive, repeated per head
+            mask = bias.repeat_interleave(self.mha.num_heads, dim=0)
+            if key_padding_mask is not None:
+                mask = mask.masked_fill(key_padding_mask.repeat_interleave(self.mha.num_heads, 0).unsqueeze(1),
+                                        float("-inf"))
+                key_padding_mask = None
+        out, _ = self.mha(q, tokens, tokens, key_padding_mask=key_padding_mask, attn_mask=mask, need_weights=False)
+        return h + out
+
+
+class PhysPredictor(nn.Module):
+    """Points + segmentation prior + text -> per-point material logits and normalized (log E, nu, log rho).
+
+    forward(points (B,N,3), seg (B,N,Ds) or None, T (B,K,Dt), prompt_mask (B,K) bool, t0 (B,Dt),
+            region (B,N) long: known prompt index or -1)
+    -> dict(logits (B,N,6), reg (B,N,3), assign_logits (B,N,K) without the region bias,
+            assignment (B,N,K) with it).
+    """
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        c = cfg
+        self.point_mlp = nn.Sequential(nn.Linear(3, 64), nn.GELU(), nn.Linear(64, c.point_dim), nn.GELU(),
+                                       nn.Linear(c.point_dim, c.point_dim))
+        dh = c.point_dim + (c.seg_dim if c.use_seg_prior else 0)
+        self.phi = nn.Linear(dh, c.align_dim, bias=False)
+        self.psi = nn.Linear(c.text_dim, c.align_dim, bias=False)
+        self.W = nn.Linear(c.text_dim, dh, bias=False)
+        self.inp = nn.Sequential(nn.LayerNorm(dh), nn.Linear(dh, c.d_model))
+        self.txt = nn.Sequential(nn.LayerNorm(c.text_dim), nn.Linear(c.text_dim, c.d_model))
+        self.ca_global = _CrossAttn(c.d_model, c.heads, c.dropout)
+        self.ca_part = _CrossAttn(c.d_model, c.heads, c.dropout)
+        layer = nn.TransformerEncoderLayer(c.d_model, c.heads, c.ff_mult * c.d_model, c.dropout,
+                                           activation="gelu", batch_first=True, norm_first=True)
+        self.encoder = nn.TransformerEncoder(layer, c.layers, enable_nested_tensor=False)
+        self.norm = nn.LayerNorm(c.d_model)
+        self.cls_head = nn.Sequential(nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, N_MATERIALS))
+        self.reg_head = nn.Sequential(nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, 3))
+
+    def region_bias(self, region: torch.Tensor, K: int) -> torch.Tensor:
+        """(B,N) known prompt index or -1 -> (B,N,K) additive logit bias."""
+        known = region >= 0
+        onehot = F.one_hot(region.clamp(min=0), K).to(torch.float32)
+        return onehot * known.unsqueeze(-1).to(torch.float32) * self.cfg.region_bias
+
+    def forward(self, points, seg, T, prompt_mask, t0, region):
+        c = self.cfg
+        B, N, _ = points.shape
+        K = T.shape[1]
+        fp = self.point_mlp(points)
+        H = torch.cat([seg, fp], dim=-1) if c.use_seg_prior else fp
+        if not c.use_text:
+            T = torch.zeros_like(T)
+            t0 = torch.zeros_like(t0)
+        pad = ~prompt_mask  # (B,K) True where padded
+        bias = self.region_bias(region, K)
+        # Soft assignment: S = (H Phi)(T Psi)^T / tau (cosine in the alignment space), A = softmax_row.
+        q = F.normalize(self.phi(H), dim=-1)
+        kk = F.normalize(self.psi(T), dim=-1)
+        S = (q @ kk.transpose(1, 2)) / c.tau
+        S = S.masked_fill(pad.unsqueeze(1), -1e4)
+        A = torch.softmax(S + bias, dim=-1)
+        if c.use_assignment and c.use_text:
+            H = H + A @ self.W(T)
+        h = self.inp(H)
+        if c.use_cross_attn:
+            tp = self.txt(T)
+            tg = self.txt(t0).unsqueeze(1)
+            if c.dual_stage:
+                h = self.ca_global(h, tg)
+                h = self.ca_part(h, tp, key_padding_mask=pad, bias=bias)
+            else:
+                toks = torch.cat([tg, tp], dim=1)
+                pad2 = torch.cat([torch.zeros_like(pad[:, :1]), pad], dim=1)
+                bias2 = torch.cat([torch.zeros_like(bias[..., :1]), bias], dim=-1)
+                h = self.ca_part(h, toks, key_padding_mask=pad2, bias=bias2)
+        z = self.norm(self.encoder(h))
+        return {"logits": self.cls_head(z), "reg": self.reg_head(z), "assign_logits": S, "assignment": A}
+
+
+@dataclass
+class Normalizer:
+    """Target normalization of (log10 E, nu, log10 rho)."""
+
+    mean: list[float] = field(default_factory=lambda: [8.0, 0.33, 3.0])
+    std: list[float] = field(default_factory=lambda: [2.5, 0.08, 0.5])
+
+    def encode(self, v: torch.Tensor) -> torch.Tensor:
+        return (v - v.new_tensor(self.mean)) / v.new_tensor(self.std)
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        return z * z.new_tensor(self.std) + z.new_tensor(self.mean)

@@ -1,0 +1,381 @@
+"""MPMSimulation: the numpy-facing side of the MPM solver (Model / State / Control).
+
+Model: rest volume, object / part ids, per-particle friction, yield strain, hardening,
+Drucker–Prager alpha, viscosity, the grid. State: x, v, C, F, q (plastic state) and the material
+the state was last stepped with. Control: engine.control.Control, uploaded only when it changed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..control import Control, ContactInfo, safe_values
+from ..fields import Fields, ParticleSet
+from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, SAND, wave_speed_sq
+from ..runtime import init_taichi
+from ..scene import Scene
+
+#: Fitted domain: margin on every side (but below the ground), as a fraction of the longest
+#: side of the particles' bounding box, plus this many particle spacings.
+DOMAIN_MARGIN = 0.3
+DOMAIN_MARGIN_SPACINGS = 4
+#: Default yield strain (yield stress / E) when a part gives no yield stress.
+DEFAULT_YIELD_STRAIN = {"plastic": 1e-3, "metal": 2e-3}
+
+
+def fit_domain(x: np.ndarray, spacing: float, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """scene.sim.domain, or the particles' box grown by DOMAIN_MARGIN on each side, starting at
+    z = 0 when there is a ground (the ground is the floor of the domain)."""
+    if scene.sim.domain is not None:
+        lo = np.asarray(scene.sim.domain[0], dtype=np.float64)
+        hi = np.asarray(scene.sim.domain[1], dtype=np.float64)
+        return lo, hi
+    lo = x.min(axis=0).astype(np.float64)
+    hi = x.max(axis=0).astype(np.float64)
+    size = float(np.max(hi - lo))
+    size = max(size, 4.0 * spacing, 1e-3)
+    margin = DOMAIN_MARGIN * size + DOMAIN_MARGIN_SPACINGS * spacing
+    lo = lo - margin
+    hi = hi + margin
+    if scene.sim.ground:
+        lo[2] = 0.0
+        hi[2] = max(hi[2], margin)
+    return lo, hi
+
+
+def _dp_alpha(phi_deg: np.ndarray) -> np.ndarray:
+    """Drucker–Prager cone coefficient alpha = sqrt(2/3) 2 sin(phi) / (3 - sin(phi))."""
+    phi = np.where(phi_deg > 0, phi_deg, 30.0)
+    s = np.sin(np.radians(phi))
+    return (math.sqrt(2.0 / 3.0) * 2.0 * s / (3.0 - s)).astype(np.float32)
+
+
+class MPMSimulation:
+    """3D MLS-MPM simulation of one scene. See engine/simulation.py for the shared API."""
+
+    def __init__(
+        self,
+        particles: ParticleSet,
+        fields: Fields,
+        scene: Scene,
+        materials_used=None,
+        arch: str = "auto",
+    ):
+        self.backend = init_taichi(arch)
+        from .solver import PAD, MPMSolver
+
+        self.particles = particles
+        self.scene = scene
+        self.n = particles.n
+        if self.n == 0:
+            raise ValueError("the scene has no particles")
+        mats = {int(m) for m in np.unique(fields.material)}
+        for m in materials_used or ():
+            mats.add(MATERIAL_ID[m] if isinstance(m, str) else int(m))
+        self.materials = mats
+        self.cfl = float(scene.sim.cfl)
+        x = np.ascontiguousarray(particles.x, dtype=np.float32)
+        lo, hi = fit_domain(x, float(particles.spacing), scene)
+        size = float(np.max(hi - lo))
+        dx = size / int(scene.sim.grid)
+        cells = np.maximum(np.ceil((hi - lo) / dx - 1e-6).astype(int), 1)
+        self.domain = (lo, lo + cells * dx)
+        shape = tuple(int(c) + 2 * PAD + 1 for c in cells)
+        origin = lo - PAD * dx
+        self.dx = dx
+        self.grid_shape = shape
+
+        # Per-object values from the scene.
+        n_obj = len(particles.object_names)
+        friction = np.full(n_obj, 0.5, dtype=np.float32)
+        velocity = np.zeros((n_obj, 3), dtype=np.float32)
+        for i, name in enumerate(particles.object_names):
+            spec = scene.object(name)
+            if spec is not None:
+                friction[i] = float(spec.friction)
+                velocity[i] = np.asarray(spec.velocity, dtype=np.float32)
+        obj = np.asarray(particles.object, dtype=np.int32)
+        fric_p = friction[obj]
+        uniform = float(fric_p[0]) if np.all(fric_p == fric_p[0]) else None
+
+        self.solver = MPMSolver(
+            self.n, shape, origin, dx, mats, n_obj, bool(scene.sim.ground), uniform
+        )
+        s = self.solver
+        x = np.clip(x, np.asarray(s.x_min, np.float32), np.asarray(s.x_max, np.float32))
+        s.x.from_numpy(x)
+        s.v.from_numpy(np.ascontiguousarray(velocity[obj]))
+        s.C.from_numpy(np.zeros((self.n, 3, 3), np.float32))
+        s.F.from_numpy(np.tile(np.eye(3, dtype=np.float32), (self.n, 1, 1)))
+        s.q.from_numpy(np.zeros(self.n, np.float32))
+        s.vol0.from_numpy(np.ascontiguousarray(particles.volume, dtype=np.float32))
+        s.fric.from_numpy(fric_p)
+        s.body.from_numpy(obj)
+        # Extras: yield strain (yield stress / E of the fields, so it follows the bound and
+        # edits of E), hardening, Drucker–Prager alpha, viscosity.
+        E0 = np.maximum(np.asarray(fields.E, np.float64), 1e-12)
+        ys = np.asarray(fields.yield_stress, np.float64)
+        default_ys = np.where(fields.material == METAL, DEFAULT_YIELD_STRAIN["metal"], DEFAULT_YIELD_STRAIN["plastic"])
+        yield_strain = np.where(ys > 0, ys / E0, default_ys)
+        extra = np.stack(
+            [
+                yield_strain,
+                np.asarray(fields.hardening, np.float64),
+                _dp_alpha(np.asarray(fields.friction_angle, np.float64)),
+                np.maximum(np.asarray(fields.viscosity, np.float64), 0.0),
+            ],
+            axis=1,
+        ).astype(np.float32)
+        s.extra.from_numpy(np.ascontiguousarray(extra))
+        self._viscosity = extra[:, 3].copy()
+        s.acc.from_numpy(np.zeros((self.n, 3), np.float32))
+        s.imp.from_numpy(np.zeros((self.n, 3), np.float32))
+        s.pin.from_numpy(np.zeros(self.n, np.int32))
+        s.grid.fill(0.0)
+        s.grid_pin.fill(0)
+        s.b_m.fill(0.0)
+        s.b_pin.fill(0)
+
+        self._mat_last = np.asarray(fields.material, dtype=np.int8).copy()
+        s.mat.from_numpy(self._mat_last.astype(np.int32))
+        E, nu, rho = safe_values(fields.E, fields.nu, fields.rho)
+        s.prm.from_numpy(np.ascontiguousarray(np.stack([E, nu, rho], axis=1)))
+        self._n_rigid = int(np.count_nonzero(self._mat_last == RIGID))
+        # Control cache: the last uploaded arrays (uploads happen only on change).
+        self._c_raw: dict[str, np.ndarray | None] = {"E": None, "nu": None, "rho": None}
+        self._c2 = 0.0  # max P-wave speed^2 over stress-carrying particles, m^2/s^2
+        self._visc_limit = math.inf
+        self._pin_raw: np.ndarray | None = None
+        self._has_pin = 0
+        self._acc_raw: np.ndarray | None = None
+        self._has_accel = 0
+        self._acc_max = 0.0
+        self._update_wave_speed(E, nu, rho, self._mat_last)
+        self._box = (0, 0, 0, 1, 1, 1)
+        self._v2 = 0.0
+        self._bad = False
+        s.read_reductions()
+        s.reduce_all()
+        self._read()
+        self.steps = 0
+        # Compile every kernel of a step now (a step with dt = 0, state restored after).
+        t0 = time.perf_counter()
+        saved = self.get_state()
+        warm = Control(
+            E=E, nu=nu, rho=rho, material=self._mat_last.copy(), gravity=np.zeros(3),
+            accel=np.zeros((self.n, 3), np.float32), impulse=np.zeros((self.n, 3), np.float32),
+            pinned=np.zeros(self.n, bool), scale=1.0,
+        )
+        self.step(warm, 0.0)
+        self.set_state(saved)
+        self.steps = 0
+        self.compile_s = time.perf_counter() - t0
+        self.built = {
+            "solver": "mpm",
+            "materials": [MATERIALS[m] for m in sorted(mats)],
+            "mpm_grid": list(shape),
+            "dx": dx,
+            "domain": [self.domain[0].tolist(), self.domain[1].tolist()],
+            "rigid_bodies": int(len(np.unique(obj[self._mat_last == RIGID]))),
+            "backend": self.backend,
+            "particles": self.n,
+        }
+
+    # ------------------------------------------------------------------ control upload
+    def _update_wave_speed(self, E, nu, rho, material) -> None:
+        keep = material != RIGID
+        if np.any(keep):
+            self._c2 = float(np.max(wave_speed_sq(E[keep], nu[keep], rho[keep])))
+        else:
+            self._c2 = 0.0
+        fl = material == FLUID
+        if np.any(fl) and np.any(self._viscosity[fl] > 0):
+            nu_k = self._viscosity[fl] / rho[fl]
+            self._visc_limit = float(self.dx * self.dx / (6.0 * np.max(nu_k)))
+        else:
+            self._visc_limit = math.inf
+
+    def _apply_control(self, c: Control) -> None:
+        s = self.solver
+        mat_changed = not np.array_equal(c.material, self._mat_last)
+        if mat_changed:
+            self._switch_materials(np.asarray(c.material, dtype=np.int8))
+        changed = mat_changed
+        for k in ("E", "nu", "rho"):
+            a = getattr(c, k)
+            if self._c_raw[k] is None or not np.array_equal(a, self._c_raw[k]):
+                changed = True
+        if changed:
+            for k in ("E", "nu", "rho"):
+                self._c_raw[k] = np.array(getattr(c, k), dtype=np.float32, copy=True)
+            E, nu, rho = safe_values(c.E, c.nu, c.rho)
+            s.prm.from_numpy(np.ascontiguousarray(np.stack([E, nu, rho], axis=1)))
+            self._update_wave_speed(E, nu, rho, self._mat_last)
+        if self._pin_raw is None or not np.array_equal(c.pinned, self._pin_raw):
+            self._pin_raw = np.array(c.pinned, dtype=bool, copy=True)
+            self._has_pin = int(np.any(self._pin_raw))
+            s.pin.from_numpy(self._pin_raw.astype(np.int32))
+        if self._acc_raw is None or not np.array_equal(c.accel, self._acc_raw):
+            self._acc_raw = np.array(c.accel, dtype=np.float32, copy=True).reshape(self.n, 3)
+            self._has_accel = int(np.any(self._acc_raw))
+            self._acc_max = float(np.sqrt(np.max(np.sum(self._acc_raw**2, axis=1)))) if self._has_accel else 0.0
+            if self._has_accel:
+                s.acc.from_numpy(self._acc_raw)
+
+    def _switch_materials(self, new: np.ndarray) -> None:
+        """Keep the state consistent when particles change material between steps."""
+        bad = set(int(m) for m in np.unique(new)) - self.materials
+        if bad:
+            names = ", ".join(MATERIALS[m] for m in sorted(bad))
+            raise ValueError(f"material(s) {names} were not compiled: pass them in materials_used")
+        s = self.solver
+        old = self._mat_last
+        changed = old != new
+        F = s.F.to_numpy()
+        q = s.q.to_numpy()
+        idx = np.nonzero(changed)[0]
+        nm = new[idx]
+        I = np.eye(3, dtype=np.float32)
+        # fluid: F -> J^(1/3) I (volume kept, shear forgotten)
+        k = idx[nm == FLUID]
+        if k.size:
+            J = np.clip(np.linalg.det(F[k]), 0.2, 1.0)
+            F[k] = np.cbrt(J)[:, None, None] * I
+        # elastic and rigid: the current shape becomes the rest shape
+        k = idx[(nm == MATERIAL_ID["elastic"]) | (nm == RIGID)]
+        if k.size:
+            F[k] = I
+        # plastic / metal / sand keep F: the next step's return mapping projects it onto the
+        # yield surface. From rigid, F is already I.
+        q[idx] = 0.0
+        s.F.from_numpy(F)
+        s.q.from_numpy(q)
+        s.mat.from_numpy(new.astype(np.int32))
+        self._mat_last = new.copy()
+        self._n_rigid = int(np.count_nonzero(new == RIGID))
+        if np.any(nm == RIGID):
+            # the new rigid bodies start with the rigid part of their current motion
+            s.rigid_sums(self._has_pin)
+            s.rigid_apply(0.0, self._has_pin)
+
+    # ------------------------------------------------------------------ API
+    def max_dt(self, control: Control) -> float:
+        """CFL dt = cfl dx / (c + |v|max), c the largest P-wave speed of the control's effective
+        values (rigid particles carry no stress and are left out); also keeps the displacement
+        from gravity and accel within cfl dx per step and the viscous diffusion limit."""
+        E, nu, rho = control.E, control.nu, control.rho
+        same = all(
+            self._c_raw[k] is not None and np.array_equal(getattr(control, k), self._c_raw[k])
+            for k in ("E", "nu", "rho")
+        ) and np.array_equal(control.material, self._mat_last)
+        if same:
+            c2 = self._c2
+        else:
+            Es, nus, rhos = safe_values(E, nu, rho)
+            keep = np.asarray(control.material) != RIGID
+            c2 = float(np.max(wave_speed_sq(Es[keep], nus[keep], rhos[keep]))) if np.any(keep) else 0.0
+        vmax = math.sqrt(max(self._v2, 0.0))
+        dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + 1e-12)
+        acc = float(np.linalg.norm(np.asarray(control.gravity, dtype=np.float64)))
+        acc += self._acc_max if same else float(np.sqrt(np.max(np.sum(np.asarray(control.accel) ** 2, axis=1))))
+        if acc > 0:
+            dt = min(dt, math.sqrt(2.0 * self.cfl * self.dx / acc))
+        return float(min(dt, self._visc_limit))
+
+    def step(self, control: Control, dt: float) -> None:
+        """Advance by dt seconds with this step's control. No I/O."""
+        s = self.solver
+        self._apply_control(control)
+        dt = float(dt)
+        imp = control.impulse
+        if np.any(imp):
+            s.imp.from_numpy(np.ascontiguousarray(imp, dtype=np.float32).reshape(self.n, 3))
+            s.add_impulse()
+        l0, l1, l2, h0, h1, h2 = self._box
+        g = np.asarray(control.gravity, dtype=np.float64).reshape(3)
+        s.clear_grid(l0, l1, l2, h0, h1, h2, self._has_pin)
+        s.p2g(dt, self._has_accel, self._has_pin)
+        s.grid_update(dt, float(g[0]), float(g[1]), float(g[2]), l0, l1, l2, h0, h1, h2, self._has_pin)
+        s.g2p(dt, self._has_pin)
+        if s.has_rigid and self._n_rigid > 0:
+            s.rigid_sums(self._has_pin)
+            s.rigid_apply(dt, self._has_pin)
+        self._read()
+        self.steps += 1
+
+    def _read(self) -> None:
+        r = self.solver.read_reductions()
+        shape = self.grid_shape
+        lo = [max(int(r[d]) - 1, 0) for d in range(3)]
+        hi = [min(int(r[3 + d]) + 4, shape[d]) for d in range(3)]
+        if any(h <= l for l, h in zip(lo, hi, strict=True)):
+            lo, hi = [0, 0, 0], list(shape)
+        self._box = (lo[0], lo[1], lo[2], hi[0], hi[1], hi[2])
+        self._v2 = float(r[6])
+        self._bad = bool(r[7] > 0) or not math.isfinite(self._v2)
+
+    def get_state(self) -> dict:
+        """Copies of the state arrays: x, v (N,3) float32; C, F (N,3,3) float32; q (N,) float32;
+        material (N,) int8 (the material the state was last stepped with)."""
+        s = self.solver
+        return {
+            "x": s.x.to_numpy(),
+            "v": s.v.to_numpy(),
+            "C": s.C.to_numpy(),
+            "F": s.F.to_numpy(),
+            "q": s.q.to_numpy(),
+            "material": self._mat_last.copy(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state returned by get_state()."""
+        s = self.solver
+        s.x.from_numpy(np.ascontiguousarray(state["x"], dtype=np.float32))
+        s.v.from_numpy(np.ascontiguousarray(state["v"], dtype=np.float32))
+        s.C.from_numpy(np.ascontiguousarray(state["C"], dtype=np.float32))
+        s.F.from_numpy(np.ascontiguousarray(state["F"], dtype=np.float32))
+        s.q.from_numpy(np.ascontiguousarray(state["q"], dtype=np.float32))
+        mat = np.asarray(state["material"], dtype=np.int8)
+        if not np.array_equal(mat, self._mat_last):
+            self._mat_last = mat.copy()
+            s.mat.from_numpy(mat.astype(np.int32))
+            self._n_rigid = int(np.count_nonzero(mat == RIGID))
+            self._c_raw = {"E": None, "nu": None, "rho": None}
+        s.read_reductions()
+        s.reduce_all()
+        self._read()
+
+    def positions(self) -> np.ndarray:
+        """(N, 3) float32 particle positions, m."""
+        return self.solver.x.to_numpy()
+
+    def velocities(self) -> np.ndarray:
+        """(N, 3) float32 particle velocities, m/s."""
+        return self.solver.v.to_numpy()
+
+    def finite(self) -> bool:
+        """False once a position or velocity is NaN/inf (checked in every G2P)."""
+        return not self._bad
+
+    def contacts(self) -> ContactInfo:
+        """Per object: touching the ground (a particle within dx + spacing/2 of z = 0) and the
+        objects whose particles are within about two grid cells."""
+        s = self.solver
+        l0, l1, l2, h0, h1, h2 = self._box
+        z_touch = self.dx + 0.5 * float(self.particles.spacing)
+        s.contacts(l0, l1, l2, h0, h1, h2, z_touch)
+        n_obj = len(self.particles.object_names)
+        ground = s.b_ground.to_numpy()[:n_obj].astype(bool)
+        if not self.scene.sim.ground:
+            ground[:] = False
+        touch = s.touch.to_numpy()[:n_obj, :n_obj]
+        touch = (touch + touch.T) > 0
+        np.fill_diagonal(touch, False)
+        return ContactInfo(ground=ground, touching=[set(np.nonzero(touch[i])[0].tolist()) for i in range(n_obj)])
+
+    def close(self) -> None:
+        """Free the Taichi fields."""
+        self.solver.destroy()

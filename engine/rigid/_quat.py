@@ -1,0 +1,93 @@
+"""Unit quaternions, stored as (w, x, y, z) float64 arrays of shape (..., 4).
+
+Vectorized numpy helpers for the per-body work, plus scalar pure-Python versions used inside the
+sequential (Gauss-Seidel) constraint loops, where numpy's per-call overhead would dominate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a*b of (..., 4) quaternions."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    """Conjugate (the inverse of a unit quaternion)."""
+    out = np.array(q, dtype=np.float64, copy=True)
+    out[..., 1:] *= -1.0
+    return out
+
+
+def quat_normalize(q: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / np.where(n > 0.0, n, 1.0)
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions to (..., 3, 3) rotation matrices."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def integrate_quat(q: np.ndarray, omega: np.ndarray, h: float) -> np.ndarray:
+    """q + h/2 [omega, 0] q, normalized (XPBD orientation update; omega world frame, rad/s)."""
+    wq = np.concatenate([np.zeros(omega.shape[:-1] + (1,)), omega], axis=-1)
+    return quat_normalize(q + 0.5 * h * quat_mul(wq, q))
+
+
+def omega_from_quats(q: np.ndarray, q_prev: np.ndarray, h: float) -> np.ndarray:
+    """Angular velocity 2 vec(q q_prev^-1) / h, taking the short way round (w >= 0)."""
+    dq = quat_mul(q, quat_conj(q_prev))
+    sign = np.where(dq[..., :1] < 0.0, -1.0, 1.0)
+    return 2.0 * sign * dq[..., 1:] / h
+
+
+# ---- scalar helpers (tuples / lists of floats) for the sequential constraint loops ----------
+
+
+def rotate(q, v):
+    """Rotate 3-vector v by unit quaternion q = (w, x, y, z): v + 2w (u x v) + 2 u x (u x v)."""
+    w, ux, uy, uz = q
+    vx, vy, vz = v
+    tx = 2.0 * (uy * vz - uz * vy)
+    ty = 2.0 * (uz * vx - ux * vz)
+    tz = 2.0 * (ux * vy - uy * vx)
+    return (
+        vx + w * tx + (uy * tz - uz * ty),
+        vy + w * ty + (uz * tx - ux * tz),
+        vz + w * tz + (ux * ty - uy * tx),
+    )
+
+
+def rotate_by_small_angle(q, a):
+    """q + 1/2 [a, 0] q, normalized, for a small rotation vector a (rad): the XPBD pose update."""
+    w, x, y, z = q
+    ax, ay, az = a
+    nw = w + 0.5 * (-ax * x - ay * y - az * z)
+    nx = x + 0.5 * (ax * w + ay * z - az * y)
+    ny = y + 0.5 * (-ax * z + ay * w + az * x)
+    nz = z + 0.5 * (ax * y - ay * x + az * w)
+    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    return [nw / n, nx / n, ny / n, nz / n]

@@ -1,0 +1,783 @@
+"""XPBD rigid-body solver for scenes whose objects are all rigid (no MPM grid at all).
+
+After Mueller et al. 2020, "Detailed Rigid Body Simulation with Extended Position Based
+Dynamics". One body per object. Per step of length dt:
+
+1. start-of-step control: pinned bodies (any particle pinned pins the body), density edits
+   (mass, centre of mass and inertia recomputed), velocity impulses and body accelerations
+   (reduced over the body's particles to a force and a torque about the centre of mass);
+2. contact candidates, once per step (`_contacts`: bounds grown by 2 dt |v|);
+3. n substeps of h = dt / n, each:
+   - integrate: v += h (g + a), x += h v, omega += h I^-1 (tau - omega x I omega),
+     q += h/2 [omega, 0] q, normalized;
+   - positions: each penetrating contact c = n.(p_a - p_b) < 0, in turn (Gauss-Seidel), gets
+     dlambda = -c / (w_a + w_b) with w = 1/m + (r x n)^T I^-1 (r x n) (rigid contact, alpha = 0);
+     static friction then cancels the contact's tangential motion over the substep if the
+     tangential multiplier stays below mu * lambda_n;
+   - recover v = (x - x_prev) / h, omega = 2 vec(q q_prev^-1) / h;
+   - velocities, per contact that pushed: restitution dv = n (-v_n + max(-e v~_n, 0)) with
+     v~_n the normal velocity before the substep and e = 0 when |v_n| <= 2 |g| h (our normal n
+     points from b into a, so approaching is v_n < 0: the paper's min with its opposite sign);
+     then dynamic friction dv = -v_t/|v_t| min(h mu |f_n|, |v_t|). The friction bound is
+     applied to the impulse, as Coulomb's law for any mass: min(mu j_n, |v_t| / w_t), where
+     j_n = lambda_n / h + (the restitution impulse just applied) is the contact's whole normal
+     impulse of the substep (h |f_n| with f_n = lambda_n / h^2, plus the velocity pass's share,
+     which carries part of the support when friction tilts a sliding body; leaving it out
+     made sliding distances 4% (mu 0.3) to 9% (mu 0.6) too long).
+
+Contact coefficients: a body against the ground or a wall uses its own `friction` and
+`restitution`; two bodies use the average of the two objects' values. One coefficient serves
+as both the static and the dynamic friction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import ContactInfo as _ControlContactInfo
+from ..fields import Fields, ParticleSet
+from ..materials import MATERIALS, RIGID
+from ..scene import Scene
+from ._bodies import BodyGeometry, build_geometry, mass_properties
+from ._contacts import (
+    BODY,
+    GROUND,
+    WALL,
+    Candidates,
+    empty_candidates,
+    reduce_group,
+    surface_candidates,
+)
+from ._quat import (
+    integrate_quat,
+    omega_from_quats,
+    quat_to_mat,
+    rotate,
+    rotate_by_small_angle,
+)
+
+#: Default substeps per step (the paper prefers substeps over iterations).
+DEFAULT_SUBSTEPS = 16
+#: Largest step, s.
+DT_CAP = 1.0 / 240.0
+#: max_dt keeps every body point moving at most this many particle spacings per step.
+MOTION_FRACTION = 0.5
+
+
+@dataclass
+class ContactInfo(_ControlContactInfo):
+    """Contacts of the last step, by object index; the same record as `engine.control.ContactInfo`
+    (ground: (O,) bool, touched the plane z = 0 -- walls do not count; touching: O sets of the
+    other objects each one touched) plus `pairs`, the same as {(i, j), i < j}. A contact counts
+    when it pushed in any substep of the step."""
+
+    @classmethod
+    def from_pairs(cls, ground: np.ndarray, pairs: set[tuple[int, int]]) -> ContactInfo:
+        touching: list[set[int]] = [set() for _ in range(len(ground))]
+        for i, j in pairs:
+            touching[i].add(j)
+            touching[j].add(i)
+        return cls(np.asarray(ground, dtype=bool).copy(), touching)
+
+    @property
+    def pairs(self) -> set[tuple[int, int]]:
+        return {(i, j) for i, s in enumerate(self.touching) for j in s if i < j}
+
+
+def _fitted_domain(x: np.ndarray, ground: bool) -> np.ndarray:
+    """The box `engine.particles.scene_domain` fits around the objects, here from particle bounds."""
+    lo, hi = x.min(axis=0).astype(np.float64), x.max(axis=0).astype(np.float64)
+    size = float(np.max(hi - lo))
+    pad = 0.35 * size
+    out_lo, out_hi = lo - pad, hi + pad
+    out_hi[2] = hi[2] + 0.25 * size
+    if ground:
+        out_lo[2] = min(0.0, float(lo[2]))
+    return np.stack([out_lo, out_hi])
+
+
+class RigidSimulation:
+    """XPBD rigid bodies, one per object; same driving interface as the MPM `Simulation`.
+
+    particles: the scene's ParticleSet (every particle's material must be rigid).
+    fields: its Fields (rho gives the masses). scene: the Scene (gravity, ground, domain, and per
+    object friction, restitution, pinned, velocity).
+    substeps: XPBD substeps per step. domain: (2, 3) box whose faces are walls; default the
+    scene's `sim.domain`, else the box `engine.particles.scene_domain` would fit (from the
+    particle bounds). walls: False to drop the domain walls (the ground stays if the scene has it).
+
+    Body state (struct of arrays, float64, world frame): body_x (B, 3) centre of mass, m;
+    body_q (B, 4) orientation (w, x, y, z) relative to the rest frame; body_v (B, 3) m/s;
+    body_omega (B, 3) rad/s; body_pinned (B,) bool.
+    """
+
+    def __init__(
+        self,
+        particles: ParticleSet,
+        fields: Fields,
+        scene: Scene,
+        *,
+        substeps: int = DEFAULT_SUBSTEPS,
+        domain: np.ndarray | None = None,
+        walls: bool = True,
+    ) -> None:
+        mat = np.asarray(fields.material)
+        if mat.size and np.any(mat != RIGID):
+            others = sorted({MATERIALS[int(m)] for m in np.unique(mat) if int(m) != RIGID})
+            raise ValueError(f"RigidSimulation needs every particle rigid; found {', '.join(others)}")
+        if substeps < 1:
+            raise ValueError("substeps must be >= 1")
+        self.substeps = int(substeps)
+        self.scene = scene
+        self._n = particles.n
+        self.spacing = float(particles.spacing)
+        self.volume = np.asarray(particles.volume, dtype=np.float64)
+        self.n_bodies = len(particles.object_names)
+        self.object_names = list(particles.object_names)
+        B = self.n_bodies
+        x0 = np.asarray(particles.x, dtype=np.float64)
+        obj = np.asarray(particles.object)
+        rho = np.asarray(fields.rho, dtype=np.float64)
+        self.gravity = np.asarray(scene.sim.gravity, dtype=np.float64)
+
+        # ---- bodies: geometry in the rest frame (origin: initial centre of mass) ------------
+        self.geom: list[BodyGeometry] = []
+        self.friction = np.zeros(B)
+        self.restitution = np.zeros(B)
+        self.body_x = np.zeros((B, 3))
+        self.body_q = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
+        self.body_v = np.zeros((B, 3))
+        self.body_omega = np.zeros((B, 3))
+        self.body_pinned = np.zeros(B, dtype=bool)
+        self.empty = np.zeros(B, dtype=bool)
+        for b, name in enumerate(self.object_names):
+            idx = np.flatnonzero(obj == b)
+            mi = rho[idx] * self.volume[idx]
+            origin = (mi[:, None] * x0[idx]).sum(axis=0) / mi.sum() if len(idx) and mi.sum() > 0 else np.zeros(3)
+            self.geom.append(
+                build_geometry(x0, idx, np.asarray(particles.surface), np.asarray(particles.normal),
+                               self.spacing, origin)
+            )
+            self.body_x[b] = origin
+            spec = scene.object(name)
+            if spec is not None:
+                self.friction[b] = float(spec.friction)
+                self.restitution[b] = float(spec.restitution)
+                self.body_v[b] = np.asarray(spec.velocity, dtype=np.float64)
+                self.body_pinned[b] = bool(spec.pinned) if isinstance(spec.pinned, bool) else len(spec.pinned) > 0
+            else:
+                self.friction[b] = 0.5
+            self.empty[b] = len(idx) == 0
+        self.body_pinned |= self.empty
+        self.body_v[self.body_pinned] = 0.0
+        self._body_of = np.full(self._n, -1, dtype=np.int64)
+        for b, g in enumerate(self.geom):
+            self._body_of[g.idx] = b
+
+        # mass properties (rest frame) from the density
+        self.mass = np.zeros(B)
+        self.com_rest = np.zeros((B, 3))
+        self.inertia_body = np.tile(np.eye(3), (B, 1, 1))
+        self.inertia_body_inv = np.tile(np.eye(3), (B, 1, 1))
+        self.offsets: list[np.ndarray] = [g.rest.copy() for g in self.geom]
+        self.radius = np.zeros(B)
+        self.rho = rho.copy()
+        self._mass_from_rho(rho, move=False)
+
+        # ---- planes: ground, then walls (n . p >= d) ----------------------------------------
+        planes: list[tuple[np.ndarray, float, int]] = []
+        if scene.sim.ground:
+            planes.append((np.array([0.0, 0.0, 1.0]), 0.0, GROUND))
+        if walls:
+            if domain is None:
+                domain = scene.sim.domain
+            dom = np.asarray(domain, dtype=np.float64) if domain is not None else None
+            if dom is None and self._n:
+                dom = _fitted_domain(x0, bool(scene.sim.ground))
+            if dom is not None:
+                self.domain = dom
+                for ax in range(3):
+                    nrm = np.zeros(3)
+                    nrm[ax] = 1.0
+                    if not (ax == 2 and scene.sim.ground and abs(dom[0, 2]) < 1e-9):
+                        planes.append((nrm.copy(), float(dom[0, ax]), WALL))
+                    planes.append((-nrm, -float(dom[1, ax]), WALL))
+        if not hasattr(self, "domain"):
+            self.domain = None
+        self.planes = planes
+        self._cand = empty_candidates()
+        self._contact_ground = np.zeros(B, dtype=bool)
+        self._contact_pairs: set[tuple[int, int]] = set()
+        self.t = 0.0
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n(self) -> int:
+        """Number of particles."""
+        return self._n
+
+    @property
+    def built(self) -> dict:
+        return {
+            "solver": "xpbd",
+            "bodies": int(self.n_bodies),
+            "mpm_grid": None,
+            "substeps": int(self.substeps),
+            "particles": int(self._n),
+            "materials": ["rigid"] if self._n else [],
+        }
+
+    # ------------------------------------------------------------------ mass properties
+    def _mass_from_rho(self, rho: np.ndarray, move: bool) -> None:
+        """Mass, centre of mass and inertia of each body from per-particle density rho (N,).
+        With move=True the bodies keep their particles where they are (the centre of mass moves
+        inside the body) and keep the velocity of the material, not the momentum."""
+        R = quat_to_mat(self.body_q)
+        for b, g in enumerate(self.geom):
+            if self.empty[b]:
+                self.mass[b] = 0.0
+                continue
+            mi = rho[g.idx] * self.volume[g.idx]
+            M, com, inertia = mass_properties(g.rest, mi, self.spacing)
+            if move:
+                shift = R[b] @ (com - self.com_rest[b])
+                self.body_x[b] += shift
+                self.body_v[b] += np.cross(self.body_omega[b], shift)
+            self.mass[b] = M
+            self.com_rest[b] = com
+            self.inertia_body[b] = inertia
+            self.inertia_body_inv[b] = np.linalg.inv(inertia)
+            self.offsets[b] = g.rest - com
+            self.radius[b] = float(np.sqrt((self.offsets[b] ** 2).sum(axis=1).max()))
+        self.rho = np.array(rho, dtype=np.float64, copy=True)
+
+    # ------------------------------------------------------------------ interface
+    def max_dt(self, control=None) -> float:
+        """Largest step: no body point moves more than half a particle spacing, and <= 1/240 s."""
+        speed = np.linalg.norm(self.body_v, axis=1) + np.linalg.norm(self.body_omega, axis=1) * self.radius
+        imp = getattr(control, "impulse", None) if control is not None else None
+        if imp is not None and len(imp):
+            speed = speed + self._per_body_max(np.linalg.norm(np.asarray(imp, dtype=np.float64), axis=1))
+        speed = speed[~self.body_pinned]
+        vmax = float(speed.max()) if speed.size else 0.0
+        if not math.isfinite(vmax):
+            return DT_CAP
+        if vmax <= 0.0:
+            return DT_CAP
+        return float(min(DT_CAP, MOTION_FRACTION * self.spacing / vmax))
+
+    def _per_body_max(self, a: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.n_bodies)
+        for b, g in enumerate(self.geom):
+            if len(g.idx):
+                out[b] = float(a[g.idx].max())
+        return out
+
+    def positions(self) -> np.ndarray:
+        """(N, 3) float32 world particle positions, ParticleSet order."""
+        out = np.zeros((self._n, 3), dtype=np.float32)
+        R = quat_to_mat(self.body_q)
+        for b, g in enumerate(self.geom):
+            if len(g.idx):
+                out[g.idx] = self.body_x[b] + self.offsets[b] @ R[b].T
+        return out
+
+    def velocities(self) -> np.ndarray:
+        """(N, 3) float32 particle velocities v + omega x r."""
+        out = np.zeros((self._n, 3), dtype=np.float32)
+        R = quat_to_mat(self.body_q)
+        for b, g in enumerate(self.geom):
+            if len(g.idx):
+                r = self.offsets[b] @ R[b].T
+                out[g.idx] = self.body_v[b] + np.cross(self.body_omega[b], r)
+        return out
+
+    def contacts(self) -> ContactInfo:
+        """What touched what during the last step."""
+        return ContactInfo.from_pairs(self._contact_ground, self._contact_pairs)
+
+    def finite(self) -> bool:
+        return bool(
+            np.isfinite(self.body_x).all()
+            and np.isfinite(self.body_q).all()
+            and np.isfinite(self.body_v).all()
+            and np.isfinite(self.body_omega).all()
+        )
+
+    def get_state(self) -> dict:
+        pairs = np.array(sorted(self._contact_pairs), dtype=np.int32).reshape(-1, 2)
+        return {
+            "t": np.array(self.t),
+            "body_x": self.body_x.copy(),
+            "body_q": self.body_q.copy(),
+            "body_v": self.body_v.copy(),
+            "body_omega": self.body_omega.copy(),
+            "body_pinned": self.body_pinned.copy(),
+            "rho": self.rho.astype(np.float32),
+            "contact_ground": self._contact_ground.copy(),
+            "contact_pairs": pairs,
+        }
+
+    def set_state(self, s: dict) -> None:
+        rho = np.asarray(s["rho"], dtype=np.float64)
+        if not np.array_equal(rho.astype(np.float32), self.rho.astype(np.float32)):
+            self._mass_from_rho(rho, move=False)
+        self.t = float(s["t"])
+        self.body_x = np.array(s["body_x"], dtype=np.float64)
+        self.body_q = np.array(s["body_q"], dtype=np.float64)
+        self.body_v = np.array(s["body_v"], dtype=np.float64)
+        self.body_omega = np.array(s["body_omega"], dtype=np.float64)
+        self.body_pinned = np.array(s["body_pinned"], dtype=bool)
+        self._contact_ground = np.array(s["contact_ground"], dtype=bool)
+        self._contact_pairs = {(int(i), int(j)) for i, j in np.asarray(s["contact_pairs"]).reshape(-1, 2)}
+
+    # ------------------------------------------------------------------ step
+    def step(self, control, dt: float) -> None:
+        """Advance by dt seconds under `control` (an engine.control.Control, or None: the scene's
+        gravity and nothing else). No I/O."""
+        dt = float(dt)
+        if not dt > 0.0:
+            return
+        g = self.gravity
+        if control is not None and getattr(control, "gravity", None) is not None:
+            g = np.asarray(control.gravity, dtype=np.float64)
+        self._apply_control(control)
+        lin, tau = self._body_loads(control)
+        self._cand = self._collect(dt)
+        self._contact_ground[:] = False
+        self._contact_pairs = set()
+        h = dt / self.substeps
+        for _ in range(self.substeps):
+            self._substep(h, g, lin, tau)
+        self.t += dt
+
+    def _apply_control(self, control) -> None:
+        if control is None:
+            return
+        pin = getattr(control, "pinned", None)
+        if pin is not None:
+            pin = np.asarray(pin, dtype=bool)
+            new = np.array([bool(pin[g.idx].any()) for g in self.geom], dtype=bool) | self.empty
+            changed = new != self.body_pinned
+            if changed.any():
+                self.body_v[changed] = 0.0
+                self.body_omega[changed] = 0.0
+            self.body_pinned = new
+        rho = getattr(control, "rho", None)
+        if rho is not None:
+            rho = np.asarray(rho, dtype=np.float64)
+            if rho.shape == self.rho.shape and not np.array_equal(rho, self.rho):
+                self._mass_from_rho(rho, move=True)
+        imp = getattr(control, "impulse", None)
+        if imp is not None:
+            imp = np.asarray(imp, dtype=np.float64)
+            if imp.size and np.any(imp != 0.0):
+                R = quat_to_mat(self.body_q)
+                for b, gm in enumerate(self.geom):
+                    if self.body_pinned[b]:
+                        continue
+                    d = imp[gm.idx]
+                    if not np.any(d):
+                        continue
+                    mi = self.rho[gm.idx] * self.volume[gm.idx]
+                    r = self.offsets[b] @ R[b].T
+                    P = (mi[:, None] * d).sum(axis=0)
+                    L = (mi[:, None] * np.cross(r, d)).sum(axis=0)
+                    Iw_inv = R[b] @ self.inertia_body_inv[b] @ R[b].T
+                    self.body_v[b] += P / self.mass[b]
+                    self.body_omega[b] += Iw_inv @ L
+
+    def _body_loads(self, control) -> tuple[np.ndarray, np.ndarray]:
+        """Per-body extra linear acceleration (B, 3) m/s^2 and torque (B, 3) N m from the
+        per-particle accelerations control.accel (N, 3): force sum m_i a_i, torque sum r_i x m_i a_i."""
+        B = self.n_bodies
+        lin = np.zeros((B, 3))
+        tau = np.zeros((B, 3))
+        acc = getattr(control, "accel", None) if control is not None else None
+        if acc is None:
+            return lin, tau
+        acc = np.asarray(acc, dtype=np.float64)
+        if not acc.size or not np.any(acc):
+            return lin, tau
+        R = quat_to_mat(self.body_q)
+        for b, gm in enumerate(self.geom):
+            if self.body_pinned[b]:
+                continue
+            a = acc[gm.idx]
+            mi = self.rho[gm.idx] * self.volume[gm.idx]
+            r = self.offsets[b] @ R[b].T
+            lin[b] = (mi[:, None] * a).sum(axis=0) / self.mass[b]
+            tau[b] = (mi[:, None] * np.cross(r, a)).sum(axis=0)
+        return lin, tau
+
+    # ------------------------------------------------------------------ contacts
+    def _collect(self, dt: float) -> Candidates:
+        """Contact candidates of this step: every feature within reach, 2 dt |v| plus one spacing."""
+        B = self.n_bodies
+        R = quat_to_mat(self.body_q)
+        sp = self.spacing
+        speed = np.linalg.norm(self.body_v, axis=1) + np.linalg.norm(self.body_omega, axis=1) * self.radius
+        grow = 2.0 * dt * speed + 2.0 * dt * dt * float(np.linalg.norm(self.gravity)) + sp
+        parts: list[tuple] = []
+        lo = np.zeros((B, 3))
+        hi = np.zeros((B, 3))
+        for b, gm in enumerate(self.geom):
+            if self.empty[b]:
+                continue
+            hull_off = self.offsets[b][gm.hull]
+            pw = self.body_x[b] + hull_off @ R[b].T
+            lo[b] = pw.min(axis=0) - grow[b]
+            hi[b] = pw.max(axis=0) + grow[b]
+            if self.body_pinned[b]:
+                continue
+            for k, (n, d, kind) in enumerate(self.planes):
+                dist = pw @ n - d
+                sel = np.flatnonzero(dist < grow[b])
+                if not len(sel):
+                    continue
+                m = len(sel)
+                proj = pw[sel] - dist[sel, None] * n
+                parts.append(
+                    (
+                        np.full(m, b),
+                        hull_off[sel],
+                        np.full(m, -1),
+                        proj,
+                        np.tile(n, (m, 1)),
+                        np.full(m, self.friction[b]),
+                        np.full(m, self.restitution[b]),
+                        np.full(m, kind, dtype=np.int8),
+                        np.full(m, b * (len(self.planes) + B) + k),
+                    )
+                )
+        for i in range(B):
+            for j in range(i + 1, B):
+                if self.empty[i] or self.empty[j] or (self.body_pinned[i] and self.body_pinned[j]):
+                    continue
+                if np.any(lo[i] > hi[j]) or np.any(lo[j] > hi[i]):
+                    continue
+                mu = 0.5 * (self.friction[i] + self.friction[j])
+                e = 0.5 * (self.restitution[i] + self.restitution[j])
+                rel = grow[i] + grow[j] - sp
+                for a, b in ((i, j), (j, i)):
+                    ga, gb = self.geom[a], self.geom[b]
+                    off = self.offsets[a][ga.surf]
+                    pw = self.body_x[a] + off @ R[a].T
+                    inside = np.flatnonzero(np.all((pw >= lo[b]) & (pw <= hi[b]), axis=1))
+                    if not len(inside):
+                        continue
+                    u = (pw[inside] - self.body_x[b]) @ R[b] + self.com_rest[b]
+                    mask, point, nrm = surface_candidates(
+                        u, gb.tree, gb.rest[gb.surf], gb.surf_normal, sp, rel
+                    )
+                    m = int(mask.sum())
+                    if not m:
+                        continue
+                    parts.append(
+                        (
+                            np.full(m, a),
+                            off[inside[mask]],
+                            np.full(m, b),
+                            point - self.com_rest[b],
+                            nrm,
+                            np.full(m, mu),
+                            np.full(m, e),
+                            np.full(m, BODY, dtype=np.int8),
+                            np.full(m, a * (len(self.planes) + B) + len(self.planes) + b),
+                        )
+                    )
+        if not parts:
+            return empty_candidates()
+        cols = [np.concatenate([p[c] for p in parts]) for c in range(9)]
+        return Candidates(
+            cols[0].astype(np.int64), cols[1], cols[2].astype(np.int64), cols[3], cols[4],
+            cols[5], cols[6], cols[7], cols[8].astype(np.int64),
+        )
+
+    def _active(self, R: np.ndarray) -> list[tuple]:
+        """The candidates penetrating now, at most MAX_PER_GROUP per group, as plain tuples
+        (a, b, ra, rb, n, mu, e, kind) with ra, rb body-frame arms and n the world normal."""
+        cd = self._cand
+        if cd.k == 0:
+            return []
+        ra_w = np.einsum("kij,kj->ki", R[cd.a], cd.ra)
+        pa = self.body_x[cd.a] + ra_w
+        isb = cd.b >= 0
+        bb = np.where(isb, cd.b, 0)
+        rb_w = np.einsum("kij,kj->ki", R[bb], cd.rb)
+        pb = np.where(isb[:, None], self.body_x[bb] + rb_w, cd.rb)
+        nw = np.where(isb[:, None], np.einsum("kij,kj->ki", R[bb], cd.nb), cd.nb)
+        c = ((pa - pb) * nw).sum(axis=1)
+        act = np.flatnonzero(c < 0.0)
+        if not len(act):
+            return []
+        sel: list[int] = []
+        groups = cd.group[act]
+        order = np.argsort(groups, kind="stable")
+        act = act[order]
+        groups = groups[order]
+        starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+        ends = np.r_[starts[1:], len(act)]
+        for s, e in zip(starts, ends, strict=True):
+            idx = act[s:e]
+            keep = reduce_group(pa[idx], c[idx], nw[idx])
+            sel.extend(int(i) for i in idx[keep])
+        out = []
+        for k in sel:
+            b = int(cd.b[k])
+            out.append(
+                (
+                    int(cd.a[k]),
+                    b,
+                    tuple(cd.ra[k].tolist()),
+                    tuple(cd.rb[k].tolist()),
+                    tuple(nw[k].tolist()),
+                    float(cd.mu[k]),
+                    float(cd.e[k]),
+                    int(cd.kind[k]),
+                )
+            )
+        return out
+
+    # ------------------------------------------------------------------ substep
+    def _substep(self, h: float, g: np.ndarray, lin: np.ndarray, tau: np.ndarray) -> None:
+        dyn = ~self.body_pinned
+        x_prev = self.body_x.copy()
+        q_prev = self.body_q.copy()
+        v_prev = self.body_v.copy()
+        w_prev = self.body_omega.copy()
+
+        # ---- integrate (XPBD Alg. 2, lines 4-9) -----------------------------------------
+        R = quat_to_mat(self.body_q)
+        I_w = R @ self.inertia_body @ np.swapaxes(R, 1, 2)
+        Iinv_w = R @ self.inertia_body_inv @ np.swapaxes(R, 1, 2)
+        if dyn.any():
+            self.body_v[dyn] += h * (g + lin[dyn])
+            self.body_x[dyn] += h * self.body_v[dyn]
+            w = self.body_omega[dyn]
+            Iw = np.einsum("bij,bj->bi", I_w[dyn], w)
+            self.body_omega[dyn] += h * np.einsum("bij,bj->bi", Iinv_w[dyn], tau[dyn] - np.cross(w, Iw))
+            self.body_q[dyn] = integrate_quat(self.body_q[dyn], self.body_omega[dyn], h)
+        self.body_v[~dyn] = 0.0
+        self.body_omega[~dyn] = 0.0
+
+        # ---- positions (contacts + static friction) --------------------------------------
+        R = quat_to_mat(self.body_q)
+        contacts = self._active(R)
+        if not contacts:
+            if dyn.any():
+                self.body_v[dyn] = (self.body_x[dyn] - x_prev[dyn]) / h
+                self.body_omega[dyn] = omega_from_quats(self.body_q[dyn], q_prev[dyn], h)
+            return
+        Iinv_w = R @ self.inertia_body_inv @ np.swapaxes(R, 1, 2)
+        IM = np.where(dyn, 1.0 / np.where(self.mass > 0, self.mass, 1.0), 0.0).tolist()
+        II = np.where(dyn[:, None, None], Iinv_w, 0.0).tolist()
+        X = self.body_x.tolist()
+        Q = self.body_q.tolist()
+        Xp = x_prev.tolist()
+        Qp = q_prev.tolist()
+        lam = _solve_positions(contacts, X, Q, Xp, Qp, IM, II)
+        self.body_x = np.array(X)
+        self.body_q = np.array(Q)
+
+        # ---- velocities from positions -----------------------------------------------------
+        if dyn.any():
+            self.body_v[dyn] = (self.body_x[dyn] - x_prev[dyn]) / h
+            self.body_omega[dyn] = omega_from_quats(self.body_q[dyn], q_prev[dyn], h)
+        self.body_v[~dyn] = 0.0
+        self.body_omega[~dyn] = 0.0
+
+        # ---- velocities: dynamic friction and restitution ------------------------------------
+        V = self.body_v.tolist()
+        W = self.body_omega.tolist()
+        _solve_velocities(contacts, lam, Q, V, W, v_prev.tolist(), w_prev.tolist(), IM, II, h,
+                          2.0 * float(np.linalg.norm(g)) * h)
+        self.body_v = np.array(V)
+        self.body_omega = np.array(W)
+        for (a, b, *_rest), lk in zip(contacts, lam, strict=True):
+            if lk <= 0.0:
+                continue
+            kind = _rest[-1]
+            if kind == GROUND:
+                self._contact_ground[a] = True
+            elif kind == BODY:
+                self._contact_pairs.add((min(a, b), max(a, b)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Sequential (Gauss-Seidel) constraint loops on plain Python floats: a handful of bodies and a
+# few contacts each, where numpy's per-call overhead would cost more than the arithmetic.
+# ---------------------------------------------------------------------------------------------
+
+
+def _w(im: float, I, r, n) -> float:
+    """Generalized inverse mass 1/m + (r x n)^T I^-1 (r x n) of a body at arm r along n."""
+    cx = r[1] * n[2] - r[2] * n[1]
+    cy = r[2] * n[0] - r[0] * n[2]
+    cz = r[0] * n[1] - r[1] * n[0]
+    return im + (
+        cx * (I[0][0] * cx + I[0][1] * cy + I[0][2] * cz)
+        + cy * (I[1][0] * cx + I[1][1] * cy + I[1][2] * cz)
+        + cz * (I[2][0] * cx + I[2][1] * cy + I[2][2] * cz)
+    )
+
+
+def _apply_pos(i: int, p, r, X, Q, IM, II) -> None:
+    """Positional impulse p (kg m) at arm r on body i: x += p/m, q += 1/2 [I^-1 (r x p), 0] q."""
+    im = IM[i]
+    if im == 0.0:
+        return
+    x = X[i]
+    x[0] += p[0] * im
+    x[1] += p[1] * im
+    x[2] += p[2] * im
+    I = II[i]
+    cx = r[1] * p[2] - r[2] * p[1]
+    cy = r[2] * p[0] - r[0] * p[2]
+    cz = r[0] * p[1] - r[1] * p[0]
+    Q[i] = rotate_by_small_angle(
+        Q[i],
+        (
+            I[0][0] * cx + I[0][1] * cy + I[0][2] * cz,
+            I[1][0] * cx + I[1][1] * cy + I[1][2] * cz,
+            I[2][0] * cx + I[2][1] * cy + I[2][2] * cz,
+        ),
+    )
+
+
+def _apply_vel(i: int, p, r, V, Wv, IM, II) -> None:
+    """Velocity impulse p at arm r on body i: v += p/m, omega += I^-1 (r x p)."""
+    im = IM[i]
+    if im == 0.0:
+        return
+    v = V[i]
+    v[0] += p[0] * im
+    v[1] += p[1] * im
+    v[2] += p[2] * im
+    I = II[i]
+    cx = r[1] * p[2] - r[2] * p[1]
+    cy = r[2] * p[0] - r[0] * p[2]
+    cz = r[0] * p[1] - r[1] * p[0]
+    w = Wv[i]
+    w[0] += I[0][0] * cx + I[0][1] * cy + I[0][2] * cz
+    w[1] += I[1][0] * cx + I[1][1] * cy + I[1][2] * cz
+    w[2] += I[2][0] * cx + I[2][1] * cy + I[2][2] * cz
+
+
+def _arms(a, b, ra, rb, Q):
+    """World arms of the contact points on a and b (b < 0: rb is a world point, arm None)."""
+    Ra = rotate(Q[a], ra)
+    Rb = rotate(Q[b], rb) if b >= 0 else None
+    return Ra, Rb
+
+
+def _points(a, b, ra, rb, X, Q):
+    Ra, Rb = _arms(a, b, ra, rb, Q)
+    xa = X[a]
+    pa = (xa[0] + Ra[0], xa[1] + Ra[1], xa[2] + Ra[2])
+    if b >= 0:
+        xb = X[b]
+        pb = (xb[0] + Rb[0], xb[1] + Rb[1], xb[2] + Rb[2])
+    else:
+        pb = rb
+    return pa, pb, Ra, Rb
+
+
+def _solve_positions(contacts, X, Q, Xp, Qp, IM, II) -> list[float]:
+    """One Gauss-Seidel pass over the contacts; returns each contact's lambda_n (kg m)."""
+    lam = [0.0] * len(contacts)
+    for k, (a, b, ra, rb, n, mu, _e, _kind) in enumerate(contacts):
+        pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
+        c = (pa[0] - pb[0]) * n[0] + (pa[1] - pb[1]) * n[1] + (pa[2] - pb[2]) * n[2]
+        if c >= 0.0:
+            continue
+        wa = _w(IM[a], II[a], Ra, n)
+        wb = _w(IM[b], II[b], Rb, n) if b >= 0 else 0.0
+        wsum = wa + wb
+        if wsum <= 0.0:
+            continue
+        dl = -c / wsum
+        lam[k] = dl
+        p = (dl * n[0], dl * n[1], dl * n[2])
+        _apply_pos(a, p, Ra, X, Q, IM, II)
+        if b >= 0:
+            _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
+        # static friction: undo the tangential motion of the contact over the substep
+        pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
+        qa, qb, _, _ = _points(a, b, ra, rb, Xp, Qp)
+        dx = (pa[0] - qa[0]) - (pb[0] - qb[0])
+        dy = (pa[1] - qa[1]) - (pb[1] - qb[1])
+        dz = (pa[2] - qa[2]) - (pb[2] - qb[2])
+        dn = dx * n[0] + dy * n[1] + dz * n[2]
+        tx, ty, tz = dx - dn * n[0], dy - dn * n[1], dz - dn * n[2]
+        L = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if L <= 1e-12:
+            continue
+        t = (tx / L, ty / L, tz / L)
+        wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
+        if wt <= 0.0:
+            continue
+        dlt = L / wt
+        if dlt < mu * dl:
+            p = (-dlt * t[0], -dlt * t[1], -dlt * t[2])
+            _apply_pos(a, p, Ra, X, Q, IM, II)
+            if b >= 0:
+                _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
+    return lam
+
+
+def _solve_velocities(contacts, lam, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: float) -> None:
+    """Dynamic friction and restitution for the contacts that pushed this substep."""
+    for k, (a, b, ra, rb, n, mu, e, _kind) in enumerate(contacts):
+        ln = lam[k]
+        if ln <= 0.0:
+            continue
+        Ra, Rb = _arms(a, b, ra, rb, Q)
+
+        def rel(Vs, Ws):
+            va, wa = Vs[a], Ws[a]
+            ux = va[0] + wa[1] * Ra[2] - wa[2] * Ra[1]
+            uy = va[1] + wa[2] * Ra[0] - wa[0] * Ra[2]
+            uz = va[2] + wa[0] * Ra[1] - wa[1] * Ra[0]
+            if b >= 0:
+                vb, wb = Vs[b], Ws[b]
+                ux -= vb[0] + wb[1] * Rb[2] - wb[2] * Rb[1]
+                uy -= vb[1] + wb[2] * Rb[0] - wb[0] * Rb[2]
+                uz -= vb[2] + wb[0] * Rb[1] - wb[1] * Rb[0]
+            return ux, uy, uz
+
+        # restitution against the normal velocity before the substep (e = 0 for slow contacts)
+        ux, uy, uz = rel(V, Wv)
+        vn = ux * n[0] + uy * n[1] + uz * n[2]
+        px, py, pz = rel(Vp, Wp)
+        vn_prev = px * n[0] + py * n[1] + pz * n[2]
+        ee = e if abs(vn) > v_rest else 0.0
+        dvn = -vn + max(-ee * vn_prev, 0.0)  # n points from b into a: approaching is vn < 0
+        wn = _w(IM[a], II[a], Ra, n) + (_w(IM[b], II[b], Rb, n) if b >= 0 else 0.0)
+        pn = 0.0
+        if wn > 0.0 and dvn != 0.0:
+            pn = dvn / wn
+            p = (pn * n[0], pn * n[1], pn * n[2])
+            _apply_vel(a, p, Ra, V, Wv, IM, II)
+            if b >= 0:
+                _apply_vel(b, (-p[0], -p[1], -p[2]), Rb, V, Wv, IM, II)
+        # dynamic friction, bounded by mu times this substep's whole normal impulse at the contact
+        # (positions: lambda_n / h; velocities: pn, which carries part of the support when
+        # friction tilts the body)
+        ux, uy, uz = rel(V, Wv)
+        vn = ux * n[0] + uy * n[1] + uz * n[2]
+        tx, ty, tz = ux - vn * n[0], uy - vn * n[1], uz - vn * n[2]
+        vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+        jn = ln / h + pn
+        if vt > 1e-12 and jn > 0.0:
+            t = (tx / vt, ty / vt, tz / vt)
+            wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
+            if wt > 0.0:
+                s = -min(mu * jn, vt / wt)
+                p = (s * t[0], s * t[1], s * t[2])
+                _apply_vel(a, p, Ra, V, Wv, IM, II)
+                if b >= 0:
+                    _apply_vel(b, (-p[0], -p[1], -p[2]), Rb, V, Wv, IM, II)

@@ -1,0 +1,196 @@
+"""The rollout loop: adaptive steps between frames, one Control per step, divergence guard.
+
+Per step: controller.begin_step(t, sim); trial dt = min(time to the next frame, 1.5 x the
+previous dt); c = controller.control(t, dt); if sim.max_dt(c) is smaller, dt is shortened (to an
+even split of the time left to the frame) and c recomputed for it, so stiffening never outruns
+the CFL condition; sim.step(c, dt); controller.commit(t, dt).
+A non-finite state stops the rollout without raising: the frames so far are kept and
+``diverged`` says where and why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .control import Control, Controller
+
+#: A step shorter than this (s) counts as a divergence (the CFL condition has collapsed).
+DT_FLOOR = 1e-9
+#: Growth limit of dt from one step to the next.
+DT_GROWTH = 1.5
+
+
+@dataclass
+class RolloutResult:
+    """Per-frame output. F frames (frame 0 = the initial state, or start_frame when resumed).
+
+    times: (F,) float64 s. positions: (F, N, 3) float32 m. material: (F, N) int8.
+    E, nu, rho: (F, N) float32, the effective values of the Control used at the end of each
+    frame (frame 0: the first step's Control). stats: steps, dt_min, dt_max, scale_min, wall_s,
+    compile_s. diverged: None or {step, time, frame, reason}. checkpoints: (frame, sim state,
+    controller state) per frame when asked. last_good_state: (frame, sim state, controller
+    state) at the last finite frame boundary. start_frame: index of the first frame here.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    material: np.ndarray
+    E: np.ndarray
+    nu: np.ndarray
+    rho: np.ndarray
+    stats: dict
+    diverged: dict | None = None
+    checkpoints: list = field(default_factory=list)
+    last_good_state: tuple | None = None
+    start_frame: int = 0
+
+
+def _finite_control(c: Control) -> bool:
+    return bool(
+        np.all(np.isfinite(c.E))
+        and np.all(np.isfinite(c.nu))
+        and np.all(np.isfinite(c.rho))
+        and np.all(np.isfinite(c.gravity))
+    )
+
+
+def rollout(
+    sim: Any,
+    controller: Controller,
+    duration: float,
+    fps: float,
+    progress: Callable[[int, int], None] | None = None,
+    checkpoint_every_frame: bool = False,
+    on_frame: Callable[[int, float, Any], None] | None = None,
+    start_state: tuple | None = None,
+) -> RolloutResult:
+    """Run sim from t = 0 (or from start_state = (frame, sim state, controller state)) to
+    duration, recording frames at 1/fps. progress(frame, n_frames) and on_frame(frame, t, sim)
+    are called after each recorded frame."""
+    t_wall = time.perf_counter()
+    n_frames = int(round(duration * fps)) + 1
+    start = 0
+    if start_state is not None:
+        start = int(start_state[0])
+        sim.set_state(start_state[1])
+        controller.set_state(start_state[2])
+    frame_t = np.arange(n_frames, dtype=np.float64) / float(fps)
+    n = sim.n
+    F = n_frames - start
+    positions = np.zeros((F, n, 3), np.float32)
+    material = np.zeros((F, n), np.int8)
+    E = np.zeros((F, n), np.float32)
+    nu = np.zeros((F, n), np.float32)
+    rho = np.zeros((F, n), np.float32)
+    checkpoints: list = []
+    stats = {
+        "steps": 0,
+        "dt_min": math.inf,
+        "dt_max": 0.0,
+        "scale_min": 1.0,
+        "wall_s": 0.0,
+        "compile_s": float(getattr(sim, "compile_s", 0.0)),
+    }
+    diverged: dict | None = None
+
+    def record_fields(i: int, c: Control) -> None:
+        material[i] = c.material
+        E[i] = c.E
+        nu[i] = c.nu
+        rho[i] = c.rho
+
+    t = float(frame_t[start])
+    positions[0] = sim.positions()
+    last_good = (start, sim.get_state(), controller.get_state())
+    if checkpoint_every_frame:
+        checkpoints.append(last_good)
+    if progress is not None:
+        progress(start, n_frames)
+    prev_dt: float | None = None
+    step = 0
+    frames_done = 1
+    first_control = True
+    c: Control | None = None
+    for f in range(start + 1, n_frames):
+        t_next = float(frame_t[f])
+        while t < t_next - 1e-12 * max(1.0, t_next):
+            controller.begin_step(t, sim)
+            remaining = t_next - t
+            dt = remaining if prev_dt is None else min(remaining, prev_dt * DT_GROWTH)
+            dt = remaining / math.ceil(remaining / dt - 1e-9)  # no sliver at the frame's end
+            c = controller.control(t, dt)
+            if not _finite_control(c):
+                diverged = {"step": step, "time": t, "frame": f, "reason": "non-finite control values"}
+                break
+            dt_cfl = sim.max_dt(c)
+            if not (dt_cfl > DT_FLOOR) or not math.isfinite(dt_cfl):
+                diverged = {
+                    "step": step,
+                    "time": t,
+                    "frame": f,
+                    "reason": f"time step collapsed (CFL dt {dt_cfl:.3g} s)",
+                }
+                break
+            if dt_cfl < dt:
+                # even split of the time left to the frame, no step above the CFL dt
+                dt = remaining / math.ceil(remaining / dt_cfl - 1e-9)
+                dt = min(dt, dt_cfl)
+                c = controller.control(t, dt)
+            if first_control:
+                record_fields(0, c)
+                first_control = False
+            sim.step(c, dt)
+            controller.commit(t, dt)
+            step += 1
+            stats["dt_min"] = min(stats["dt_min"], dt)
+            stats["dt_max"] = max(stats["dt_max"], dt)
+            stats["scale_min"] = min(stats["scale_min"], float(c.scale))
+            t = t + dt if remaining - dt > 1e-12 * max(1.0, t_next) else t_next
+            prev_dt = dt
+            if not sim.finite():
+                diverged = {"step": step, "time": t, "frame": f, "reason": "non-finite particle state (NaN/inf)"}
+                break
+        if diverged is not None:
+            break
+        i = f - start
+        positions[i] = sim.positions()
+        if c is not None:
+            record_fields(i, c)
+        frames_done = i + 1
+        last_good = (f, sim.get_state(), controller.get_state())
+        if checkpoint_every_frame:
+            checkpoints.append(last_good)
+        if progress is not None:
+            progress(f, n_frames)
+        if on_frame is not None:
+            on_frame(f, t, sim)
+    if first_control:
+        # no step was taken (diverged at once): record the controller's values for t
+        try:
+            record_fields(0, controller.control(t, 0.0))
+        except Exception:  # noqa: BLE001  (best effort for the report of a dead rollout)
+            pass
+    stats["steps"] = step
+    if stats["dt_min"] == math.inf:
+        stats["dt_min"] = 0.0
+    stats["wall_s"] = time.perf_counter() - t_wall
+    k = frames_done
+    return RolloutResult(
+        times=frame_t[start : start + k].copy(),
+        positions=positions[:k],
+        material=material[:k],
+        E=E[:k],
+        nu=nu[:k],
+        rho=rho[:k],
+        stats=stats,
+        diverged=diverged,
+        checkpoints=checkpoints,
+        last_good_state=last_good,
+        start_frame=start,
+    )

@@ -1,0 +1,67 @@
+"""Taichi start-up in one place: backend choice and the offline kernel cache.
+
+Import taichi only through :func:`init_taichi` so that light commands (``validate``,
+``--help``) never pay for it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+_BACKEND: str | None = None
+
+#: Where compiled kernels are kept between runs unless $PHYSCHOREO_CACHE says otherwise.
+DEFAULT_CACHE = Path.home() / ".cache" / "physchoreo" / "taichi"
+
+
+def cache_dir() -> Path:
+    """The folder of Taichi's offline cache: ``$PHYSCHOREO_CACHE`` or ``~/.cache/physchoreo/taichi``."""
+    env = os.environ.get("PHYSCHOREO_CACHE")
+    return Path(env) if env else DEFAULT_CACHE
+
+
+def backend() -> str | None:
+    """The backend chosen by the first :func:`init_taichi` call ("cpu"/"cuda"), or None before it."""
+    return _BACKEND
+
+
+def init_taichi(arch: str = "auto") -> str:
+    """Start Taichi once per process and return the backend name, "cpu" or "cuda".
+
+    arch: "auto" (cuda when a CUDA device works, else cpu), "cpu" or "cuda". Idempotent: a later
+    call returns the backend of the first call whatever it asks for (Taichi cannot be restarted
+    without losing every field). float32 is the default float type; kernels are cached on disk.
+    """
+    global _BACKEND
+    if _BACKEND is not None:
+        return _BACKEND
+    if arch not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"arch must be auto, cpu or cuda, not {arch!r}")
+    os.environ["TI_SKIP_VERSION_CHECK"] = "ON"
+    import taichi as ti
+
+    cache = cache_dir()
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        pass
+    common = dict(
+        default_fp=ti.f32,
+        default_ip=ti.i32,
+        offline_cache=True,
+        offline_cache_file_path=str(cache),
+        log_level=ti.WARN,
+        random_seed=0,
+    )
+    if arch == "cpu":
+        ti.init(arch=ti.cpu, **common)
+        chosen = "cpu"
+    else:
+        # Taichi falls back to the CPU by itself when no CUDA device works.
+        ti.init(arch=ti.cuda, **common)
+        chosen = "cuda" if ti.lang.impl.current_cfg().arch == ti.cuda else "cpu"
+        if arch == "cuda" and chosen != "cuda":
+            raise RuntimeError("arch cuda was asked for but no CUDA device is available")
+    _BACKEND = chosen
+    return chosen
