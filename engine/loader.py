@@ -87,10 +87,10 @@ def _object(ck: Checker, raw: Any, i: int, folder: Path, check_mesh: bool) -> Ob
             ck.add(p + ("mesh",), f"must be a path to a mesh file ({' '.join(MESH_SUFFIXES)}), got {m!r}")
         else:
             mp = (folder / m).resolve()
-            if mp.suffix.lower() not in MESH_SUFFIXES:
-                ck.add(p + ("mesh",), f"unsupported mesh format '{mp.suffix}'; allowed: {', '.join(MESH_SUFFIXES)}")
-            elif not mp.is_file():
+            if not mp.is_file():
                 ck.add(p + ("mesh",), f"mesh file not found: {mp}")
+            elif mp.suffix.lower() not in MESH_SUFFIXES:
+                ck.add(p + ("mesh",), f"unsupported mesh format '{mp.suffix}'; allowed: {', '.join(MESH_SUFFIXES)}")
             else:
                 kw["mesh"] = mp
                 if check_mesh:

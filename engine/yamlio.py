@@ -179,6 +179,8 @@ class Checker:
     ) -> float | None:
         """Check v is a finite number in range; returns it as float (or int) or None after a problem."""
         kind = "an integer" if integer else "a number"
+        if isinstance(v, str) and _FLOAT.match(v.strip()) and any(c.isdigit() for c in v):
+            v = float(v.strip().replace("_", ""))  # a quoted number such as "1e4" is still a number
         if isinstance(v, bool) or not isinstance(v, int | float):
             self.add(path, f"must be {kind}{what}, got {v!r}")
             return None

@@ -18,32 +18,31 @@ from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, SAND, wave_
 from ..runtime import init_taichi
 from ..scene import Scene
 
-#: Fitted domain: margin on every side (but below the ground), as a fraction of the longest
-#: side of the particles' bounding box, plus this many particle spacings.
-DOMAIN_MARGIN = 0.3
-DOMAIN_MARGIN_SPACINGS = 4
+#: Fitted domain padding (fractions of the objects' largest extent), as engine.particles.
+DOMAIN_PAD_SIDE = 0.35
+DOMAIN_PAD_TOP = 0.25
 #: Default yield strain (yield stress / E) when a part gives no yield stress.
 DEFAULT_YIELD_STRAIN = {"plastic": 1e-3, "metal": 2e-3}
 
 
 def fit_domain(x: np.ndarray, spacing: float, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """scene.sim.domain, or the particles' box grown by DOMAIN_MARGIN on each side, starting at
-    z = 0 when there is a ground (the ground is the floor of the domain)."""
+    """scene.sim.domain, or the box engine.particles.scene_domain fits (so that the grid's dx
+    matches the fill's spacing): the objects' bounds (particles +- spacing/2) padded by
+    DOMAIN_PAD_SIDE of their largest extent sideways, DOMAIN_PAD_TOP above, starting at the
+    ground (z = min(0, lowest point)) when there is one."""
     if scene.sim.domain is not None:
         lo = np.asarray(scene.sim.domain[0], dtype=np.float64)
         hi = np.asarray(scene.sim.domain[1], dtype=np.float64)
         return lo, hi
-    lo = x.min(axis=0).astype(np.float64)
-    hi = x.max(axis=0).astype(np.float64)
-    size = float(np.max(hi - lo))
-    size = max(size, 4.0 * spacing, 1e-3)
-    margin = DOMAIN_MARGIN * size + DOMAIN_MARGIN_SPACINGS * spacing
-    lo = lo - margin
-    hi = hi + margin
+    lo = x.min(axis=0).astype(np.float64) - 0.5 * spacing
+    hi = x.max(axis=0).astype(np.float64) + 0.5 * spacing
+    size = max(float(np.max(hi - lo)), 1e-3)
+    out_lo = lo - DOMAIN_PAD_SIDE * size
+    out_hi = hi + DOMAIN_PAD_SIDE * size
+    out_hi[2] = hi[2] + DOMAIN_PAD_TOP * size
     if scene.sim.ground:
-        lo[2] = 0.0
-        hi[2] = max(hi[2], margin)
-    return lo, hi
+        out_lo[2] = min(0.0, float(lo[2]))
+    return out_lo, out_hi
 
 
 def _dp_alpha(phi_deg: np.ndarray) -> np.ndarray:

@@ -106,7 +106,7 @@ class MPMSolver:
         self.fb.dense(ti.i, self.n).place(self.prm, self.mat, self.pin, self.acc, self.imp)
         # Grid: momentum (xyz) and mass (w) together, so one node is one cache line part.
         self.grid = ti.Vector.field(4, f32)
-        self.grid_pin = ti.field(ti.i8)
+        self.grid_pin = ti.field(ti.i32)
         self.fb.dense(ti.ijk, self.shape).place(self.grid)
         self.fb.dense(ti.ijk, self.shape).place(self.grid_pin)
         if self.per_particle_friction:

@@ -17,6 +17,7 @@ from .mesh_fixtures import knife_parts, write_glb, write_obj_groups
 @pytest.fixture()
 def folder(tmp_path: Path) -> Path:
     (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "knife.fbx").write_bytes(b"FBX")
     write_glb(tmp_path / "meshes" / "knife.glb", knife_parts())
     write_obj_groups(tmp_path / "meshes" / "knife.obj", knife_parts())
     trimesh.creation.box((0.1, 0.1, 0.1)).export(tmp_path / "meshes" / "cube.stl")
@@ -114,6 +115,7 @@ def test_c_max_null_means_no_bound(folder):
         (("mesh: meshes/knife.glb", "mesh: meshes/missing.glb"), ["objects[0].mesh", "not found"]),
         (("mesh: meshes/knife.glb", "mesh: meshes/broken.glb"), ["objects[0].mesh", "cannot read mesh"]),
         (("mesh: meshes/knife.glb", "mesh: meshes/knife.fbx"), ["unsupported mesh format", ".glb"]),
+        (("mesh: meshes/knife.glb", "mesh: meshes/missing.fbx"), ["not found"]),
         (("name: knife", "name: my knife"), ["objects[0].name", "letters, digits"]),
         (("sim:", "simulation:"), ["unknown key 'simulation'", "did you mean 'sim'"]),
     ],
@@ -199,3 +201,35 @@ def test_bundled_default_scene_is_valid():
     assert not probs, probs
     assert len(scene.objects) >= 4
     assert sum(len(o.parts) for o in scene.objects) >= 6
+
+
+def test_quoted_numbers_are_accepted(folder):
+    s = load_scene(write(folder, GOOD.replace("E: 1.1e10", 'E: "1.1e10"')))
+    assert s.objects[0].part("handle").E == pytest.approx(1.1e10)
+
+
+@pytest.mark.parametrize(
+    "text, expect",
+    [
+        ("- just\n- a list\n", "must be a mapping"),
+        ("objects:\n\t- name: a\n", "YAML syntax error"),
+        ("objects:\n  - name: a\n    mesh: meshes\n", "not found"),
+        ("objects:\n  - name: a\n    mesh: meshes/cube.stl\n    prompt: 5\n", "non-empty text"),
+        ("objects:\n  - name: a\n    mesh: meshes/cube.stl\n    parts: [a, b]\n", "must map part names"),
+        ("objects:\n  - name: a\n    mesh: meshes/cube.stl\nsim: {c_max: .inf}\n", "finite"),
+        ("objects:\n  - name: a\n    mesh: meshes/cube.stl\nsim: {domain: [[0, 0, 0], [1, -1, 1]]}\n", "max must exceed"),
+        ("objects:\n  - name: a\n    mesh: meshes/cube.stl\nsim: {arch: tpu}\n", "auto, cpu, cuda"),
+        ("objects:\n  - name: a\n    mesh: meshes/cube.stl\ncamera: {look_at: [0, 0, 0]}\n", "'position'"),
+        ("objects: 3\n", "non-empty list"),
+        ("objects:\n  - 7\n", "must be a mapping"),
+    ],
+)
+def test_more_bad_inputs(folder, text, expect):
+    probs = problems(write(folder, text))
+    assert probs and any(expect in p for p in probs), probs
+
+
+def test_empty_mesh_file(folder):
+    (folder / "meshes" / "empty.obj").write_text("")
+    probs = problems(write(folder, "objects:\n  - name: a\n    mesh: meshes/empty.obj\n"))
+    assert probs and "objects[0].mesh" in probs[0]

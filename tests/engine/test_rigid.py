@@ -172,3 +172,212 @@ def test_bounce_height_is_e_squared_h(e):
           f"ratio {state['apex'] / exact:.3f}")
     assert state["hit"]
     assert abs(state["apex"] / exact - 1) < 0.15
+
+
+def test_resting_box_does_not_drift():
+    h = 0.025
+    shape = box_points((0.2, 0.2, 0.1), (0, 0, 0.05), h)
+    sim, control, p = make_world([("box", shape, {"friction": 0.5})], h)
+    x0 = sim.positions().copy()
+    worst = [0.0]
+    run(sim, control, 2.0, record=lambda t, s: worst.__setitem__(
+        0, max(worst[0], float(np.abs(s.positions() - x0).max()))))
+    print(f"resting box: largest particle displacement over 2 s {worst[0] * 1000:.4f} mm")
+    assert worst[0] < 1e-3
+    assert sim.contacts().ground[0]
+
+
+def test_colliding_bodies_conserve_linear_momentum():
+    h = 0.025
+    a = box_points((0.2, 0.2, 0.2), (-0.3, 0, 1.0), h)
+    b = sphere_points(0.12, (0.3, 0.03, 1.02), h)
+    sim, control, p = make_world(
+        [("a", a, {"velocity": (2.0, 0, 0), "restitution": 0.5}),
+         ("b", b, {"velocity": (-1.0, 0, 0), "restitution": 0.5})],
+        h, gravity=(0.0, 0.0, 0.0), ground=False,
+    )
+    P0 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
+    touched = [False]
+    run(sim, control, 0.5, record=lambda t, s: touched.__setitem__(0, touched[0] or s.contacts().touching(0, 1)))
+    P1 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
+    err = np.linalg.norm(P1 - P0) / np.linalg.norm(P0)
+    print(f"collision: momentum before {P0}, after {P1}, relative change {err:.2e}; "
+          f"velocities after {sim.body_v[:, 0]}")
+    assert touched[0]
+    assert sim.body_v[0, 0] < 2.0 - 0.5 and sim.body_v[1, 0] > -1.0 + 0.5  # they did exchange momentum
+    assert err < 0.02
+
+
+@pytest.mark.parametrize("footprints", [(0.3, 0.3, 0.3), (0.4, 0.3, 0.2)])
+def test_stacked_boxes_stay_stacked(footprints):
+    h = 0.025
+    shapes, z = [], 0.0
+    for i, w in enumerate(footprints):
+        shapes.append((f"b{i}", box_points((w, w, 0.1), (0, 0, z + 0.05), h), {"friction": 0.5}))
+        z += 0.1
+    sim, control, p = make_world(shapes, h)
+    x0 = sim.body_x.copy()
+    run(sim, control, 2.0)
+    moved = np.abs(sim.body_x - x0).max()
+    print(f"stack {footprints}: largest centre-of-mass displacement over 2 s {moved * 1000:.3f} mm")
+    assert sim.finite()
+    assert moved < 3e-3
+    info = sim.contacts()
+    assert info.ground[0] and not info.ground[1:].any()
+    assert info.touching(0, 1) and info.touching(1, 2)
+
+
+def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
+    h = 0.02
+    shape = sphere_points(0.1, (0, 0, 0.4), h)
+    sim, control, p = make_world([("ball", shape, {"velocity": (3.0, 0, -50.0), "restitution": 0.3})], h)
+    lowest = [np.inf]
+    run(sim, control, 0.3, record=lambda t, s: lowest.__setitem__(0, min(lowest[0], float(s.positions()[:, 2].min()))))
+    print(f"50 m/s impact: lowest particle z {lowest[0] * 1000:.3f} mm, final v {sim.body_v[0]}")
+    assert sim.finite()
+    assert lowest[0] > -0.5 * h
+    assert np.linalg.norm(sim.body_v[0]) < 10.0
+
+
+def test_50_m_per_s_into_a_wall_stays_inside_domain():
+    h = 0.02
+    shape = box_points((0.1, 0.1, 0.1), (0.3, 0, 0.3), h)
+    dom = ((-0.5, -0.5, 0.0), (0.5, 0.5, 1.0))
+    sim, control, p = make_world([("box", shape, {"velocity": (50.0, 5.0, 0.0), "restitution": 0.5})],
+                                 h, domain=dom)
+    lo, hi = np.array(dom)
+    worst = [0.0]
+
+    def rec(t, s):
+        x = s.positions()
+        worst[0] = max(worst[0], float(np.max(lo - x)), float(np.max(x - hi)))
+
+    run(sim, control, 0.3, record=rec)
+    print(f"50 m/s wall impact: largest excursion outside the domain {worst[0] * 1000:.3f} mm")
+    assert sim.finite()
+    assert worst[0] < 0.5 * h
+
+
+def test_tilted_box_tumbles_and_settles_flat():
+    h = 0.025
+    x, s, n = box_points((0.2, 0.1, 0.3), (0, 0, 0), h)
+    a, b = np.radians(35.0), np.radians(20.0)
+    Rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    Ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+    R = Ry @ Rx
+    x = x @ R.T
+    x[:, 2] += 0.3 - x[:, 2].min()
+    sim, control, p = make_world([("box", (x, s, n @ R.T), {"friction": 0.6, "restitution": 0.2})], h)
+    run(sim, control, 2.5)
+    z = sim.positions()[:, 2]
+    print(f"tilted drop: final lowest z {z.min() * 1000:.3f} mm, |v| {np.linalg.norm(sim.body_v[0]):.2e}, "
+          f"|omega| {np.linalg.norm(sim.body_omega[0]):.2e}")
+    assert sim.finite()
+    assert z.min() > -0.5 * h
+    assert np.linalg.norm(sim.body_v[0]) < 0.02 and np.linalg.norm(sim.body_omega[0]) < 0.1
+    # resting on a face: its four corners at the ground
+    assert np.sum(z < 1e-3) >= 4
+
+
+# ---------------------------------------------------------------------------------------------
+# interface
+# ---------------------------------------------------------------------------------------------
+
+
+def test_pinned_body_holds_and_unpins():
+    h = 0.025
+    shelf = box_points((0.4, 0.4, 0.1), (0, 0, 0.5), h)
+    cube = box_points((0.1, 0.1, 0.1), (0, 0, 0.7), h)
+    sim, control, p = make_world([("shelf", shelf, {"pinned": True}), ("cube", cube, {})], h)
+    x0 = sim.positions()
+    run(sim, control, 0.6)
+    x1 = sim.positions()
+    shelf_i = p.object == 0
+    assert np.abs(x1[shelf_i] - x0[shelf_i]).max() == 0.0
+    cube_bottom = x1[~shelf_i, 2].min()
+    assert abs(cube_bottom - 0.55) < 2e-3  # resting on the shelf top
+    assert sim.contacts().touching(0, 1)
+    control.pinned = np.zeros(p.n, dtype=bool)  # the timeline unpins the shelf
+    run(sim, control, 0.2)
+    assert sim.positions()[shelf_i, 2].mean() < 0.5 - 0.1
+
+
+def test_state_round_trip_is_exact():
+    h = 0.025
+    shape = box_points((0.2, 0.1, 0.1), (0, 0, 0.3), h)
+    sim, control, p = make_world([("box", shape, {"velocity": (1.0, 0.5, 0.0)})], h)
+    run(sim, control, 0.2)
+    s = sim.get_state()
+    assert all(isinstance(v, np.ndarray) for v in s.values())
+    run(sim, control, 0.3)
+    a = sim.positions().copy()
+    sim.set_state(s)
+    run(sim, control, 0.3)
+    assert np.array_equal(a, sim.positions())
+
+
+def test_impulse_and_acceleration_controls():
+    h = 0.025
+    shape = box_points((0.2, 0.2, 0.2), (0, 0, 1.0), h)
+    sim, control, p = make_world([("box", shape, {})], h, gravity=(0, 0, 0), ground=False)
+    control.impulse = np.tile(np.float32([1.0, 0, 0]), (p.n, 1))
+    sim.step(control, 1e-3)
+    assert np.allclose(sim.body_v[0], [1.0, 0, 0], atol=1e-6)
+    control.impulse = np.zeros((p.n, 3), np.float32)
+    # opposite pushes on the two halves: a pure torque about z
+    r = p.x - p.x.mean(axis=0)
+    control.accel = np.zeros((p.n, 3), np.float32)
+    control.accel[:, 1] = np.sign(r[:, 0]) * 2.0
+    sim.step(control, 0.01)
+    assert np.allclose(sim.body_v[0], [1.0, 0, 0], atol=1e-5)
+    assert sim.body_omega[0, 2] > 0.0 and abs(sim.body_omega[0, 0]) < 1e-6
+
+
+def test_max_dt_limits_motion_per_step():
+    h = 0.02
+    shape = sphere_points(0.1, (0, 0, 1.0), h)
+    sim, control, p = make_world([("ball", shape, {"velocity": (0, 0, -40.0)})], h)
+    assert sim.max_dt(control) == pytest.approx(0.5 * h / 40.0)
+    sim.body_v[:] = 0.0
+    assert sim.max_dt(control) == pytest.approx(1.0 / 240.0)
+
+
+def test_interface_shapes_and_built():
+    h = 0.025
+    sim, control, p = make_world(
+        [("a", box_points((0.1, 0.1, 0.1), (0, 0, 0.05), h), {}),
+         ("b", sphere_points(0.05, (0.5, 0, 0.3), h), {})], h)
+    assert sim.n == p.n
+    assert sim.positions().shape == (p.n, 3) and sim.positions().dtype == np.float32
+    assert np.allclose(sim.positions(), p.x, atol=1e-6)
+    sim.step(control, 1.0 / 240.0)
+    assert sim.velocities().shape == (p.n, 3)
+    assert sim.built["solver"] == "xpbd" and sim.built["mpm_grid"] is None and sim.built["bodies"] == 2
+    info = sim.contacts()
+    assert isinstance(info, ContactInfo) and info.ground.shape == (2,) and info.ground[0] and not info.ground[1]
+    assert sim.finite()
+
+
+def test_rejects_deformable_particles():
+    h = 0.025
+    sim, control, p = make_world([("a", box_points((0.1, 0.1, 0.1), (0, 0, 0.05), h), {})], h)
+    fields = Fields(**{k: np.array(v) for k, v in control.__dict__.items() if k in ("E", "nu", "rho")},
+                    material=np.zeros(p.n, np.int8), yield_stress=np.zeros(p.n), friction_angle=np.zeros(p.n),
+                    viscosity=np.zeros(p.n), hardening=np.zeros(p.n))
+    with pytest.raises(ValueError, match="rigid"):
+        RigidSimulation(p, fields, sim.scene)
+
+
+def test_density_edit_keeps_particles_in_place():
+    h = 0.025
+    shape = box_points((0.2, 0.1, 0.1), (0, 0, 1.0), h)
+    sim, control, p = make_world([("box", shape, {})], h, gravity=(0, 0, 0), ground=False)
+    m0 = sim.mass[0]
+    rho = np.array(control.rho)
+    rho[p.x[:, 0] > 0] *= 3.0
+    control.rho = rho
+    x0 = sim.positions()
+    sim.step(control, 1e-3)
+    assert sim.mass[0] == pytest.approx(m0 * 2.0, rel=0.15)
+    assert np.abs(sim.positions() - x0).max() < 1e-6
+    assert sim.body_x[0, 0] > 0.03

@@ -1,4 +1,4 @@
-"""Test helpers: particle boxes and scenes built directly from numpy (no meshes)."""
+"""Box scenes built directly from numpy (no meshes): for tests and benchmarks."""
 
 from __future__ import annotations
 

@@ -1,0 +1,246 @@
+"""MLS-MPM solver against closed forms and invariants (fast cases; CPU backend).
+
+Particles are numpy boxes (engine.mpm.boxes), no meshes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.control import StaticController
+from engine.materials import MATERIAL_ID, RIGID
+from engine.mpm import MPMSimulation
+from engine.mpm.boxes import make_scene
+from engine.rollout import rollout
+from engine.scene import SimConfig
+
+G = 9.81
+
+
+def _sim(boxes, spacing, **cfg):
+    sim_cfg = SimConfig(**cfg)
+    p, f, sc = make_scene(boxes, spacing, sim_cfg)
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    return p, f, sc, sim
+
+
+def _inside(sim, x):
+    lo, hi = sim.domain
+    eps = 1e-5
+    return bool(np.all(x >= lo - eps) and np.all(x <= hi + eps))
+
+
+def test_free_fall_matches_closed_form():
+    """Centre of mass of a block in free fall: z(t) = z0 - g t^2 / 2, fall distance within 2%."""
+    p, f, sc, sim = _sim(
+        [dict(name="block", lo=(0.4, 0.4, 0.6), hi=(0.6, 0.6, 0.8), E=1e5, nu=0.3, rho=1000)],
+        1 / 64,
+        duration=0.3,
+        fps=30,
+        grid=32,
+        domain=((0, 0, 0), (1, 1, 1)),
+    )
+    r = rollout(sim, StaticController(p, f, sc), 0.3, 30)
+    assert r.diverged is None
+    z0 = r.positions[0, :, 2].mean()
+    drop = z0 - r.positions[:, :, 2].mean(axis=1)
+    exact = 0.5 * G * r.times**2
+    k = r.times > 0.1
+    rel = np.abs(drop[k] - exact[k]) / exact[k]
+    assert rel.max() < 0.02, rel
+    # no spread sideways in free fall
+    assert np.ptp(r.positions[-1, :, 0]) == pytest.approx(np.ptp(r.positions[0, :, 0]), rel=0.02)
+
+
+def test_bar_axial_vibration_period():
+    """A hanging bar released into gravity, its top held: tip oscillation period T = 4L/sqrt(E/rho)
+    (fixed-free bar, nu = 0 so the P-wave speed is the bar speed), within 10%."""
+    L, E, rho = 0.5, 1e5, 1000.0
+    top = 0.7
+    dx_grid = 0.8 / 40
+    pin_h = 2 * dx_grid
+    p, f, sc, sim = _sim(
+        [dict(name="bar", lo=(-0.04, -0.04, top - L), hi=(0.04, 0.04, top + pin_h), E=E, nu=0.0, rho=rho)],
+        dx_grid / 2,
+        grid=40,
+        domain=((-0.4, -0.4, 0.0), (0.4, 0.4, 0.8)),
+        ground=False,
+        c_max=None,
+    )
+    ctl = StaticController(p, f, sc)
+    c0 = ctl.control(0.0, 0.0)
+    c0.pinned[:] = p.x[:, 2] > top  # the clamp above z = top
+    fps = 400
+    T_exact = 4 * L / np.sqrt(E / rho)
+    r = rollout(sim, ctl, 3.2 * T_exact, fps)
+    assert r.diverged is None
+    tip = p.x[:, 2] < p.x[:, 2].min() + 0.011
+    z = r.positions[:, tip, 2].mean(axis=1)
+    s = z - z.mean()
+    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+    assert len(up) >= 2, "no oscillation"
+    # crossing times (linear interpolation), mean spacing = period
+    tc = r.times[up] + (r.times[1] - r.times[0]) * (-s[up] / (s[up + 1] - s[up]))
+    T = float(np.mean(np.diff(tc)))
+    assert abs(T - T_exact) / T_exact < 0.10, (T, T_exact)
+    # amplitude: the static stretch rho g L^2 / (2E), the tip swinging about it to twice
+    static = rho * G * L**2 / (2 * E)
+    assert (z.max() - z.min()) == pytest.approx(2 * static, rel=0.35)
+
+
+def test_momentum_conserved_in_collision():
+    """Two elastic blocks collide with no gravity and no walls in reach: total momentum kept
+    (relative error < 1%) while the struck block gains most of it."""
+    boxes = [
+        dict(name="a", lo=(0.2, 0.4, 0.4), hi=(0.36, 0.56, 0.56), E=2e5, nu=0.3, rho=1000, velocity=(2.0, 0, 0)),
+        dict(name="b", lo=(0.42, 0.38, 0.38), hi=(0.62, 0.58, 0.58), E=2e5, nu=0.3, rho=500),
+    ]
+    p, f, sc, sim = _sim(boxes, 1 / 80, grid=40, domain=((0, 0, 0), (1, 1, 1)), gravity=(0, 0, 0), ground=False)
+    m = f.rho * p.volume
+    p0 = (m[:, None] * sim.velocities()).sum(axis=0)
+    r = rollout(sim, StaticController(p, f, sc), 0.15, 20)
+    assert r.diverged is None
+    v = sim.velocities()
+    p1 = (m[:, None] * v).sum(axis=0)
+    assert np.linalg.norm(p1 - p0) / np.linalg.norm(p0) < 0.01
+    vb = v[p.object == 1, 0].mean()
+    assert vb > 0.5, "block b was not struck"
+    assert _inside(sim, r.positions[-1])
+
+
+def test_state_round_trip():
+    """step, save, step more, restore, step again: the same positions."""
+    boxes = [
+        dict(name="a", lo=(0.3, 0.3, 0.3), hi=(0.5, 0.5, 0.5), material="sand", E=1e6, nu=0.3, rho=1600),
+        dict(name="b", lo=(0.55, 0.3, 0.1), hi=(0.7, 0.45, 0.3), material="rigid", E=1e6, nu=0.3, rho=800),
+    ]
+    p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 1)))
+    ctl = StaticController(p, f, sc)
+    c = ctl.control(0.0, 0.0)
+    dt = 0.5 * sim.max_dt(c)
+    for _ in range(20):
+        sim.step(c, dt)
+    saved = sim.get_state()
+    for _ in range(30):
+        sim.step(c, dt)
+    x_a = sim.positions()
+    sim.set_state(saved)
+    assert np.array_equal(sim.positions(), saved["x"])
+    for _ in range(30):
+        sim.step(c, dt)
+    x_b = sim.positions()
+    assert np.abs(x_a - x_b).max() < 1e-5
+    assert np.abs(x_a - saved["x"]).max() > 1e-3  # it did move
+
+
+def test_each_material_dropped_on_ground_stays_finite_and_inside():
+    """One block of each of the six materials dropped on the ground side by side."""
+    boxes = []
+    mats = ["elastic", "plastic", "metal", "sand", "fluid", "rigid"]
+    props = {"metal": (2e11, 0.29, 7850), "rigid": (1e10, 0.3, 800), "fluid": (2e6, 0.3, 1000)}
+    for i, m in enumerate(mats):
+        E, nu, rho = props.get(m, (3e5, 0.35, 1200))
+        x0 = 0.1 + 0.15 * i
+        boxes.append(dict(name=m, lo=(x0, 0.4, 0.2), hi=(x0 + 0.1, 0.5, 0.3), material=m, E=E, nu=nu, rho=rho))
+    p, f, sc, sim = _sim(boxes, 1 / 80, grid=40, domain=((0, 0, 0), (1, 1, 0.6)))
+    assert sim.built["materials"] == mats
+    r = rollout(sim, StaticController(p, f, sc), 0.4, 10)
+    assert r.diverged is None, r.diverged
+    x = r.positions[-1]
+    assert np.all(np.isfinite(x)) and _inside(sim, x)
+    assert x[:, 2].min() >= 0.0
+    # everything came down to rest near the ground
+    assert x[:, 2].max() < 0.3
+    v = sim.velocities()
+    rigid = p.object == mats.index("rigid")
+    # the rigid block kept its shape: pairwise distances of a few particles unchanged
+    idx = np.nonzero(rigid)[0][::37]
+    d0 = np.linalg.norm(p.x[idx, None] - p.x[None, idx], axis=-1)
+    d1 = np.linalg.norm(x[idx, None] - x[None, idx], axis=-1)
+    assert np.abs(d1 - d0).max() < 2e-3
+    assert np.abs(v[rigid]).max() < 0.5
+    # ground contact seen by contacts()
+    ci = sim.contacts()
+    assert ci.ground.all()
+    assert r.stats["scale_min"] < 1.0  # metal 2e11 was bounded
+
+
+@pytest.mark.parametrize(
+    "E,nu,rho,vel",
+    [
+        (1e2, 0.3, 1000.0, 0.0),
+        (1e12, 0.3, 1000.0, 0.0),
+        (1e6, 0.499, 1000.0, 0.0),
+        (1e5, 0.3, 1.0, 0.0),
+        (1e5, 0.3, 20000.0, 0.0),
+        (1e7, 0.3, 2000.0, 50.0),
+    ],
+    ids=["E1e2", "E1e12", "nu0.499", "rho1", "rho2e4", "impact50"],
+)
+def test_extremes_finish_finite_and_inside(E, nu, rho, vel):
+    """Extreme properties and a 50 m/s impact into a wall finish finite and inside the domain
+    (default wave-speed bound c_max = 30 m/s)."""
+    boxes = [dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), E=E, nu=nu, rho=rho, velocity=(vel, 0, 0))]
+    p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 1)))
+    r = rollout(sim, StaticController(p, f, sc), 0.15, 20)
+    assert r.diverged is None, r.diverged
+    x = r.positions[-1]
+    assert np.all(np.isfinite(x)) and _inside(sim, x)
+    if vel > 0:
+        assert x[:, 0].max() > 0.95  # it reached the wall at x = 1
+
+
+def test_extreme_unbounded_stiff_steps_finite():
+    """Without the bound (c_max null), E = 1e12: the CFL dt follows c = sqrt((lam+2mu)/rho) and the
+    state stays finite over a few hundred steps."""
+    boxes = [dict(name="b", lo=(0.4, 0.4, 0.0), hi=(0.5, 0.5, 0.1), E=1e12, nu=0.3, rho=1000)]
+    p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 1)), c_max=None)
+    ctl = StaticController(p, f, sc)
+    c = ctl.control(0.0, 0.0)
+    dt = sim.max_dt(c)
+    cp = np.sqrt(1e12 * 1.35 / 1000)
+    assert dt == pytest.approx(0.4 * (1 / 32) / cp, rel=0.02)
+    for _ in range(300):
+        sim.step(c, dt)
+    assert sim.finite()
+    assert np.abs(sim.velocities()).max() < 0.1
+
+
+def test_pinned_and_material_switch():
+    """A pinned block does not move; an elastic block turned fluid mid-air spreads on the ground;
+    a block turned rigid moves as one body; switching back keeps the state finite."""
+    boxes = [
+        dict(name="pin", lo=(0.1, 0.4, 0.5), hi=(0.2, 0.5, 0.6), pinned=True),
+        dict(name="jelly", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35)),
+        dict(name="stone", lo=(0.7, 0.4, 0.3), hi=(0.8, 0.5, 0.4)),
+    ]
+    p, f, sc = make_scene(boxes, 1 / 64, SimConfig(grid=32, domain=((0, 0, 0), (1, 1, 1))))
+    sim = MPMSimulation(p, f, sc, materials_used=["fluid", "rigid"], arch="cpu")
+    ctl = StaticController(p, f, sc)
+    c = ctl.control(0.0, 0.0)
+    x0 = sim.positions()
+    dt = 0.5 * sim.max_dt(c)
+    for _ in range(40):
+        sim.step(c, dt)
+    c.material[p.object == 1] = MATERIAL_ID["fluid"]
+    c.material[p.object == 2] = RIGID
+    for _ in range(400):
+        sim.step(c, dt)
+    x = sim.positions()
+    assert sim.finite()
+    assert np.abs(x[p.object == 0] - x0[p.object == 0]).max() == 0.0
+    jelly = x[p.object == 1]
+    assert np.ptp(jelly[:, 0]) > 1.3 * np.ptp(x0[p.object == 1, 0])  # spread as a fluid
+    stone = p.object == 2
+    idx = np.nonzero(stone)[0][::13]
+    d0 = np.linalg.norm(x0[idx, None] - x0[None, idx], axis=-1)
+    d1 = np.linalg.norm(x[idx, None] - x[None, idx], axis=-1)
+    assert np.abs(d1 - d0).max() < 2e-3
+    c.material[:] = MATERIAL_ID["elastic"]
+    for _ in range(50):
+        sim.step(c, dt)
+    assert sim.finite() and _inside(sim, sim.positions())
+    with pytest.raises(ValueError):
+        c.material[0] = MATERIAL_ID["sand"]
+        sim.step(c, dt)
