@@ -195,6 +195,13 @@ def write_rollout(out_dir: Path, ps: ParticleSet, res) -> None:
     )
 
 
+def write_last_good_state(path: Path, last_good) -> None:
+    """The NaN guard's dump: the last finite solver state (arrays) and its frame index."""
+    frame, sim_state, _ctrl_state = last_good
+    arrays = {k: np.asarray(v) for k, v in sim_state.items() if isinstance(v, np.ndarray)}
+    write_npz_atomic(path, frame=np.int32(frame), **arrays)
+
+
 def simulate(
     scene_path: str | Path,
     out_dir: str | Path,
@@ -244,8 +251,7 @@ def simulate(
     out_dir.mkdir(parents=True, exist_ok=True)
     write_rollout(out_dir, ps, res)
     if res.diverged and getattr(res, "last_good_state", None):
-        state = {k: np.asarray(v) for k, v in res.last_good_state.items() if isinstance(v, np.ndarray | float | int)}
-        write_npz_atomic(out_dir / "last_good_state.npz", **state)
+        write_last_good_state(out_dir / "last_good_state.npz", res.last_good_state)
     stats = dict(res.stats)
     report = {
         "scene": str(scene.path),

@@ -486,7 +486,7 @@ class RigidSimulation:
                             np.full(m, mu),
                             np.full(m, e),
                             np.full(m, BODY, dtype=np.int8),
-                            np.full(m, a * (len(self.planes) + B) + len(self.planes) + b),
+                            np.full(m, i * (len(self.planes) + B) + len(self.planes) + j),  # both directions
                         )
                     )
         if not parts:
@@ -497,9 +497,10 @@ class RigidSimulation:
             cols[5], cols[6], cols[7], cols[8].astype(np.int64),
         )
 
-    def _active(self, R: np.ndarray) -> list[tuple]:
-        """The candidates penetrating now, at most MAX_PER_GROUP per group, as plain tuples
-        (a, b, ra, rb, n, mu, e, kind) with ra, rb body-frame arms and n the world normal."""
+    def _active(self, R: np.ndarray) -> list[list[tuple]]:
+        """The candidates penetrating now, grouped per (body, plane) and per body pair, at most
+        MAX_PER_GROUP per group, as plain tuples (a, b, ra, rb, n, mu, e, kind): ra, rb body-frame
+        arms (rb a world point for planes), n the world normal from b into a; a < b for pairs."""
         cd = self._cand
         if cd.k == 0:
             return []
@@ -514,32 +515,24 @@ class RigidSimulation:
         act = np.flatnonzero(c < 0.0)
         if not len(act):
             return []
-        sel: list[int] = []
         groups = cd.group[act]
         order = np.argsort(groups, kind="stable")
         act = act[order]
         groups = groups[order]
         starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
         ends = np.r_[starts[1:], len(act)]
+        out: list[list[tuple]] = []
         for s, e in zip(starts, ends, strict=True):
             idx = act[s:e]
-            keep = reduce_group(pa[idx], c[idx], nw[idx])
-            sel.extend(int(i) for i in idx[keep])
-        out = []
-        for k in sel:
-            b = int(cd.b[k])
-            out.append(
-                (
-                    int(cd.a[k]),
-                    b,
-                    tuple(cd.ra[k].tolist()),
-                    tuple(cd.rb[k].tolist()),
-                    tuple(nw[k].tolist()),
-                    float(cd.mu[k]),
-                    float(cd.e[k]),
-                    int(cd.kind[k]),
-                )
-            )
+            keep = idx[reduce_group(pa[idx], c[idx], nw[idx])]
+            grp = []
+            for k in keep.tolist():
+                a, b = int(cd.a[k]), int(cd.b[k])
+                ra, rb, n = tuple(cd.ra[k].tolist()), tuple(cd.rb[k].tolist()), tuple(nw[k].tolist())
+                if b >= 0 and a > b:  # one orientation per body pair: c = n.(p_a - p_b) is unchanged
+                    a, b, ra, rb, n = b, a, rb, ra, (-n[0], -n[1], -n[2])
+                grp.append((a, b, ra, rb, n, float(cd.mu[k]), float(cd.e[k]), int(cd.kind[k])))
+            out.append(grp)
         return out
 
     # ------------------------------------------------------------------ substep
@@ -597,10 +590,10 @@ class RigidSimulation:
                           2.0 * float(np.linalg.norm(g)) * h)
         self.body_v = np.array(V)
         self.body_omega = np.array(W)
-        for (a, b, *_rest), lk in zip(contacts, lam, strict=True):
-            if lk <= 0.0:
+        for grp, lk in zip(contacts, lam, strict=True):
+            if max(lk) <= 0.0:
                 continue
-            kind = _rest[-1]
+            a, b, kind = grp[0][0], grp[0][1], grp[0][7]
             if kind == GROUND:
                 self._contact_ground[a] = True
             elif kind == BODY:
@@ -686,93 +679,149 @@ def _points(a, b, ra, rb, X, Q):
     return pa, pb, Ra, Rb
 
 
-def _solve_positions(contacts, X, Q, Xp, Qp, IM, II) -> list[float]:
-    """One Gauss-Seidel pass over the contacts; returns each contact's lambda_n (kg m)."""
-    lam = [0.0] * len(contacts)
-    for k, (a, b, ra, rb, n, mu, _e, _kind) in enumerate(contacts):
-        pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
-        c = (pa[0] - pb[0]) * n[0] + (pa[1] - pb[1]) * n[1] + (pa[2] - pb[2]) * n[2]
-        if c >= 0.0:
-            continue
-        wa = _w(IM[a], II[a], Ra, n)
-        wb = _w(IM[b], II[b], Rb, n) if b >= 0 else 0.0
-        wsum = wa + wb
-        if wsum <= 0.0:
-            continue
-        dl = -c / wsum
-        lam[k] = dl
-        p = (dl * n[0], dl * n[1], dl * n[2])
-        _apply_pos(a, p, Ra, X, Q, IM, II)
-        if b >= 0:
-            _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
-        # static friction: undo the tangential motion of the contact over the substep
-        pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
-        qa, qb, _, _ = _points(a, b, ra, rb, Xp, Qp)
-        dx = (pa[0] - qa[0]) - (pb[0] - qb[0])
-        dy = (pa[1] - qa[1]) - (pb[1] - qb[1])
-        dz = (pa[2] - qa[2]) - (pb[2] - qb[2])
-        dn = dx * n[0] + dy * n[1] + dz * n[2]
-        tx, ty, tz = dx - dn * n[0], dy - dn * n[1], dz - dn * n[2]
-        L = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if L <= 1e-12:
-            continue
-        t = (tx / L, ty / L, tz / L)
-        wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
-        if wt <= 0.0:
-            continue
-        dlt = L / wt
-        if dlt < mu * dl:
-            p = (-dlt * t[0], -dlt * t[1], -dlt * t[2])
-            _apply_pos(a, p, Ra, X, Q, IM, II)
-            if b >= 0:
-                _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
-    return lam
+def _centroid(grp, weights, total):
+    """Weighted mean arms (body frames; a plane's world point) and unit normal of a contact group."""
+    ra = [0.0, 0.0, 0.0]
+    rb = [0.0, 0.0, 0.0]
+    n = [0.0, 0.0, 0.0]
+    for (_a, _b, cra, crb, cn, *_), wk in zip(grp, weights, strict=True):
+        f = wk / total
+        for d in range(3):
+            ra[d] += f * cra[d]
+            rb[d] += f * crb[d]
+            n[d] += f * cn[d]
+    ln = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if ln <= 0.0:
+        return None
+    return tuple(ra), tuple(rb), (n[0] / ln, n[1] / ln, n[2] / ln)
 
 
-def _solve_velocities(contacts, lam, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: float) -> None:
-    """Dynamic friction and restitution for the contacts that pushed this substep."""
-    for k, (a, b, ra, rb, n, mu, e, _kind) in enumerate(contacts):
-        ln = lam[k]
-        if ln <= 0.0:
+def _push(a, b, ra, rb, n, X, Q, IM, II) -> float:
+    """The rigid contact constraint c = n.(p_a - p_b) >= 0 at arms ra, rb: dlambda = -c / (w_a + w_b)."""
+    pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
+    c = (pa[0] - pb[0]) * n[0] + (pa[1] - pb[1]) * n[1] + (pa[2] - pb[2]) * n[2]
+    if c >= 0.0:
+        return 0.0
+    wsum = _w(IM[a], II[a], Ra, n) + (_w(IM[b], II[b], Rb, n) if b >= 0 else 0.0)
+    if wsum <= 0.0:
+        return 0.0
+    dl = -c / wsum
+    p = (dl * n[0], dl * n[1], dl * n[2])
+    _apply_pos(a, p, Ra, X, Q, IM, II)
+    if b >= 0:
+        _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
+    return dl
+
+
+def _solve_positions(groups, X, Q, Xp, Qp, IM, II) -> list[list[float]]:
+    """One Gauss-Seidel pass over the contact groups; returns each contact's lambda_n (kg m).
+
+    A group (one body against one plane or one other body) is first pushed once at the
+    depth-weighted centroid of its penetrating points: a face landing flat moves as a whole,
+    with no spin from the order in which its corners are visited. Then each contact in turn
+    (normal, then static friction) takes what is left."""
+    lams: list[list[float]] = []
+    for grp in groups:
+        m = len(grp)
+        lam = [0.0] * m
+        if m >= 2:
+            depth = []
+            for a, b, ra, rb, n, *_ in grp:
+                pa, pb, _, _ = _points(a, b, ra, rb, X, Q)
+                c = (pa[0] - pb[0]) * n[0] + (pa[1] - pb[1]) * n[1] + (pa[2] - pb[2]) * n[2]
+                depth.append(-c if c < 0.0 else 0.0)
+            total = sum(depth)
+            cen = _centroid(grp, depth, total) if total > 0.0 else None
+            if cen is not None:
+                dl = _push(grp[0][0], grp[0][1], cen[0], cen[1], cen[2], X, Q, IM, II)
+                for k in range(m):
+                    lam[k] = dl * depth[k] / total
+        for k, (a, b, ra, rb, n, mu, _e, _kind) in enumerate(grp):
+            lam[k] += _push(a, b, ra, rb, n, X, Q, IM, II)
+            if lam[k] <= 0.0:
+                continue
+            # static friction: undo the tangential motion of the contact over the substep
+            pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
+            qa, qb, _, _ = _points(a, b, ra, rb, Xp, Qp)
+            dx = (pa[0] - qa[0]) - (pb[0] - qb[0])
+            dy = (pa[1] - qa[1]) - (pb[1] - qb[1])
+            dz = (pa[2] - qa[2]) - (pb[2] - qb[2])
+            dn = dx * n[0] + dy * n[1] + dz * n[2]
+            tx, ty, tz = dx - dn * n[0], dy - dn * n[1], dz - dn * n[2]
+            L = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if L <= 1e-12:
+                continue
+            t = (tx / L, ty / L, tz / L)
+            wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
+            if wt <= 0.0:
+                continue
+            dlt = L / wt
+            if dlt < mu * lam[k]:
+                p = (-dlt * t[0], -dlt * t[1], -dlt * t[2])
+                _apply_pos(a, p, Ra, X, Q, IM, II)
+                if b >= 0:
+                    _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
+        lams.append(lam)
+    return lams
+
+
+def _rel_velocity(a, b, Ra, Rb, V, W):
+    """Velocity of the contact point on a relative to the one on b (world, m/s)."""
+    va, wa = V[a], W[a]
+    ux = va[0] + wa[1] * Ra[2] - wa[2] * Ra[1]
+    uy = va[1] + wa[2] * Ra[0] - wa[0] * Ra[2]
+    uz = va[2] + wa[0] * Ra[1] - wa[1] * Ra[0]
+    if b >= 0:
+        vb, wb = V[b], W[b]
+        ux -= vb[0] + wb[1] * Rb[2] - wb[2] * Rb[1]
+        uy -= vb[1] + wb[2] * Rb[0] - wb[0] * Rb[2]
+        uz -= vb[2] + wb[0] * Rb[1] - wb[1] * Rb[0]
+    return ux, uy, uz
+
+
+def _solve_velocities(groups, lams, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: float) -> None:
+    """Restitution per group (at the lambda-weighted centroid: a flat face bounces without spin),
+    then dynamic friction per contact, for the contacts that pushed this substep."""
+    for grp, lam in zip(groups, lams, strict=True):
+        total = sum(lam)
+        if total <= 0.0:
             continue
-        Ra, Rb = _arms(a, b, ra, rb, Q)
-
-        def rel(Vs, Ws):
-            va, wa = Vs[a], Ws[a]
-            ux = va[0] + wa[1] * Ra[2] - wa[2] * Ra[1]
-            uy = va[1] + wa[2] * Ra[0] - wa[0] * Ra[2]
-            uz = va[2] + wa[0] * Ra[1] - wa[1] * Ra[0]
-            if b >= 0:
-                vb, wb = Vs[b], Ws[b]
-                ux -= vb[0] + wb[1] * Rb[2] - wb[2] * Rb[1]
-                uy -= vb[1] + wb[2] * Rb[0] - wb[0] * Rb[2]
-                uz -= vb[2] + wb[0] * Rb[1] - wb[1] * Rb[0]
-            return ux, uy, uz
-
-        # restitution against the normal velocity before the substep (e = 0 for slow contacts)
-        ux, uy, uz = rel(V, Wv)
-        vn = ux * n[0] + uy * n[1] + uz * n[2]
-        px, py, pz = rel(Vp, Wp)
-        vn_prev = px * n[0] + py * n[1] + pz * n[2]
-        ee = e if abs(vn) > v_rest else 0.0
-        dvn = -vn + max(-ee * vn_prev, 0.0)  # n points from b into a: approaching is vn < 0
-        wn = _w(IM[a], II[a], Ra, n) + (_w(IM[b], II[b], Rb, n) if b >= 0 else 0.0)
+        a, b = grp[0][0], grp[0][1]
+        mu, e = grp[0][5], grp[0][6]
         pn = 0.0
-        if wn > 0.0 and dvn != 0.0:
-            pn = dvn / wn
-            p = (pn * n[0], pn * n[1], pn * n[2])
-            _apply_vel(a, p, Ra, V, Wv, IM, II)
-            if b >= 0:
-                _apply_vel(b, (-p[0], -p[1], -p[2]), Rb, V, Wv, IM, II)
-        # dynamic friction, bounded by mu times this substep's whole normal impulse at the contact
-        # (positions: lambda_n / h; velocities: pn, which carries part of the support when
-        # friction tilts the body)
-        ux, uy, uz = rel(V, Wv)
-        vn = ux * n[0] + uy * n[1] + uz * n[2]
-        tx, ty, tz = ux - vn * n[0], uy - vn * n[1], uz - vn * n[2]
-        vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-        jn = ln / h + pn
-        if vt > 1e-12 and jn > 0.0:
+        cen = _centroid(grp, lam, total)
+        if cen is not None:
+            ra, rb, n = cen
+            Ra, Rb = _arms(a, b, ra, rb, Q)
+            ux, uy, uz = _rel_velocity(a, b, Ra, Rb, V, Wv)
+            vn = ux * n[0] + uy * n[1] + uz * n[2]
+            px, py, pz = _rel_velocity(a, b, Ra, Rb, Vp, Wp)
+            vn_prev = px * n[0] + py * n[1] + pz * n[2]
+            ee = e if abs(vn) > v_rest else 0.0
+            dvn = -vn + max(-ee * vn_prev, 0.0)  # n points from b into a: approaching is vn < 0
+            wn = _w(IM[a], II[a], Ra, n) + (_w(IM[b], II[b], Rb, n) if b >= 0 else 0.0)
+            if wn > 0.0 and dvn != 0.0:
+                pn = dvn / wn
+                p = (pn * n[0], pn * n[1], pn * n[2])
+                _apply_vel(a, p, Ra, V, Wv, IM, II)
+                if b >= 0:
+                    _apply_vel(b, (-p[0], -p[1], -p[2]), Rb, V, Wv, IM, II)
+        # dynamic friction, bounded by mu times the contact's whole normal impulse of the substep
+        # (positions: lambda_n / h; velocities: its share of pn, which carries part of the
+        # support when friction tilts a sliding body)
+        for k, (_a, _b, ra, rb, n, *_rest) in enumerate(grp):
+            if lam[k] <= 0.0:
+                continue
+            jn = lam[k] / h + pn * lam[k] / total
+            if jn <= 0.0:
+                continue
+            Ra, Rb = _arms(a, b, ra, rb, Q)
+            ux, uy, uz = _rel_velocity(a, b, Ra, Rb, V, Wv)
+            vn = ux * n[0] + uy * n[1] + uz * n[2]
+            tx, ty, tz = ux - vn * n[0], uy - vn * n[1], uz - vn * n[2]
+            vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if vt <= 1e-12:
+                continue
             t = (tx / vt, ty / vt, tz / vt)
             wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
             if wt > 0.0:

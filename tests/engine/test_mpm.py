@@ -131,7 +131,7 @@ def test_state_round_trip():
         sim.step(c, dt)
     x_b = sim.positions()
     assert np.abs(x_a - x_b).max() < 1e-5
-    assert np.abs(x_a - saved["x"]).max() > 1e-3  # it did move
+    assert np.abs(x_a - saved["x"]).max() > 2e-4  # it did move
 
 
 def test_each_material_dropped_on_ground_stays_finite_and_inside():

@@ -198,7 +198,7 @@ def test_colliding_bodies_conserve_linear_momentum():
     )
     P0 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
     touched = [False]
-    run(sim, control, 0.5, record=lambda t, s: touched.__setitem__(0, touched[0] or s.contacts().touching(0, 1)))
+    run(sim, control, 0.5, record=lambda t, s: touched.__setitem__(0, touched[0] or s.contacts().touches(0, 1)))
     P1 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
     err = np.linalg.norm(P1 - P0) / np.linalg.norm(P0)
     print(f"collision: momentum before {P0}, after {P1}, relative change {err:.2e}; "
@@ -224,7 +224,7 @@ def test_stacked_boxes_stay_stacked(footprints):
     assert moved < 3e-3
     info = sim.contacts()
     assert info.ground[0] and not info.ground[1:].any()
-    assert info.touching(0, 1) and info.touching(1, 2)
+    assert info.touches(0, 1) and info.touches(1, 2)
 
 
 def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
@@ -236,7 +236,7 @@ def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
     print(f"50 m/s impact: lowest particle z {lowest[0] * 1000:.3f} mm, final v {sim.body_v[0]}")
     assert sim.finite()
     assert lowest[0] > -0.5 * h
-    assert np.linalg.norm(sim.body_v[0]) < 10.0
+    assert np.linalg.norm(sim.body_v[0]) < 0.3 * 51.0  # no energy gained: rebound at most e * |v|
 
 
 def test_50_m_per_s_into_a_wall_stays_inside_domain():
@@ -296,7 +296,7 @@ def test_pinned_body_holds_and_unpins():
     assert np.abs(x1[shelf_i] - x0[shelf_i]).max() == 0.0
     cube_bottom = x1[~shelf_i, 2].min()
     assert abs(cube_bottom - 0.55) < 2e-3  # resting on the shelf top
-    assert sim.contacts().touching(0, 1)
+    assert sim.contacts().touches(0, 1)
     control.pinned = np.zeros(p.n, dtype=bool)  # the timeline unpins the shelf
     run(sim, control, 0.2)
     assert sim.positions()[shelf_i, 2].mean() < 0.5 - 0.1
@@ -327,7 +327,7 @@ def test_impulse_and_acceleration_controls():
     # opposite pushes on the two halves: a pure torque about z
     r = p.x - p.x.mean(axis=0)
     control.accel = np.zeros((p.n, 3), np.float32)
-    control.accel[:, 1] = np.sign(r[:, 0]) * 2.0
+    control.accel[:, 1] = np.where(r[:, 0] > 1e-4, 2.0, np.where(r[:, 0] < -1e-4, -2.0, 0.0))
     sim.step(control, 0.01)
     assert np.allclose(sim.body_v[0], [1.0, 0, 0], atol=1e-5)
     assert sim.body_omega[0, 2] > 0.0 and abs(sim.body_omega[0, 0]) < 1e-6
@@ -380,4 +380,5 @@ def test_density_edit_keeps_particles_in_place():
     sim.step(control, 1e-3)
     assert sim.mass[0] == pytest.approx(m0 * 2.0, rel=0.15)
     assert np.abs(sim.positions() - x0).max() < 1e-6
-    assert sim.body_x[0, 0] > 0.03
+    mi = rho * p.volume
+    assert sim.body_x[0, 0] == pytest.approx(float((mi * p.x[:, 0]).sum() / mi.sum()), abs=1e-6)

@@ -1,0 +1,115 @@
+"""`simulate` end to end on small explicit scenes: file formats, report, divergence handling."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+JELLY = ROOT / "assets" / "meshes" / "jelly.glb"
+
+
+def small_scene(tmp_path: Path, extra: str = "", duration: float = 0.25) -> Path:
+    p = tmp_path / "scene.yaml"
+    p.write_text(
+        f"""objects:
+  - name: cube
+    mesh: {JELLY}
+    parts:
+      body: {{material: elastic, E: 2e4, nu: 0.3, rho: 1000}}
+    position: [0, 0, 0.15]
+    scale: 0.5
+{extra}sim: {{duration: {duration}, fps: 24, grid: 24}}
+"""
+    )
+    return p
+
+
+def test_simulate_writes_trajectory_and_report(tmp_path):
+    scene = small_scene(tmp_path)
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "app.cli", "simulate", str(scene), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    z = np.load(out / "trajectory.npz")
+    F, N = z["positions"].shape[:2]
+    assert F == 7 and z["positions"].dtype == np.float32 and z["positions"].shape[2] == 3
+    assert z["times"].dtype == np.float64 and z["times"][0] == 0.0
+    assert np.allclose(np.diff(z["times"]), 1 / 24)
+    assert z["object"].shape == (N,) and z["object"].dtype == np.int32
+    assert list(z["object_names"]) == ["cube"] and list(z["part_names"]) == ["cube/body"]
+    assert z["part"].dtype == np.int32 and z["surface"].dtype == bool
+    assert z["material"].shape == (F, N) and z["material"].dtype == np.int8
+    assert list(z["material_names"]) == ["elastic", "plastic", "metal", "sand", "fluid", "rigid"]
+    for k in ("E", "nu", "rho"):
+        assert z[k].shape == (F, N) and z[k].dtype == np.float32
+    assert np.allclose(z["E"], 2e4) and np.allclose(z["rho"], 1000)
+    # it fell under gravity
+    assert z["positions"][-1, :, 2].mean() < z["positions"][0, :, 2].mean() - 0.05
+    rep = json.loads((out / "report.json").read_text())
+    for k in ("wall_s", "compile_s", "steps", "dt_min", "dt_max", "particles", "grid", "c_max", "scale_min", "diverged", "backend"):
+        assert k in rep, k
+    assert rep["diverged"] is False and rep["particles"] == N and rep["steps"] > 0
+    assert 0 < rep["dt_min"] <= rep["dt_max"]
+
+
+def test_parts_without_properties_need_the_predictor_or_values(tmp_path, monkeypatch):
+    from app import pipeline
+    from engine.yamlio import InputError
+
+    p = tmp_path / "s.yaml"
+    p.write_text(f"objects:\n  - name: c\n    mesh: {JELLY}\n    parts: {{body: a soft jelly}}\nsim: {{grid: 16}}\n")
+    prep = pipeline.prepare(p)
+    from engine.assemble import assemble_fields
+
+    with pytest.raises(InputError) as ei:
+        assemble_fields(prep.scene, prep.particles, None)
+    assert "objects.c.parts.body" in str(ei.value)
+
+
+def test_diverged_rollout_keeps_frames_and_exits_3(tmp_path, monkeypatch):
+    """A rollout whose state turns non-finite stops, writes the frames so far, says why (exit 3)."""
+    from app import cli
+    from engine import simulation as simmod
+
+    real = simmod.make_simulation
+
+    class Poisoned:
+        def __init__(self, sim):
+            self._sim, self._steps = sim, 0
+
+        def __getattr__(self, k):
+            return getattr(self._sim, k)
+
+        def step(self, control, dt):
+            self._sim.step(control, dt)
+            self._steps += 1
+            if self._steps == 40:
+                st = self._sim.get_state()
+                st["x"] = st["x"].copy()
+                st["x"][0] = np.nan
+                st["v"] = st["v"].copy()
+                st["v"][0] = np.nan
+                self._sim.set_state(st)
+
+    monkeypatch.setattr(simmod, "make_simulation", lambda *a, **k: Poisoned(real(*a, **k)))
+    scene = small_scene(tmp_path, duration=0.5)
+    out = tmp_path / "out"
+    rc = cli.main(["simulate", str(scene), "--out", str(out), "--quiet"])
+    assert rc == 3
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["diverged"] and rep["diverged"]["step"] >= 40 and rep["diverged"]["reason"]
+    z = np.load(out / "trajectory.npz")
+    assert 1 <= z["positions"].shape[0] < 13
+    assert np.isfinite(z["positions"]).all()
+    assert (out / "last_good_state.npz").exists()
