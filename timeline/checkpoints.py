@@ -277,8 +277,17 @@ def resimulate_from(
     ck = store.before(t_change)
     ctrl = TimelineController(new_timeline, particles, fields, scene, track_contacts=True)
     if ck is None or ck.frame == 0:
+        # from the start: restore the initial state when the store has it
+        first = store.before(0.0)
+        start = None if first is None else (0, first.sim_state, ctrl.get_state())
         res = rollout_fn(
-            sim, ctrl, scene.sim.duration, scene.sim.fps, progress=progress, checkpoint_every_frame=True
+            sim,
+            ctrl,
+            scene.sim.duration,
+            scene.sim.fps,
+            progress=progress,
+            checkpoint_every_frame=True,
+            start_state=start,
         )
         new_store = _store_from(res, ctrl, new_timeline, scene.sim.fps)
         return res, new_store, 0

@@ -31,17 +31,25 @@ from typing import Any
 
 import numpy as np
 
-from engine.control import Control, pinned_mask, safe_values, wave_bound_scale
+from engine.control import Control, pinned_mask, safe_values
 from engine.fields import Fields, ParticleSet
-from engine.materials import MATERIAL_ID, RIGID
+from engine.materials import BOUND_EPS, MATERIAL_ID, RIGID
 from engine.yamlio import InputError, Problem
 
 from .schema import SMOOTHED, Keyframe, Timeline
 
 #: Relative distance below which a transition counts as finished (θ snaps to θ̃).
 SNAP_RTOL = 1e-12
+#: Every this many commits, finished transitions are taken out of the active sets.
+SNAP_EVERY = 16
 #: Times within this (relative, at least absolute 1e-9 s) count as equal when firing keyframes.
 TIME_TOL = 1e-9
+
+
+def _stiff_factor(nu) -> np.ndarray:
+    """(lambda + 2 mu)/E = (1 - nu)/((1 + nu)(1 - 2 nu)), float64."""
+    nu = np.asarray(nu, dtype=np.float64)
+    return (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
 
 
 def relax(theta, target, tau, dt: float):
@@ -184,10 +192,52 @@ class TimelineController:
         for q in SMOOTHED:
             a = np.nonzero((self._tau[q] > 0) & (self._theta[q] != self._target[q]))[0]
             self._active[q] = a
+        self._nonrigid = self._material != RIGID
+        self._mat_out = self._material.copy()
+        self._pin_out = self._pinned.copy()
         self._accel_key: tuple[int, ...] | None = None
         self._accel = self._zero3
+        self._refresh_static()
+
+    def _refresh_static(self) -> None:
+        """Caches of what does not move while the active sets stay as they are."""
+        n = self.n
+        self._full = {q: self._active[q].size > n // 8 for q in SMOOTHED}
+        self._inv_tau = {}
+        for q in SMOOTHED:
+            a = self._active[q]
+            if a.size:
+                tau = self._tau[q] if self._full[q] else self._tau[q][a]
+                self._inv_tau[q] = np.where(tau > 0, 1.0 / np.where(tau > 0, tau, 1.0), 0.0)
+        self._out32 = {q: self._theta[q].astype(np.float32) for q in SMOOTHED if not self._active[q].size}
+        self._fnu = None
+        if "nu" in self._out32:
+            self._fnu = _stiff_factor(self._out32["nu"])
+        parts = [self._active[q] for q in SMOOTHED if self._active[q].size]
+        self._union = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+        self._union_full = self._union.size > n // 8
+        still = self._nonrigid.copy()
+        still[self._union] = False
+        if np.any(still):
+            nu32 = self._theta["nu"].astype(np.float32)
+            c2 = self._c2(self._theta["E"], nu32, self._theta["rho"].astype(np.float32), still)
+            self._c2_static = c2
+        else:
+            self._c2_static = 0.0
         self._cache: tuple[Any, Control] | None = None
         self._trial: tuple[tuple[float, float], dict] | None = None
+        self._commits = 0
+
+    @staticmethod
+    def _c2(E, nu32, rho32, where=None, fnu=None) -> float:
+        """max c^2 = E (1 - nu) / ((1 + nu)(1 - 2 nu)) / rho over `where` (float64 math)."""
+        if where is not None:
+            E, nu32, rho32 = E[where], nu32[where], rho32[where]
+            fnu = None if fnu is None else fnu[where]
+        if E.size == 0:
+            return 0.0
+        f = _stiff_factor(nu32) if fnu is None else fnu
+        return float(np.max(np.asarray(E, dtype=np.float64) * f / rho32.astype(np.float64)))
 
     # ------------------------------------------------------------------ events
     def _touching(self, trig: tuple[np.ndarray, int], contacts: Any) -> bool:
@@ -293,16 +343,23 @@ class TimelineController:
 
     # ------------------------------------------------------------------ per step
     def _advance(self, dt: float) -> dict:
-        """The smoothed state after a step of dt (no side effects)."""
+        """The smoothed state after a step of dt (no side effects).
+
+        θ' = θ̃ + (θ − θ̃)·exp(−dt/τ) (the paper's (1 − γ)θ + γθ̃ with γ = 1 − exp(−dt/τ),
+        written so that γ near 1 keeps full precision)."""
         out: dict[str, Any] = {}
         for q in SMOOTHED:
             a = self._active[q]
             if a.size == 0:
                 out[q] = self._theta[q]
                 continue
-            th = self._theta[q].copy()
-            th[a] = relax(th[a], self._target[q][a], self._tau[q][a], dt)
-            out[q] = th
+            th, tg = self._theta[q], self._target[q]
+            if self._full[q]:  # particles at rest have θ = θ̃, so the formula leaves them alone
+                out[q] = tg + (th - tg) * np.exp(-dt * self._inv_tau[q])
+            else:
+                new = th.copy()
+                new[a] = tg[a] + (th[a] - tg[a]) * np.exp(-dt * self._inv_tau[q])
+                out[q] = new
         if self._g_tau > 0 and not np.array_equal(self._g, self._g_target):
             out["g"] = relax(self._g, self._g_target, self._g_tau, dt)
         else:
@@ -347,20 +404,30 @@ class TimelineController:
 
     def _make_control(self, st: dict, accel: np.ndarray) -> Control:
         E = st["E"]
-        nu = st["nu"].astype(np.float32)
-        rho = st["rho"].astype(np.float32)
-        s = wave_bound_scale(E, nu, rho, self._material, self.c_max)
-        pinned = self._pinned.copy()
+        nu = self._out32["nu"] if "nu" in self._out32 else st["nu"].astype(np.float32)
+        rho = self._out32["rho"] if "rho" in self._out32 else st["rho"].astype(np.float32)
+        if self.c_max is None:
+            s = 1.0
+        else:
+            if self._union.size == 0:
+                c2 = self._c2_static
+            elif self._union_full:
+                c2 = self._c2(E, nu, rho, self._nonrigid, self._fnu)
+            else:
+                u = self._union[self._nonrigid[self._union]]
+                c2 = max(self._c2_static, self._c2(E, nu, rho, u, self._fnu))
+            s = float(min(1.0, self.c_max * self.c_max / (c2 + BOUND_EPS)))
+        Eout = (E * s).astype(np.float32) if s != 1.0 else E.astype(np.float32)
         return Control(
-            E=(E * s).astype(np.float32),
+            E=Eout,
             nu=nu,
             rho=rho,
-            material=self._material.copy(),
+            material=self._mat_out,
             gravity=np.array(st["g"], dtype=np.float64),
             accel=accel,
             impulse=self._impulse,
-            pinned=pinned,
-            scale=float(s),
+            pinned=self._pin_out,
+            scale=s,
         )
 
     def commit(self, t: float, dt: float) -> None:
@@ -374,19 +441,26 @@ class TimelineController:
                 st = self._trial[1]
             else:
                 st = self._advance(dt)
+            self._commits += 1
+            check = self._commits % SNAP_EVERY == 0
+            shrunk = False
             for q in SMOOTHED:
                 self._theta[q] = st[q]
                 a = self._active[q]
-                if a.size:
+                if a.size and check:
                     th, tg = self._theta[q][a], self._target[q][a]
                     done = np.abs(th - tg) <= SNAP_RTOL * np.abs(tg) + (1e-15 if q == "nu" else 0.0)
                     if np.any(done):
                         self._theta[q][a[done]] = tg[done]
                         self._active[q] = a[~done]
+                        shrunk = True
             self._g = np.array(st["g"], dtype=np.float64)
             if self._g_tau > 0 and np.allclose(self._g, self._g_target, rtol=SNAP_RTOL, atol=1e-15):
                 self._g = self._g_target.copy()
             self._cache = None
+            self._trial = None
+            if shrunk:
+                self._refresh_static()
         self._trial = None
         self._impulse = self._zero3
         self._t = t + dt

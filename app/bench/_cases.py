@@ -106,19 +106,37 @@ def build_scene(boxes: list[Box], sim: SimConfig) -> Scene:
 
 
 @dataclass
+class Built:
+    """A solver built once for a particle layout, reusable for many runs: each run restores
+    `state0` (optionally changed) and brings its own controller. Kernels compile once per
+    layout (the solver bakes grid, domain and particle count into them)."""
+
+    sim: Any
+    particles: ParticleSet
+    fields: Fields
+    scene: Scene
+    state0: dict
+    build_s: float
+    compile_s: float
+
+    def close(self) -> None:
+        close = getattr(self.sim, "close", None)
+        if close is not None:
+            close()
+
+
+@dataclass
 class CaseResult:
-    """What a benchmark run gives back. energy: (F,) kinetic + gravitational potential, J;
-    work: (F,) work of the extra accelerations since t = 0, J (0 without them)."""
+    """One run. positions (F, N, 3) float32 m; times (F,) s; kinetic, potential (F,) J (potential
+    -sum m g.x with the run's gravity); work (F,) J of the extra accelerations since t = 0."""
 
     times: np.ndarray
     positions: np.ndarray
-    velocities: np.ndarray  # (F, N, 3) float32 (only when keep_velocities) else (0,)
     kinetic: np.ndarray
     potential: np.ndarray
     work: np.ndarray
     mass: np.ndarray
     wall_s: float
-    compile_s: float
     steps: int
     dt_min: float
     dt_max: float
@@ -127,27 +145,10 @@ class CaseResult:
     finite: bool
     domain: tuple[np.ndarray, np.ndarray]
     particles: int
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
-def run_case(
-    boxes: list[Box],
-    sim_cfg: SimConfig,
-    spacing: float,
-    controller_factory=None,
-    materials_used=None,
-    init_velocity=None,
-    keep_velocities: bool = False,
-    accel=None,
-) -> CaseResult:
-    """Build and run one case on the CPU backend (or the backend already started).
-
-    controller_factory(particles, fields, scene) -> Controller (default StaticController).
-    init_velocity: callable x (N,3) -> v (N,3) set on the state before the first step.
-    accel: callable t -> (N,3) extra acceleration, for the work bookkeeping of the energy.
-    """
-    from engine.control import StaticController
-    from engine.rollout import rollout
+def build(boxes: list[Box], sim_cfg: SimConfig, spacing: float, materials_used=None) -> Built:
+    """Particles, fields and scene of the boxes, and the solver (make_simulation)."""
     from engine.simulation import make_simulation
 
     ps, fields = build_particles(boxes, spacing)
@@ -155,64 +156,100 @@ def run_case(
     t0 = time.perf_counter()
     sim = make_simulation(ps, fields, scene, materials_used=materials_used, arch=sim_cfg.arch)
     build_s = time.perf_counter() - t0
-    if init_velocity is not None:
-        st = sim.get_state()
-        st["v"] = np.asarray(init_velocity(ps.x), dtype=np.float32)
-        sim.set_state(st)
-    ctrl = (controller_factory or StaticController)(ps, fields, scene)
-    mass = (fields.rho.astype(np.float64) * ps.volume.astype(np.float64))
-    g = np.asarray(sim_cfg.gravity, dtype=np.float64)
-    ke, pe, vel = [], [], []
-    x0 = ps.x.astype(np.float64)
+    return Built(sim, ps, fields, scene, sim.get_state(), build_s, float(getattr(sim, "compile_s", build_s)))
+
+
+def domain_of(sim: Any, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    dom = getattr(sim, "domain", None)
+    if dom is None:
+        d = (getattr(sim, "built", {}) or {}).get("domain")
+        dom = (d[0], d[1]) if d else (pos.min(axis=(0, 1)), pos.max(axis=(0, 1)))
+    return np.asarray(dom[0], dtype=np.float64), np.asarray(dom[1], dtype=np.float64)
+
+
+def run(
+    b: Built,
+    duration: float,
+    fps: float,
+    controller=None,
+    x0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    cfl: float | None = None,
+    gravity=None,
+    accel: np.ndarray | None = None,
+    fields: Fields | None = None,
+) -> CaseResult:
+    """Run the built solver from its initial state (positions x0 / velocities v0 replaced when
+    given) for `duration` s, frames at `fps`.
+
+    controller: a Controller (default: StaticController of the scene, i.e. the wave-speed bound
+    with scene.sim.c_max). cfl: CFL number of this run (the solver's `cfl`, restored after).
+    gravity: for the energy (default the scene's). accel: (N, 3) constant extra acceleration of
+    the controller, for the work bookkeeping.
+    """
+    from engine.control import StaticController
+    from engine.rollout import rollout
+
+    sim = b.sim
+    st = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in b.state0.items()}
+    if x0 is not None:
+        st["x"] = np.ascontiguousarray(x0, dtype=np.float32)
+    if v0 is not None:
+        st["v"] = np.ascontiguousarray(v0, dtype=np.float32)
+    sim.set_state(st)
+    f = fields if fields is not None else b.fields
+    ctrl = controller if controller is not None else StaticController(b.particles, f, b.scene)
+    old_cfl = getattr(sim, "cfl", None)
+    if cfl is not None and old_cfl is not None:
+        sim.cfl = float(cfl)
+    mass = f.rho.astype(np.float64) * b.particles.volume.astype(np.float64)
+    g = np.asarray(b.scene.sim.gravity if gravity is None else gravity, dtype=np.float64)
+    ke: list[float] = []
+    pe: list[float] = []
 
     def energies(s) -> None:
         v = s.velocities().astype(np.float64)
         x = s.positions().astype(np.float64)
         ke.append(0.5 * float(np.sum(mass * np.sum(v * v, axis=1))))
         pe.append(-float(np.sum(mass * (x @ g))))
-        if keep_velocities:
-            vel.append(v.astype(np.float32))
 
     energies(sim)
-    res = rollout(sim, ctrl, sim_cfg.duration, sim_cfg.fps, on_frame=lambda f, t, s: energies(s))
+    try:
+        res = rollout(sim, ctrl, duration, fps, on_frame=lambda fr, t, s: energies(s))
+    finally:
+        if cfl is not None and old_cfl is not None:
+            sim.cfl = old_cfl
     pos = res.positions
-    work = np.zeros(len(res.times))
-    if accel is not None:
-        for i, t in enumerate(res.times):
-            a = np.asarray(accel(t), dtype=np.float64)
-            work[i] = float(np.sum(mass[:, None] * a * (pos[i].astype(np.float64) - x0)))
     k = len(res.times)
-    st = res.stats
-    finite = bool(sim.finite()) and bool(np.all(np.isfinite(pos)))
-    dom = getattr(sim, "domain", None)
-    if dom is None:
-        built = getattr(sim, "built", {}) or {}
-        d = built.get("domain")
-        dom = (np.asarray(d[0]), np.asarray(d[1])) if d else (pos.min(axis=(0, 1)), pos.max(axis=(0, 1)))
-    out = CaseResult(
+    work = np.zeros(k)
+    if accel is not None:
+        a = np.asarray(accel, dtype=np.float64)
+        xs = st["x"].astype(np.float64)
+        for i in range(k):
+            work[i] = float(np.sum(mass[:, None] * a * (pos[i].astype(np.float64) - xs)))
+    stt = res.stats
+    return CaseResult(
         times=np.asarray(res.times),
         positions=pos,
-        velocities=np.asarray(vel[:k]) if keep_velocities else np.zeros(0),
         kinetic=np.asarray(ke[:k]),
         potential=np.asarray(pe[:k]),
         work=work,
         mass=mass,
-        wall_s=float(st.get("wall_s", 0.0)),
-        compile_s=float(getattr(sim, "compile_s", 0.0)) + 0.0 * build_s,
-        steps=int(st.get("steps", 0)),
-        dt_min=float(st.get("dt_min", 0.0)),
-        dt_max=float(st.get("dt_max", 0.0)),
-        scale_min=float(st.get("scale_min", 1.0)),
+        wall_s=float(stt.get("wall_s", 0.0)),
+        steps=int(stt.get("steps", 0)),
+        dt_min=float(stt.get("dt_min", 0.0)),
+        dt_max=float(stt.get("dt_max", 0.0)),
+        scale_min=float(stt.get("scale_min", 1.0)),
         diverged=res.diverged,
-        finite=finite,
-        domain=(np.asarray(dom[0], dtype=np.float64), np.asarray(dom[1], dtype=np.float64)),
-        particles=ps.n,
-        extra={"build_s": build_s, "fields": fields, "particles": ps},
+        finite=bool(sim.finite()) and bool(np.all(np.isfinite(pos))),
+        domain=domain_of(sim, pos),
+        particles=b.particles.n,
     )
-    close = getattr(sim, "close", None)
-    if close is not None:
-        close()
-    return out
+
+
+def with_c_max(scene: Scene, c_max: float | None) -> Scene:
+    """The scene with another wave-speed bound (for a StaticController)."""
+    return replace(scene, sim=replace(scene.sim, c_max=c_max))
 
 
 def sim_config(**kw) -> SimConfig:

@@ -858,9 +858,9 @@ def generate(seed: int = 0, sizes: dict[str, int] | None = None, n_points: int =
 
 
 def _key(seed, sizes, n_points) -> str:
-    blob = json.dumps([DATASET_VERSION, seed, sorted((sizes or DEFAULT_SIZES).items()), n_points])
-    src = Path(__file__).read_bytes() + Path(__file__).with_name("materials_table.py").read_bytes()
-    return hashlib.sha1(blob.encode() + src).hexdigest()[:12]
+    """Cache key. Bump DATASET_VERSION whenever generation or the material table changes."""
+    blob = json.dumps([DATASET_VERSION, seed, sorted((sizes or DEFAULT_SIZES).items()), n_points, len(TABLE)])
+    return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
 
 def load_or_generate(seed: int = 0, sizes: dict[str, int] | None = None, n_points: int = 1024) -> Dataset:

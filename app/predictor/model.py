@@ -22,14 +22,15 @@ class ModelConfig:
     point_dim: int = 96  # F_P, the lightweight point MLP
     seg_dim: int = 96  # F_S, the frozen segmentation prior
     align_dim: int = 64  # d_a
-    d_model: int = 96  # width after the concat is mapped
-    heads: int = 8  # cross-attention and transformer heads
+    d_model: int = 64  # width after the concat is mapped
+    heads: int = 8  # cross-attention heads
+    enc_heads: int = 4  # set-transformer encoder heads
     layers: int = 2  # set-transformer encoder layers
     ff_mult: int = 2
     dropout: float = 0.0
     tau: float = 0.07
     region_bias: float = 30.0  # added to the logit of a point's known prompt
-    n_points: int = 384  # points the model sees (inputs are subsampled to this)
+    n_points: int = 192  # points the model sees (inputs are subsampled to this)
     knn: int = 16  # neighbours of the segmentation encoder's edge layer
     use_cross_attn: bool = True
     dual_stage: bool = True
@@ -43,7 +44,7 @@ class ModelConfig:
 
     @staticmethod
     def paper() -> ModelConfig:
-        return ModelConfig(d_model=512, layers=6, heads=8, ff_mult=4, dropout=0.1, n_points=2048, align_dim=128)
+        return ModelConfig(d_model=512, layers=6, heads=8, enc_heads=8, ff_mult=4, dropout=0.1, n_points=1024, align_dim=128)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -54,7 +55,7 @@ class SegConfig:
     out_dim: int = 96
     hidden: int = 48
     knn: int = 12
-    n_points: int = 384
+    n_points: int = 192
 
 
 def knn_indices(x: torch.Tensor, k: int) -> torch.Tensor:
@@ -101,6 +102,29 @@ class SegPriorEncoder(nn.Module):
         f2 = self._edge(self.edge2, f1, x, idx)
         g = f2.max(dim=1, keepdim=True).values.expand_as(f2)
         return F.normalize(self.out(torch.cat([x, f1, f2, g], dim=-1)), dim=-1)
+
+
+def proto_contrast_loss(feat: torch.Tensor, labels: torch.Tensor, temp: float = 0.1) -> torch.Tensor:
+    """Point-to-part-prototype contrast within each shape (InfoNCE over the shape's parts).
+
+    Each part's prototype is the normalized mean feature of its points; every point is pulled to its
+    own part's prototype and pushed from the others'. feat (B,N,C) L2-normalized, labels (B,N) >= 0."""
+    B, N, C = feat.shape
+    K = int(labels.max()) + 1
+    oh = F.one_hot(labels.long(), K).to(feat.dtype)  # (B,N,K)
+    cnt = oh.sum(1)  # (B,K)
+    proto = F.normalize(oh.transpose(1, 2) @ feat, dim=-1)  # (B,K,C)
+    logits = feat @ proto.transpose(1, 2) / temp
+    logits = logits.masked_fill((cnt == 0).unsqueeze(1), -1e4)
+    return F.cross_entropy(logits.transpose(1, 2), labels.long())
+
+
+def same_part_rate(feat: torch.Tensor, labels: torch.Tensor, k: int = 10) -> float:
+    """Fraction of each point's k most similar points (by feature) in the same part."""
+    sim = feat @ feat.transpose(1, 2)
+    nb = sim.topk(k + 1, dim=-1).indices[..., 1:]
+    same = torch.gather(labels.unsqueeze(1).expand(-1, labels.shape[1], -1), 2, nb) == labels.unsqueeze(-1)
+    return float(same.float().mean())
 
 
 def supcon_loss(feat: torch.Tensor, labels: torch.Tensor, temp: float = 0.1, n_anchor: int = 128) -> torch.Tensor:
@@ -162,7 +186,7 @@ class PhysPredictor(nn.Module):
         self.txt = nn.Sequential(nn.LayerNorm(c.text_dim), nn.Linear(c.text_dim, c.d_model))
         self.ca_global = _CrossAttn(c.d_model, c.heads, c.dropout)
         self.ca_part = _CrossAttn(c.d_model, c.heads, c.dropout)
-        layer = nn.TransformerEncoderLayer(c.d_model, c.heads, c.ff_mult * c.d_model, c.dropout,
+        layer = nn.TransformerEncoderLayer(c.d_model, c.enc_heads, c.ff_mult * c.d_model, c.dropout,
                                            activation="gelu", batch_first=True, norm_first=True)
         self.encoder = nn.TransformerEncoder(layer, c.layers, enable_nested_tensor=False)
         self.norm = nn.LayerNorm(c.d_model)

@@ -19,7 +19,15 @@ import torch
 from app.predictor.dataset import MAX_PARTS, Dataset, load_or_generate
 from app.predictor.encoders import default_text_encoder
 from app.predictor.losses import LossWeights, total_loss
-from app.predictor.model import ModelConfig, Normalizer, PhysPredictor, SegConfig, SegPriorEncoder, supcon_loss
+from app.predictor.model import (
+    ModelConfig,
+    Normalizer,
+    PhysPredictor,
+    SegConfig,
+    SegPriorEncoder,
+    knn_indices,
+    proto_contrast_loss,
+)
 
 
 @dataclass
@@ -28,13 +36,13 @@ class TrainConfig:
     lr: float = 3e-4
     weight_decay: float = 0.01
     batch: int = 32
-    max_epochs: int = 40
-    samples_per_epoch: int = 1600  # a random subset of the train split each epoch
+    max_epochs: int = 30
+    samples_per_epoch: int = 1280  # a random subset of the train split each epoch
     patience: int = 10
     min_delta: float = 1e-4
-    max_minutes: float = 22.0  # wall-clock budget; stops early and keeps the best checkpoint
+    max_minutes: float = 16.0  # wall-clock budget; stops early and keeps the best checkpoint
     val_samples: int = 256
-    seg_steps: int = 300
+    seg_steps: int = 250
     seg_batch: int = 16
     p_global_only: float = 0.15  # part prompts replaced by the global prompt
     p_region_full: float = 0.45
@@ -47,19 +55,54 @@ class TrainConfig:
 
 # --------------------------------------------------------------------------------------------
 class Data:
-    """The dataset as tensors plus the prompt embedding table."""
+    """The dataset as tensors: a fixed subset of ``n_points`` points per sample (seeded), its kNN
+    graph, the prompt embedding table, and (after ``attach_seg``) the frozen segmentation features."""
 
-    def __init__(self, ds: Dataset, encoder=None) -> None:
+    def __init__(self, ds: Dataset, n_points: int, encoder=None, seed: int = 0, knn: int = 8) -> None:
         self.ds = ds
+        self.n_points = n_points
         enc = encoder or default_text_encoder()
         self.emb = torch.from_numpy(enc.encode(ds.strings))  # (n_strings, Dt)
-        self.points = torch.from_numpy(ds.points)  # float16
-        self.part = torch.from_numpy(ds.part.astype(np.int64))
+        rng = np.random.default_rng([seed, 991])
+        S, P = ds.part.shape
+        sub = np.stack([stratified_subset(ds.part[i], n_points, rng) for i in range(S)])
+        self.points = torch.from_numpy(np.take_along_axis(ds.points, sub[..., None], 1).astype(np.float32))
+        self.part = torch.from_numpy(np.take_along_axis(ds.part, sub, 1).astype(np.int64))
         self.values = torch.from_numpy(ds.values)
         self.tag = torch.from_numpy(ds.tag.astype(np.int64))
         self.prompt_idx = torch.from_numpy(ds.prompt_idx.astype(np.int64))
         self.global_idx = torch.from_numpy(ds.global_idx.astype(np.int64))
         self.n_parts = torch.from_numpy(ds.n_parts.astype(np.int64))
+        chunks = []
+        for s in range(0, S, 512):
+            chunks.append(knn_indices(self.points[s:s + 512], knn + 1)[..., 1:].to(torch.int16))
+        self.knn = torch.cat(chunks)
+        self.seg: torch.Tensor | None = None
+
+    @torch.no_grad()
+    def attach_seg(self, seg: SegPriorEncoder, log=print) -> None:
+        t0 = time.time()
+        out = []
+        for s in range(0, len(self.points), 128):
+            out.append(seg(self.points[s:s + 128]).half())
+        self.seg = torch.cat(out)
+        log(f"segmentation features for {len(self.points)} samples in {time.time() - t0:.0f}s")
+
+
+def stratified_subset(part: np.ndarray, n: int, rng: np.random.Generator, min_per_part: int = 8) -> np.ndarray:
+    """n indices into part (P,): at least min_per_part of every part (when it has them), the rest at random."""
+    P = len(part)
+    if n >= P:
+        return rng.permutation(P)[:n]
+    perm = rng.permutation(P)
+    keep = np.zeros(P, dtype=bool)
+    for k in np.unique(part):
+        idx = perm[part[perm] == k][:min_per_part]
+        keep[idx] = True
+    chosen = list(np.nonzero(keep)[0][:n])
+    rest = perm[~keep[perm]][: n - len(chosen)]
+    out = np.concatenate([np.asarray(chosen, dtype=np.int64), rest.astype(np.int64)])
+    return rng.permutation(out)
 
 
 def train_normalizer(ds: Dataset) -> tuple[Normalizer, list[float]]:
@@ -74,7 +117,7 @@ def train_normalizer(ds: Dataset) -> tuple[Normalizer, list[float]]:
 
 
 def make_batch(data: Data, idx, n_points: int, rng: np.random.Generator, tc: TrainConfig | None,
-               mode: dict | None = None) -> dict:
+               mode: dict | None = None, augment: bool = True) -> dict:
     """Batch tensors for samples ``idx``.
 
     mode (evaluation): {"region": "full"|"partial"|"none", "prompts": "part"|"global"}; None draws
@@ -83,10 +126,8 @@ def make_batch(data: Data, idx, n_points: int, rng: np.random.Generator, tc: Tra
     """
     B = len(idx)
     idx_t = torch.as_tensor(np.asarray(idx), dtype=torch.long)
-    P = data.points.shape[1]
-    sel = torch.from_numpy(np.stack([rng.choice(P, n_points, replace=False) for _ in range(B)]))
-    pts = torch.gather(data.points[idx_t].float(), 1, sel.unsqueeze(-1).expand(-1, -1, 3))
-    part = torch.gather(data.part[idx_t], 1, sel)
+    pts = data.points[idx_t]
+    part = data.part[idx_t]
     vals = data.values[idx_t]  # (B, MAXP, 3)
     tags = data.tag[idx_t]
     target_phys = torch.gather(vals, 1, part.unsqueeze(-1).expand(-1, -1, 3))
@@ -115,16 +156,20 @@ def make_batch(data: Data, idx, n_points: int, rng: np.random.Generator, tc: Tra
             region[b] = torch.where(known[part[b]], part[b], torch.full_like(part[b], -1))
         if gl:
             assign_valid[b] = False  # identical prompts: no assignment target
-    if tc is not None and tc.text_noise > 0 and mode is None:
+    if tc is not None and tc.text_noise > 0 and mode is None and augment:
         T = torch.nn.functional.normalize(T + tc.text_noise * torch.randn(T.shape, generator=None), dim=-1)
         t0 = torch.nn.functional.normalize(t0 + tc.text_noise * torch.randn(t0.shape), dim=-1)
-    return {"points": pts, "labels": labels, "part": part, "target_phys": target_phys, "T": T,
-            "prompt_mask": mask, "t0": t0, "region": region, "assign_valid": assign_valid}
+    out = {"points": pts, "labels": labels, "part": part, "target_phys": target_phys, "T": T,
+           "prompt_mask": mask, "t0": t0, "region": region, "assign_valid": assign_valid,
+           "knn": data.knn[idx_t].long()}
+    if data.seg is not None:
+        out["seg"] = data.seg[idx_t].float()
+    return out
 
 
 def run_model(model: PhysPredictor, seg: SegPriorEncoder | None, batch: dict, norm: Normalizer) -> dict:
-    s = None
-    if model.cfg.use_seg_prior:
+    s = batch.get("seg")
+    if model.cfg.use_seg_prior and s is None:
         with torch.no_grad():
             s = seg(batch["points"])
     return model(batch["points"], s, batch["T"], batch["prompt_mask"], batch["t0"], batch["region"])
@@ -132,26 +177,22 @@ def run_model(model: PhysPredictor, seg: SegPriorEncoder | None, batch: dict, no
 
 # --------------------------------------------------------------------------------------------
 def pretrain_seg(data: Data, cfg: SegConfig, steps: int, batch: int, seed: int, log=print) -> SegPriorEncoder:
-    """Supervised-contrastive pre-training of the segmentation prior on the train split's part labels."""
+    """Contrastive (point-to-part-prototype) pre-training of the segmentation prior on the train split's part labels."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed + 17)
     seg = SegPriorEncoder(cfg)
-    opt = torch.optim.AdamW(seg.parameters(), lr=1e-3, weight_decay=1e-4)
+    opt = torch.optim.AdamW(seg.parameters(), lr=2e-3, weight_decay=1e-4)
     tr = data.ds.indices("train")
     t0 = time.time()
     for step in range(steps):
-        idx = rng.choice(tr, batch, replace=False)
-        P = data.points.shape[1]
-        sel = torch.from_numpy(np.stack([rng.choice(P, cfg.n_points, replace=False) for _ in range(batch)]))
-        it = torch.as_tensor(idx)
-        pts = torch.gather(data.points[it].float(), 1, sel.unsqueeze(-1).expand(-1, -1, 3))
-        lab = torch.gather(data.part[it], 1, sel)
-        loss = supcon_loss(seg(pts), lab)
+        it = torch.as_tensor(rng.choice(tr, batch, replace=False))
+        pts, lab = data.points[it], data.part[it]
+        loss = proto_contrast_loss(seg(pts), lab)
         opt.zero_grad()
         loss.backward()
         opt.step()
         if step % 50 == 0 or step == steps - 1:
-            log(f"seg step {step} loss {float(loss):.4f} ({time.time() - t0:.0f}s)")
+            log(f"seg step {step} loss {float(loss.detach()):.4f} ({time.time() - t0:.0f}s)")
     seg.eval()
     for p in seg.parameters():
         p.requires_grad_(False)
@@ -166,7 +207,7 @@ def evaluate_loss(model, seg, data, idx, tc: TrainConfig, norm, center, seed=123
     tot, n, acc, errs = 0.0, 0, 0.0, np.zeros(3)
     for s in range(0, len(idx), 64):
         b_idx = idx[s:s + 64]
-        batch = make_batch(data, b_idx, model.cfg.n_points, rng, tc)
+        batch = make_batch(data, b_idx, model.cfg.n_points, rng, tc, augment=False)
         batch["target"] = norm.encode(batch["target_phys"])
         out = run_model(model, seg, batch, norm)
         w = LossWeights(smooth=0.0, con=0.0, assign=0.0)
@@ -187,23 +228,31 @@ def train(tc: TrainConfig, out_path: Path, dataset: Dataset | None = None, log=p
     torch.manual_seed(tc.seed)
     rng = np.random.default_rng(tc.seed)
     ds = dataset if dataset is not None else load_or_generate(tc.seed)
-    data = data or Data(ds)
-    norm, center = train_normalizer(ds)
     mc = tc.model
+    data = data or Data(ds, mc.n_points, seed=tc.seed, knn=tc.weights.knn)
+    norm, center = train_normalizer(ds)
     seg_cfg = SegConfig(out_dim=mc.seg_dim, n_points=mc.n_points)
     if seg is None and mc.use_seg_prior:
         seg = pretrain_seg(data, seg_cfg, tc.seg_steps, tc.seg_batch, tc.seed, log)
+    if mc.use_seg_prior and data.seg is None:
+        data.attach_seg(seg, log)
     model = PhysPredictor(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     steps_per_epoch = max(1, tc.samples_per_epoch // tc.batch)
     total_steps = steps_per_epoch * tc.max_epochs
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total_steps) / total_steps)))
+    t_start = time.time()
+
+    def lr_factor(step: int) -> float:
+        # cosine decay over whichever ends first: the epochs or the wall-clock budget
+        frac = max(step / total_steps, (time.time() - t_start) / (60.0 * tc.max_minutes))
+        return 0.5 * (1 + math.cos(math.pi * min(frac, 1.0)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     tr = ds.indices("train")
     val = ds.indices("val")[: tc.val_samples]
     best, best_epoch, bad = float("inf"), -1, 0
     hist = {"epochs": [], "config": {"train": {k: v for k, v in asdict(tc).items() if k not in ("model", "weights")},
                                      "model": mc.to_dict(), "weights": tc.weights.to_dict()}}
-    t_start = time.time()
     stop_reason = "max_epochs"
     for epoch in range(tc.max_epochs):
         model.train()

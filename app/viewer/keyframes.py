@@ -7,9 +7,7 @@ Keyframes are kept as the YAML-ready mappings of the timeline file (INTERFACES.m
 
 from __future__ import annotations
 
-import json
 import math
-from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -210,33 +208,6 @@ def describe(kf: dict) -> str:
     target = kf.get("target", "*") if "gravity" not in kf else "(global)"
     region = f" ({kf['region']})" if kf.get("region", "all") != "all" else ""
     return f"{when}  {target}{region}  {' '.join(what)}"
-
-
-def _canon(kf: dict) -> str:
-    return json.dumps(kf, sort_keys=True, default=float)
-
-
-def earliest_change(old: list[dict], new: list[dict]) -> float | None:
-    """The earliest time at which two keyframe lists may act differently: None when they are
-    the same; 0.0 when an event keyframe changed (its time is not known in advance)."""
-    a, b = Counter(map(_canon, old)), Counter(map(_canon, new))
-    diff = (a - b) + (b - a)
-    if not diff:
-        return None
-    times = []
-    for c in diff:
-        t = keyframe_time(json.loads(c))
-        if t is None:
-            return 0.0
-        times.append(t)
-    return min(times)
-
-
-def checkpoint_frame(t_change: float, fps: float, n_frames: int) -> int:
-    """The last frame at or before `t_change` (its checkpoint precedes every step the change
-    can affect)."""
-    k = int(math.floor(t_change * fps + 1e-9))
-    return max(0, min(k, n_frames - 1))
 
 
 # ---------------------------------------------------------------------------- schedule plot

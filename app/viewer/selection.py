@@ -91,7 +91,7 @@ def visible_mask(uv: np.ndarray, depth: np.ndarray, tol: float, cells: int = 160
     if not ok.any():
         return out
     idx = np.flatnonzero(ok)
-    b = np.clip((uv[idx] * cells).astype(np.int64), -1, cells)
+    b = np.floor(uv[idx] * cells).astype(np.int64)
     inside = (b >= 0).all(axis=1) & (b < cells).all(axis=1)
     idx, b = idx[inside], b[inside]
     key = b[:, 1] * cells + b[:, 0]
@@ -101,22 +101,34 @@ def visible_mask(uv: np.ndarray, depth: np.ndarray, tol: float, cells: int = 160
     return out
 
 
+def depth_cells(cam: CameraView, depth: np.ndarray, spacing: float) -> int:
+    """Bins of the depth buffer: about 1.5 particle spacings wide at the nearest surface, so
+    every bin of a surface holds a surface particle (no see-through holes)."""
+    z = depth[depth > 0]
+    if z.size == 0 or spacing <= 0:
+        return 160
+    near = float(np.percentile(z, 2))
+    proj = spacing / max(near, 1e-6) / (2.0 * np.tan(0.5 * cam.fov))  # spacing in screen heights
+    return int(np.clip(1.0 / (1.5 * proj), 8, 2048))
+
+
 def rect_select(
-    points: np.ndarray, cam: CameraView, lo, hi, visible_only: bool = True, tol: float = 0.01
+    points: np.ndarray, cam: CameraView, lo, hi, visible_only: bool = True, spacing: float = 0.01
 ) -> np.ndarray:
-    """Indices of the points whose projection falls in the screen rectangle [lo, hi] (0..1)."""
+    """Indices of the points whose projection falls in the screen rectangle [lo, hi] (0..1);
+    with visible_only, those not hidden behind others (`spacing`: the particle spacing, m)."""
     uv, z = project(points, cam)
     a, b = np.asarray(lo, float), np.asarray(hi, float)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     with np.errstate(invalid="ignore"):
         m = (z > 0) & np.all((uv >= lo) & (uv <= hi), axis=1)
     if visible_only:
-        m &= visible_mask(uv, z, tol)
+        m &= visible_mask(uv, z, 1.5 * spacing, depth_cells(cam, z, spacing))
     return np.flatnonzero(m)
 
 
 def brush_select(
-    points: np.ndarray, cam: CameraView, center, radius: float, visible_only: bool = True, tol: float = 0.01
+    points: np.ndarray, cam: CameraView, center, radius: float, visible_only: bool = True, spacing: float = 0.01
 ) -> np.ndarray:
     """Indices of the points within `radius` (fraction of the screen height) of `center`."""
     uv, z = project(points, cam)
@@ -125,5 +137,5 @@ def brush_select(
     with np.errstate(invalid="ignore"):
         m = (z > 0) & (np.hypot(d[:, 0], d[:, 1]) <= radius)
     if visible_only:
-        m &= visible_mask(uv, z, tol)
+        m &= visible_mask(uv, z, 1.5 * spacing, depth_cells(cam, z, spacing))
     return np.flatnonzero(m)

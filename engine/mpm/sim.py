@@ -133,10 +133,6 @@ class MPMSimulation:
         s.acc.from_numpy(np.zeros((self.n, 3), np.float32))
         s.imp.from_numpy(np.zeros((self.n, 3), np.float32))
         s.pin.from_numpy(np.zeros(self.n, np.int32))
-        s.grid.fill(0.0)
-        s.grid_pin.fill(0)
-        s.b_m.fill(0.0)
-        s.b_pin.fill(0)
 
         self._mat_last = np.asarray(fields.material, dtype=np.int8).copy()
         s.mat.from_numpy(self._mat_last.astype(np.int32))
@@ -160,7 +156,8 @@ class MPMSimulation:
         s.reduce_all()
         self._read()
         self.steps = 0
-        # Compile every kernel of a step now (a step with dt = 0, state restored after).
+        # Compile (or load from the offline cache) every kernel of a step now: a step with
+        # dt = 0, the state restored after.
         t0 = time.perf_counter()
         saved = self.get_state()
         warm = Control(
@@ -169,6 +166,7 @@ class MPMSimulation:
             pinned=np.zeros(self.n, bool), scale=1.0,
         )
         self.step(warm, 0.0)
+        s.add_impulse()  # imp is zero
         self.set_state(saved)
         self.steps = 0
         self.compile_s = time.perf_counter() - t0
@@ -257,8 +255,7 @@ class MPMSimulation:
         self._n_rigid = int(np.count_nonzero(new == RIGID))
         if np.any(nm == RIGID):
             # the new rigid bodies start with the rigid part of their current motion
-            s.rigid_sums(self._has_pin)
-            s.rigid_apply(0.0, self._has_pin)
+            s.rigid(0.0, self._has_pin)
 
     # ------------------------------------------------------------------ API
     def max_dt(self, control: Control) -> float:
@@ -293,15 +290,9 @@ class MPMSimulation:
         if np.any(imp):
             s.imp.from_numpy(np.ascontiguousarray(imp, dtype=np.float32).reshape(self.n, 3))
             s.add_impulse()
-        l0, l1, l2, h0, h1, h2 = self._box
         g = np.asarray(control.gravity, dtype=np.float64).reshape(3)
-        s.clear_grid(l0, l1, l2, h0, h1, h2, self._has_pin)
-        s.p2g(dt, self._has_accel, self._has_pin)
-        s.grid_update(dt, float(g[0]), float(g[1]), float(g[2]), l0, l1, l2, h0, h1, h2, self._has_pin)
-        s.g2p(dt, self._has_pin)
-        if s.has_rigid and self._n_rigid > 0:
-            s.rigid_sums(self._has_pin)
-            s.rigid_apply(dt, self._has_pin)
+        has_rigid = int(s.has_rigid and self._n_rigid > 0)
+        s.substep(dt, (float(g[0]), float(g[1]), float(g[2])), self._box, self._has_accel, self._has_pin, has_rigid)
         self._read()
         self.steps += 1
 
@@ -363,9 +354,8 @@ class MPMSimulation:
         """Per object: touching the ground (a particle within dx + spacing/2 of z = 0) and the
         objects whose particles are within about two grid cells."""
         s = self.solver
-        l0, l1, l2, h0, h1, h2 = self._box
         z_touch = self.dx + 0.5 * float(self.particles.spacing)
-        s.contacts(l0, l1, l2, h0, h1, h2, z_touch)
+        s.contacts(self._box, z_touch)
         n_obj = len(self.particles.object_names)
         ground = s.b_ground.to_numpy()[:n_obj].astype(bool)
         if not self.scene.sim.ground:
@@ -376,5 +366,5 @@ class MPMSimulation:
         return ContactInfo(ground=ground, touching=[set(np.nonzero(touch[i])[0].tolist()) for i in range(n_obj)])
 
     def close(self) -> None:
-        """Free the Taichi fields."""
+        """Drop the Taichi arrays (the simulation cannot be used afterwards)."""
         self.solver.destroy()

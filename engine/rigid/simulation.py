@@ -45,16 +45,18 @@ from ._bodies import BodyGeometry, build_geometry, mass_properties
 from ._contacts import (
     BODY,
     GROUND,
+    MAX_PER_GROUP,
     WALL,
     Candidates,
     empty_candidates,
+    make_candidates,
     reduce_group,
     surface_candidates,
 )
 from ._quat import (
-    integrate_quat,
-    omega_from_quats,
+    omega_from_quats_py,
     quat_to_mat,
+    quat_to_mat_py,
     rotate,
     rotate_by_small_angle,
 )
@@ -87,12 +89,15 @@ class ContactInfo(_ControlContactInfo):
         return {(i, j) for i, s in enumerate(self.touching) for j in s if i < j}
 
 
-def _fitted_domain(x: np.ndarray, ground: bool) -> np.ndarray:
-    """The box `engine.particles.scene_domain` fits around the objects, here from particle bounds."""
-    lo, hi = x.min(axis=0).astype(np.float64), x.max(axis=0).astype(np.float64)
-    size = float(np.max(hi - lo))
-    pad = 0.35 * size
-    out_lo, out_hi = lo - pad, hi + pad
+def _fitted_domain(x: np.ndarray, spacing: float, ground: bool) -> np.ndarray:
+    """(2, 3) box fitted around the particles the way engine.mpm.sim.fit_domain does (kept in step
+    with it by hand, since importing that module would import taichi): bounds +- spacing/2,
+    padded by 0.35 of the largest extent sideways and below, 0.25 above, starting at
+    z = min(0, lowest point) when there is a ground."""
+    lo = x.min(axis=0).astype(np.float64) - 0.5 * spacing
+    hi = x.max(axis=0).astype(np.float64) + 0.5 * spacing
+    size = max(float(np.max(hi - lo)), 1e-3)
+    out_lo, out_hi = lo - 0.35 * size, hi + 0.35 * size
     out_hi[2] = hi[2] + 0.25 * size
     if ground:
         out_lo[2] = min(0.0, float(lo[2]))
@@ -196,7 +201,7 @@ class RigidSimulation:
                 domain = scene.sim.domain
             dom = np.asarray(domain, dtype=np.float64) if domain is not None else None
             if dom is None and self._n:
-                dom = _fitted_domain(x0, bool(scene.sim.ground))
+                dom = _fitted_domain(x0, self.spacing, bool(scene.sim.ground))
             if dom is not None:
                 self.domain = dom
                 for ax in range(3):
@@ -221,13 +226,17 @@ class RigidSimulation:
 
     @property
     def built(self) -> dict:
+        """What was built: the XPBD solver, no MPM grid."""
         return {
             "solver": "xpbd",
-            "bodies": int(self.n_bodies),
-            "mpm_grid": None,
-            "substeps": int(self.substeps),
-            "particles": int(self._n),
             "materials": ["rigid"] if self._n else [],
+            "mpm_grid": None,
+            "bodies": int(self.n_bodies),
+            "rigid_bodies": int(self.n_bodies),
+            "substeps": int(self.substeps),
+            "domain": None if self.domain is None else self.domain.tolist(),
+            "backend": "numpy",
+            "particles": int(self._n),
         }
 
     # ------------------------------------------------------------------ mass properties
@@ -350,8 +359,23 @@ class RigidSimulation:
         self._contact_ground[:] = False
         self._contact_pairs = set()
         h = dt / self.substeps
+        dyn = ~self.body_pinned
+        self.body_v[~dyn] = 0.0
+        self.body_omega[~dyn] = 0.0
+        # plain-float state for the substeps (a handful of bodies: numpy calls cost more)
+        self._X, self._Q = self.body_x.tolist(), self.body_q.tolist()
+        self._V, self._W = self.body_v.tolist(), self.body_omega.tolist()
+        self._dyn = dyn.tolist()
+        self._IM = np.where(dyn, 1.0 / np.where(self.mass > 0, self.mass, 1.0), 0.0).tolist()
+        self._v_rest = 2.0 * float(np.linalg.norm(g)) * h
+        gl, ll, tl = g.tolist(), lin.tolist(), tau.tolist()
+        Ib, Ibinv = self.inertia_body.tolist(), self.inertia_body_inv.tolist()
         for _ in range(self.substeps):
-            self._substep(h, g, lin, tau)
+            self._substep(h, gl, ll, tl, Ib, Ibinv)
+        self.body_x = np.array(self._X, dtype=np.float64).reshape(-1, 3)
+        self.body_q = np.array(self._Q, dtype=np.float64).reshape(-1, 4)
+        self.body_v = np.array(self._V, dtype=np.float64).reshape(-1, 3)
+        self.body_omega = np.array(self._W, dtype=np.float64).reshape(-1, 3)
         self.t += dt
 
     def _apply_control(self, control) -> None:
@@ -421,7 +445,7 @@ class RigidSimulation:
         sp = self.spacing
         speed = np.linalg.norm(self.body_v, axis=1) + np.linalg.norm(self.body_omega, axis=1) * self.radius
         grow = 2.0 * dt * speed + 2.0 * dt * dt * float(np.linalg.norm(self.gravity)) + sp
-        parts: list[tuple] = []
+        parts: list[dict] = []
         lo = np.zeros((B, 3))
         hi = np.zeros((B, 3))
         for b, gm in enumerate(self.geom):
@@ -441,17 +465,18 @@ class RigidSimulation:
                 m = len(sel)
                 proj = pw[sel] - dist[sel, None] * n
                 parts.append(
-                    (
-                        np.full(m, b),
-                        hull_off[sel],
-                        np.full(m, -1),
-                        proj,
-                        np.tile(n, (m, 1)),
-                        np.full(m, self.friction[b]),
-                        np.full(m, self.restitution[b]),
-                        np.full(m, kind, dtype=np.int8),
-                        np.full(m, b * (len(self.planes) + B) + k),
-                    )
+                    {
+                        "a": np.full(m, b),
+                        "ra": hull_off[sel],
+                        "b": np.full(m, -1),
+                        "rb": proj,
+                        "nb": np.tile(n, (m, 1)),
+                        "nframe": np.full(m, -1),
+                        "mu": np.full(m, self.friction[b]),
+                        "e": np.full(m, self.restitution[b]),
+                        "kind": np.full(m, kind, dtype=np.int8),
+                        "group": np.full(m, b * (len(self.planes) + B) + k),
+                    }
                 )
         for i in range(B):
             for j in range(i + 1, B):
@@ -476,121 +501,138 @@ class RigidSimulation:
                     m = int(mask.sum())
                     if not m:
                         continue
-                    parts.append(
-                        (
-                            np.full(m, a),
-                            off[inside[mask]],
-                            np.full(m, b),
-                            point - self.com_rest[b],
-                            nrm,
-                            np.full(m, mu),
-                            np.full(m, e),
-                            np.full(m, BODY, dtype=np.int8),
-                            np.full(m, i * (len(self.planes) + B) + len(self.planes) + j),  # both directions
-                        )
+                    # stored with the lower body index first (one orientation per pair):
+                    # the point of `a` and the surface point of `b`, normal from b into a
+                    pt_b = point - self.com_rest[b]
+                    pt_a = off[inside[mask]]
+                    if a < b:
+                        blk = {"a": a, "ra": pt_a, "b": b, "rb": pt_b, "nb": nrm, "nframe": b}
+                    else:
+                        blk = {"a": b, "ra": pt_b, "b": a, "rb": pt_a, "nb": -nrm, "nframe": b}
+                    blk.update(
+                        a=np.full(m, blk["a"]),
+                        b=np.full(m, blk["b"]),
+                        nframe=np.full(m, blk["nframe"]),
+                        mu=np.full(m, mu),
+                        e=np.full(m, e),
+                        kind=np.full(m, BODY, dtype=np.int8),
+                        group=np.full(m, i * (len(self.planes) + B) + len(self.planes) + j),
                     )
-        if not parts:
-            return empty_candidates()
-        cols = [np.concatenate([p[c] for p in parts]) for c in range(9)]
-        return Candidates(
-            cols[0].astype(np.int64), cols[1], cols[2].astype(np.int64), cols[3], cols[4],
-            cols[5], cols[6], cols[7], cols[8].astype(np.int64),
-        )
+                    parts.append(blk)
+        return make_candidates(parts)
 
-    def _active(self, R: np.ndarray) -> list[list[tuple]]:
-        """The candidates penetrating now, grouped per (body, plane) and per body pair, at most
-        MAX_PER_GROUP per group, as plain tuples (a, b, ra, rb, n, mu, e, kind): ra, rb body-frame
-        arms (rb a world point for planes), n the world normal from b into a; a < b for pairs."""
+    def _active(self, R: np.ndarray, x: np.ndarray) -> list[tuple]:
+        """The candidates penetrating now, grouped per (body, plane) and per body pair.
+
+        Each group is (centroid, contacts). contacts: at most MAX_PER_GROUP plain tuples
+        (a, b, ra, rb, n, mu, e, kind): ra, rb body-frame arms (rb a world point for planes),
+        n the world normal from b into a; a < b for pairs. centroid: (ra, rb, n) at the
+        depth-weighted mean of *all* the group's penetrating points (a face pressed flat: the
+        face centre; a sphere: its deepest point), where the group is pushed and bounced as a
+        whole."""
         cd = self._cand
         if cd.k == 0:
             return []
-        ra_w = np.einsum("kij,kj->ki", R[cd.a], cd.ra)
-        pa = self.body_x[cd.a] + ra_w
         isb = cd.b >= 0
         bb = np.where(isb, cd.b, 0)
-        rb_w = np.einsum("kij,kj->ki", R[bb], cd.rb)
-        pb = np.where(isb[:, None], self.body_x[bb] + rb_w, cd.rb)
-        nw = np.where(isb[:, None], np.einsum("kij,kj->ki", R[bb], cd.nb), cd.nb)
-        c = ((pa - pb) * nw).sum(axis=1)
-        act = np.flatnonzero(c < 0.0)
-        if not len(act):
+        pa = x[cd.a] + np.einsum("kij,kj->ki", R[cd.a], cd.ra)
+        pb = np.where(isb[:, None], x[bb] + np.einsum("kij,kj->ki", R[bb], cd.rb), cd.rb)
+        isf = cd.nframe >= 0
+        N = np.where(isf[:, None], np.einsum("kij,kj->ki", R[np.where(isf, cd.nframe, 0)], cd.nb), cd.nb)
+        c = ((pa - pb) * N).sum(axis=1)
+        pen = c < 0.0
+        if not pen.any():
             return []
-        groups = cd.group[act]
-        order = np.argsort(groups, kind="stable")
-        act = act[order]
-        groups = groups[order]
-        starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
-        ends = np.r_[starts[1:], len(act)]
-        out: list[list[tuple]] = []
-        for s, e in zip(starts, ends, strict=True):
+        act = np.flatnonzero(pen)
+        g = cd.group[act]
+        starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+        ends = np.r_[starts[1:], len(act)].tolist()
+        # depth-weighted sums per group (candidates are sorted by group)
+        w = -c[act]
+        wsum = np.add.reduceat(w, starts)
+        wn = np.add.reduceat(w[:, None] * N[act], starts)
+        wra = np.add.reduceat(w[:, None] * cd.ra[act], starts)
+        wrb = np.add.reduceat(w[:, None] * cd.rb[act], starts)
+        ln = np.linalg.norm(wn, axis=1)
+        out: list[tuple] = []
+        for gi, (s, e) in enumerate(zip(starts.tolist(), ends, strict=True)):
             idx = act[s:e]
-            keep = idx[reduce_group(pa[idx], c[idx], nw[idx])]
-            grp = []
-            for k in keep.tolist():
-                a, b = int(cd.a[k]), int(cd.b[k])
-                ra, rb, n = tuple(cd.ra[k].tolist()), tuple(cd.rb[k].tolist()), tuple(nw[k].tolist())
-                if b >= 0 and a > b:  # one orientation per body pair: c = n.(p_a - p_b) is unchanged
-                    a, b, ra, rb, n = b, a, rb, ra, (-n[0], -n[1], -n[2])
-                grp.append((a, b, ra, rb, n, float(cd.mu[k]), float(cd.e[k]), int(cd.kind[k])))
-            out.append(grp)
+            centroid = None
+            if e - s > 1 and ln[gi] > 0.0 and wsum[gi] > 0.0:
+                centroid = (
+                    tuple((wra[gi] / wsum[gi]).tolist()),
+                    tuple((wrb[gi] / wsum[gi]).tolist()),
+                    tuple((wn[gi] / ln[gi]).tolist()),
+                )
+            if e - s > MAX_PER_GROUP:
+                idx = idx[reduce_group(pa[idx], c[idx], N[idx])]
+            k0 = int(idx[0])
+            a, b, mu, ee, kind = int(cd.a[k0]), int(cd.b[k0]), float(cd.mu[k0]), float(cd.e[k0]), int(cd.kind[k0])
+            ra, rb, nn = cd.ra[idx].tolist(), cd.rb[idx].tolist(), N[idx].tolist()
+            grp = [(a, b, tuple(ra[q]), tuple(rb[q]), tuple(nn[q]), mu, ee, kind) for q in range(len(idx))]
+            out.append((centroid, grp))
         return out
 
     # ------------------------------------------------------------------ substep
-    def _substep(self, h: float, g: np.ndarray, lin: np.ndarray, tau: np.ndarray) -> None:
-        dyn = ~self.body_pinned
-        x_prev = self.body_x.copy()
-        q_prev = self.body_q.copy()
-        v_prev = self.body_v.copy()
-        w_prev = self.body_omega.copy()
+    def _substep(self, h: float, g, lin, tau, Ib, Ibinv) -> None:
+        """One XPBD substep on the plain-float body state self._X, _Q, _V, _W (lists of B)."""
+        X, Q, V, W = self._X, self._Q, self._V, self._W
+        dyn = self._dyn
+        B = len(X)
+        Xp = [x[:] for x in X]
+        Qp = [q[:] for q in Q]
+        Vp = [v[:] for v in V]
+        Wp = [w[:] for w in W]
 
         # ---- integrate (XPBD Alg. 2, lines 4-9) -----------------------------------------
-        R = quat_to_mat(self.body_q)
-        I_w = R @ self.inertia_body @ np.swapaxes(R, 1, 2)
-        Iinv_w = R @ self.inertia_body_inv @ np.swapaxes(R, 1, 2)
-        if dyn.any():
-            self.body_v[dyn] += h * (g + lin[dyn])
-            self.body_x[dyn] += h * self.body_v[dyn]
-            w = self.body_omega[dyn]
-            Iw = np.einsum("bij,bj->bi", I_w[dyn], w)
-            self.body_omega[dyn] += h * np.einsum("bij,bj->bi", Iinv_w[dyn], tau[dyn] - np.cross(w, Iw))
-            self.body_q[dyn] = integrate_quat(self.body_q[dyn], self.body_omega[dyn], h)
-        self.body_v[~dyn] = 0.0
-        self.body_omega[~dyn] = 0.0
+        for b in range(B):
+            if not dyn[b]:
+                continue
+            v, x, w = V[b], X[b], W[b]
+            la = lin[b]
+            for d in range(3):
+                v[d] += h * (g[d] + la[d])
+                x[d] += h * v[d]
+            # omega += h I^-1 (tau - omega x I omega), evaluated in the body frame
+            R = quat_to_mat_py(Q[b])
+            wb = [R[0][k] * w[0] + R[1][k] * w[1] + R[2][k] * w[2] for k in range(3)]
+            tb = [R[0][k] * tau[b][0] + R[1][k] * tau[b][1] + R[2][k] * tau[b][2] for k in range(3)]
+            I, Ii = Ib[b], Ibinv[b]
+            Iw = [I[k][0] * wb[0] + I[k][1] * wb[1] + I[k][2] * wb[2] for k in range(3)]
+            r = (
+                tb[0] - (wb[1] * Iw[2] - wb[2] * Iw[1]),
+                tb[1] - (wb[2] * Iw[0] - wb[0] * Iw[2]),
+                tb[2] - (wb[0] * Iw[1] - wb[1] * Iw[0]),
+            )
+            dwb = [Ii[k][0] * r[0] + Ii[k][1] * r[1] + Ii[k][2] * r[2] for k in range(3)]
+            for d in range(3):
+                w[d] += h * (R[d][0] * dwb[0] + R[d][1] * dwb[1] + R[d][2] * dwb[2])
+            Q[b] = rotate_by_small_angle(Q[b], (h * w[0], h * w[1], h * w[2]))
 
         # ---- positions (contacts + static friction) --------------------------------------
-        R = quat_to_mat(self.body_q)
-        contacts = self._active(R)
-        if not contacts:
-            if dyn.any():
-                self.body_v[dyn] = (self.body_x[dyn] - x_prev[dyn]) / h
-                self.body_omega[dyn] = omega_from_quats(self.body_q[dyn], q_prev[dyn], h)
-            return
-        Iinv_w = R @ self.inertia_body_inv @ np.swapaxes(R, 1, 2)
-        IM = np.where(dyn, 1.0 / np.where(self.mass > 0, self.mass, 1.0), 0.0).tolist()
-        II = np.where(dyn[:, None, None], Iinv_w, 0.0).tolist()
-        X = self.body_x.tolist()
-        Q = self.body_q.tolist()
-        Xp = x_prev.tolist()
-        Qp = q_prev.tolist()
-        lam = _solve_positions(contacts, X, Q, Xp, Qp, IM, II)
-        self.body_x = np.array(X)
-        self.body_q = np.array(Q)
+        contacts = []
+        if self._cand.k:
+            Rn = quat_to_mat(np.array(Q))
+            contacts = self._active(Rn, np.array(X))
+        if contacts:
+            Iinv_w = np.einsum("bij,bjk,blk->bil", Rn, self.inertia_body_inv, Rn)
+            Iinv_w[~np.asarray(dyn)] = 0.0
+            II = Iinv_w.tolist()
+            lam = _solve_positions(contacts, X, Q, Xp, Qp, self._IM, II)
 
         # ---- velocities from positions -----------------------------------------------------
-        if dyn.any():
-            self.body_v[dyn] = (self.body_x[dyn] - x_prev[dyn]) / h
-            self.body_omega[dyn] = omega_from_quats(self.body_q[dyn], q_prev[dyn], h)
-        self.body_v[~dyn] = 0.0
-        self.body_omega[~dyn] = 0.0
+        inv_h = 1.0 / h
+        for b in range(B):
+            if dyn[b]:
+                x, xp = X[b], Xp[b]
+                V[b] = [(x[0] - xp[0]) * inv_h, (x[1] - xp[1]) * inv_h, (x[2] - xp[2]) * inv_h]
+                W[b] = omega_from_quats_py(Q[b], Qp[b], h)
+        if not contacts:
+            return
 
-        # ---- velocities: dynamic friction and restitution ------------------------------------
-        V = self.body_v.tolist()
-        W = self.body_omega.tolist()
-        _solve_velocities(contacts, lam, Q, V, W, v_prev.tolist(), w_prev.tolist(), IM, II, h,
-                          2.0 * float(np.linalg.norm(g)) * h)
-        self.body_v = np.array(V)
-        self.body_omega = np.array(W)
-        for grp, lk in zip(contacts, lam, strict=True):
+        # ---- velocities: restitution and dynamic friction -------------------------------------
+        _solve_velocities(contacts, lam, Q, V, W, Vp, Wp, self._IM, II, h, self._v_rest)
+        for (_cen, grp), lk in zip(contacts, lam, strict=True):
             if max(lk) <= 0.0:
                 continue
             a, b, kind = grp[0][0], grp[0][1], grp[0][7]
@@ -716,26 +758,17 @@ def _push(a, b, ra, rb, n, X, Q, IM, II) -> float:
 def _solve_positions(groups, X, Q, Xp, Qp, IM, II) -> list[list[float]]:
     """One Gauss-Seidel pass over the contact groups; returns each contact's lambda_n (kg m).
 
-    A group (one body against one plane or one other body) is first pushed once at the
-    depth-weighted centroid of its penetrating points: a face landing flat moves as a whole,
-    with no spin from the order in which its corners are visited. Then each contact in turn
-    (normal, then static friction) takes what is left."""
+    A group (one body against one plane or one other body) is first pushed once at its
+    centroid (see `RigidSimulation._active`): a face landing flat moves as a whole, with no spin
+    from the order in which its corners are visited. Then each kept contact in turn (normal,
+    then static friction) takes what is left."""
     lams: list[list[float]] = []
-    for grp in groups:
+    for cen, grp in groups:
         m = len(grp)
         lam = [0.0] * m
-        if m >= 2:
-            depth = []
-            for a, b, ra, rb, n, *_ in grp:
-                pa, pb, _, _ = _points(a, b, ra, rb, X, Q)
-                c = (pa[0] - pb[0]) * n[0] + (pa[1] - pb[1]) * n[1] + (pa[2] - pb[2]) * n[2]
-                depth.append(-c if c < 0.0 else 0.0)
-            total = sum(depth)
-            cen = _centroid(grp, depth, total) if total > 0.0 else None
-            if cen is not None:
-                dl = _push(grp[0][0], grp[0][1], cen[0], cen[1], cen[2], X, Q, IM, II)
-                for k in range(m):
-                    lam[k] = dl * depth[k] / total
+        if cen is not None:
+            dl = _push(grp[0][0], grp[0][1], cen[0], cen[1], cen[2], X, Q, IM, II)
+            lam = [dl / m] * m  # shared out evenly, for friction and the contact record
         for k, (a, b, ra, rb, n, mu, _e, _kind) in enumerate(grp):
             lam[k] += _push(a, b, ra, rb, n, X, Q, IM, II)
             if lam[k] <= 0.0:
@@ -780,16 +813,17 @@ def _rel_velocity(a, b, Ra, Rb, V, W):
 
 
 def _solve_velocities(groups, lams, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: float) -> None:
-    """Restitution per group (at the lambda-weighted centroid: a flat face bounces without spin),
-    then dynamic friction per contact, for the contacts that pushed this substep."""
-    for grp, lam in zip(groups, lams, strict=True):
+    """Restitution per group at its centroid (a flat face bounces without spin), then dynamic
+    friction per contact, for the groups that pushed this substep."""
+    for (cen, grp), lam in zip(groups, lams, strict=True):
         total = sum(lam)
         if total <= 0.0:
             continue
         a, b = grp[0][0], grp[0][1]
         mu, e = grp[0][5], grp[0][6]
         pn = 0.0
-        cen = _centroid(grp, lam, total)
+        if cen is None:
+            cen = _centroid(grp, lam, total)
         if cen is not None:
             ra, rb, n = cen
             Ra, Rb = _arms(a, b, ra, rb, Q)

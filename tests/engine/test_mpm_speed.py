@@ -88,7 +88,7 @@ def make_minimal(n: int, grid: int, x0: np.ndarray, E: float, nu: float, rho: fl
     return substep
 
 
-def measure(n_target: int = 50_000, grid: int = 64, steps: int = 60):
+def measure(n_target: int = 50_000, grid: int = 64, steps: int = 20, rounds: int = 3):
     """Particle-substeps/s of the minimal kernel and of MPMSimulation (elastic block on a unit-cube
     domain, grid^3 cells). Returns a dict."""
     from engine.control import StaticController
@@ -107,23 +107,32 @@ def measure(n_target: int = 50_000, grid: int = 64, steps: int = 60):
     n = p.n
     dt = 2e-4
     mini = make_minimal(n, grid + 1, p.x, 1e5, 0.3, 1000.0, float(p.volume[0]))
-    mini(dt)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        mini(dt)
-    import taichi as ti
-
-    ti.sync()
-    t_min = time.perf_counter() - t0
     sim = MPMSimulation(p, f, sc)
     c = StaticController(p, f, sc).control(0.0, dt)
+    import taichi as ti
+
+    def run_min():
+        for _ in range(steps):
+            mini(dt)
+        ti.sync()
+
+    def run_sim():
+        for _ in range(steps):
+            sim.max_dt(c)
+            sim.step(c, dt)
+        ti.sync()
+
+    mini(dt)
     sim.step(c, dt)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        sim.max_dt(c)
-        sim.step(c, dt)
-    ti.sync()
-    t_sim = time.perf_counter() - t0
+    # interleaved rounds, best of each: the machine is shared, single timings are noisy
+    t_min = t_sim = float("inf")
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        run_min()
+        t_min = min(t_min, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run_sim()
+        t_sim = min(t_sim, time.perf_counter() - t0)
     return {
         "particles": n,
         "grid": grid,

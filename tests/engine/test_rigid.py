@@ -32,12 +32,14 @@ def box_points(size, centre, h):
     axes = [np.linspace(-s / 2, s / 2, c) for s, c in zip(size, counts, strict=True)]
     idx = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), -1).reshape(-1, 3)
     x = np.stack([axes[k][idx[:, k]] for k in range(3)], axis=1)
+    # one face normal per sample, as mesh sampling gives (edges and corners: z, then x, then y faces)
     normal = np.zeros_like(x)
-    for k in range(3):
-        normal[idx[:, k] == 0, k] -= 1.0
-        normal[idx[:, k] == counts[k] - 1, k] += 1.0
+    for k in (1, 0, 2):
+        lo, hi = idx[:, k] == 0, idx[:, k] == counts[k] - 1
+        normal[lo | hi] = 0.0
+        normal[lo, k] = -1.0
+        normal[hi, k] = 1.0
     surface = np.abs(normal).sum(axis=1) > 0
-    normal[surface] /= np.linalg.norm(normal[surface], axis=1, keepdims=True)
     return x + np.asarray(centre), surface, normal
 
 
@@ -208,18 +210,42 @@ def test_colliding_bodies_conserve_linear_momentum():
     assert err < 0.02
 
 
-@pytest.mark.parametrize("footprints", [(0.3, 0.3, 0.3), (0.4, 0.3, 0.2)])
-def test_stacked_boxes_stay_stacked(footprints):
+@pytest.mark.parametrize("e", [0.0, 0.5, 1.0])
+def test_head_on_boxes_restitution_without_spin(e):
     h = 0.025
+    a = box_points((0.2, 0.2, 0.2), (-0.3, 0, 1.0), h)
+    b = box_points((0.2, 0.2, 0.2), (0.3, 0, 1.0), h)
+    sim, control, p = make_world(
+        [("a", a, {"velocity": (2.0, 0, 0), "restitution": e}),
+         ("b", b, {"velocity": (-1.0, 0, 0), "restitution": e})],
+        h, gravity=(0.0, 0.0, 0.0), ground=False,
+    )
+    run(sim, control, 0.3)
+    v = sim.body_v[:, 0]
+    e_eff = (v[1] - v[0]) / 3.0
+    spin = float(np.abs(sim.body_omega).max())
+    print(f"head-on boxes e={e}: separation/approach speed {e_eff:.4f}, velocities {v}, largest spin {spin:.2e}")
+    assert e_eff == pytest.approx(e, abs=0.03)
+    assert (sim.mass * v).sum() == pytest.approx(sim.mass[0] * 2.0 - sim.mass[1] * 1.0, rel=1e-6)
+    assert spin < 1e-2
+
+
+@pytest.mark.parametrize(
+    "footprints, h, duration",
+    [((0.3, 0.3, 0.3), 0.05, 1.0), ((0.4, 0.3, 0.2), 0.05, 1.0),
+     pytest.param((0.3, 0.3, 0.3), 0.025, 2.0, marks=pytest.mark.slow),
+     pytest.param((0.4, 0.3, 0.2), 0.025, 2.0, marks=pytest.mark.slow)],
+)
+def test_stacked_boxes_stay_stacked(footprints, h, duration):
     shapes, z = [], 0.0
     for i, w in enumerate(footprints):
         shapes.append((f"b{i}", box_points((w, w, 0.1), (0, 0, z + 0.05), h), {"friction": 0.5}))
         z += 0.1
     sim, control, p = make_world(shapes, h)
     x0 = sim.body_x.copy()
-    run(sim, control, 2.0)
+    run(sim, control, duration)
     moved = np.abs(sim.body_x - x0).max()
-    print(f"stack {footprints}: largest centre-of-mass displacement over 2 s {moved * 1000:.3f} mm")
+    print(f"stack {footprints} h={h}: largest centre-of-mass displacement over {duration} s {moved * 1000:.3f} mm")
     assert sim.finite()
     assert moved < 3e-3
     info = sim.contacts()

@@ -128,3 +128,22 @@ def test_resimulate_from_checkpoint_matches_full_run(scene_sim, tmp_path):
     merged_c, _, frame_c = resimulate_from(store_b, sim, c, p, f, s)
     assert frame_c == 2  # the edit at 0.05 s: last checkpoint at or before it is frame 2
     assert merged_c.positions.shape == full_b.positions.shape
+
+
+def test_event_edit_restarts_at_recorded_contact_and_zero_edit_restarts_clean(scene_sim, tmp_path):
+    p, f, s, sim, s0 = scene_sim
+    a = tl_of(tmp_path, BASE, s, p, "a.yaml")
+    sim.set_state(s0)
+    res_a, store = run_with_checkpoints(sim, a, p, f, s)
+    t_land = store.first_contact[(0, -1)]
+    b = tl_of(tmp_path, BASE.replace("material: fluid", "material: sand"), s, p, "b.yaml")
+    merged, _, frame = resimulate_from(store, sim, b, p, f, s)
+    assert frame == int(np.floor(t_land * 40 + 1e-9)) and frame > 0
+    jelly = p.object == 0
+    assert np.all(merged.material[-1, jelly] == 3)  # sand now
+    # an edit at t = 0 re-runs everything, from the initial state (the sim is at its end now)
+    c = tl_of(tmp_path, BASE + "  - t: 0.0\n    target: jelly\n    set: {rho: 900}\n", s, p, "c.yaml")
+    merged_c, _, frame_c = resimulate_from(store, sim, c, p, f, s)
+    assert frame_c == 0
+    np.testing.assert_array_equal(merged_c.positions[0], res_a.positions[0])
+    assert np.allclose(merged_c.rho[:, jelly], 900.0)

@@ -1,0 +1,80 @@
+"""Measured reports: `physchoreo bench accuracy|stability|speed --out DIR [--quick]`.
+
+Each command writes DIR/<name>.json and DIR/<name>.png (matplotlib, Agg) atomically and prints
+a table. --quick runs tiny grids and few cases (seconds to tens of seconds, for tests).
+Public surface: add_bench_args(parser), run_bench(args) -> exit code, and run_report(name, out,
+quick) -> the report dict.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+BENCHES = ("accuracy", "stability", "speed")
+
+
+def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the bench command's arguments to `parser` (a subparser)."""
+    parser.add_argument("which", choices=BENCHES, help="which report")
+    parser.add_argument("--out", required=True, metavar="DIR", help="folder for <which>.json and <which>.png")
+    parser.add_argument("--quick", action="store_true", help="tiny grids, few cases (for tests)")
+    return parser
+
+
+def run_report(name: str, out: str | Path, quick: bool = False, log=print) -> dict:
+    """Run one benchmark, write out/<name>.json and out/<name>.png; returns the report."""
+    import os
+
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    from app.io import atomic_path, write_json_atomic
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if name == "accuracy":
+        from . import accuracy as mod
+
+        report = mod.run_accuracy(quick=quick, log=log)
+    elif name == "stability":
+        from . import stability as mod
+
+        report = mod.run_stability(quick=quick, log=log)
+    elif name == "speed":
+        from . import speed as mod
+
+        report = mod.run_speed(quick=quick, out=out, log=log)
+    else:
+        raise ValueError(f"unknown benchmark {name!r}; one of {', '.join(BENCHES)}")
+    report["command"] = f"physchoreo bench {name} --out {out}" + (" --quick" if quick else "")
+    report["wall_s"] = time.perf_counter() - t0
+    report["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
+    write_json_atomic(out / f"{name}.json", report)
+    with atomic_path(out / f"{name}.png") as tmp:
+        mod.plot(report, tmp)
+    report["table"] = mod.table(report)
+    return report
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Run the bench command; exit 0 done, 1 when a stability case ends non-finite or outside."""
+    report = run_report(args.which, args.out, quick=args.quick, log=lambda s: print(s, flush=True))
+    print(report["table"])
+    out = Path(args.out)
+    print(f"wrote {out / (args.which + '.json')} and {out / (args.which + '.png')} in {report['wall_s']:.0f} s")
+    if args.which == "stability" and not (report["all_finite"] and report["all_inside"]):
+        bad = [r["case"] for r in report["rows"] if not (r["finite"] and r["inside"])]
+        print(f"error: {len(bad)} case(s) did not end finite and inside: {', '.join(bad)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (python -m app.bench) until the CLI wires the subcommand."""
+    return run_bench(add_bench_args(argparse.ArgumentParser(prog="physchoreo bench")).parse_args(argv))
+
+
+__all__ = ["BENCHES", "add_bench_args", "main", "run_bench", "run_report"]

@@ -1,0 +1,339 @@
+"""`physchoreo bench accuracy`: error against run time on cases with known answers.
+
+Cases (each swept over grid resolution, c_max and the CFL number, one parameter at a time
+around a base setting):
+
+- ``axial_bar``: first axial mode of an elastic bar (nu = 0, so the 3D bar is the 1D one). A
+  free-free bar of length 2L vibrating antisymmetrically has a node at its midplane, so each half
+  is a fixed-free bar of length L: period T = 4L / c, c = sqrt(E / rho) (no pinning artefacts).
+  Error: |T_measured / T - 1|, T_measured from the zero crossings of the tip displacement.
+- ``free_fall``: a block in vacuum above the ground; drop after t is g t^2 / 2. Error: relative
+  error of the centre-of-mass drop.
+- ``sliding_block``: a block launched at v0 along the ground with Coulomb friction mu stops after
+  v0^2 / (2 mu g). Error: relative error of the centre-of-mass travel.
+- ``dam_break``: a water column of width a and height 2a against a wall; front position
+  Z = x / a against T = t sqrt(2 g / a) from Martin & Moyce (1952) (REFERENCES.md, read as
+  (T, Z) pairs). Error: mean relative error of Z over the measured points.
+
+wall_s is the rollout's own time (kernel compilation excluded: it is reported once per layout
+as compile_s). The c_max sweep is the price of the wave-speed bound: its rows give the error and
+the wall time against the unbounded run of the same grid and CFL number (``bound_price``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._cases import Box, Built, build, run, sim_config, with_c_max
+
+G = 9.81
+BASE_CFL = 0.4
+CFLS = (0.2, 0.4, 0.8)
+
+#: Martin & Moyce (1952), column height 2a: (T, Z) pairs, T = t sqrt(2g/a), Z = x_front / a.
+MARTIN_MOYCE = ((0.832, 1.217), (1.997, 2.292), (3.345, 4.134), (5.091, 6.980), (6.822, 9.986))
+
+
+@dataclass
+class CaseDef:
+    name: str
+    grids: tuple[int, ...]  #: full mode; the middle one is the base of the c_max / CFL sweeps
+    quick_grids: tuple[int, ...]
+    c_maxes: tuple[float | None, ...]  #: the first is the base (None: no bound)
+    quick_c_maxes: tuple[float | None, ...]
+    wave_speed: float  #: the unbounded P-wave speed of the case, m/s (for the report)
+
+
+# ---------------------------------------------------------------- axial bar
+BAR_L, BAR_W, BAR_E, BAR_RHO = 0.5, 0.1, 1.0e6, 1000.0
+BAR_C = math.sqrt(BAR_E / BAR_RHO)
+BAR_T = 4.0 * BAR_L / BAR_C
+BAR_V0 = 0.01 * BAR_C  # 1 % strain amplitude
+
+
+def _bar_layout(grid: int) -> tuple[list[Box], Any, float]:
+    dom = ((-BAR_L - 0.1, -0.1, -0.1), (BAR_L + 0.1, 0.1, 0.1))
+    cfg = sim_config(grid=grid, domain=dom, ground=False, gravity=(0.0, 0.0, 0.0), c_max=None, cfl=BASE_CFL)
+    boxes = [Box("bar", (-BAR_L, -BAR_W / 2, -BAR_W / 2), (BAR_L, BAR_W / 2, BAR_W / 2), "elastic", BAR_E, 0.0, BAR_RHO)]
+    dx = (2 * BAR_L + 0.2) / grid
+    return boxes, cfg, dx / 2
+
+
+def _crossing_period(t: np.ndarray, u: np.ndarray) -> float:
+    """Period from the zero crossings of u(t) = A sin(2 pi t / T) after t = 0 (k-th at k T / 2)."""
+    s = np.sign(u[1:])
+    idx = np.nonzero(s[1:] * s[:-1] < 0)[0] + 1  # sign changes between samples idx and idx + 1
+    if idx.size == 0:
+        return math.nan
+    tc = []
+    for i in idx:
+        a, b = u[1:][i - 1], u[1:][i]
+        ta, tb = t[1:][i - 1], t[1:][i]
+        tc.append(ta + (tb - ta) * a / (a - b))
+    k = np.arange(1, len(tc) + 1)
+    return float(2.0 * np.sum(k * np.asarray(tc)) / np.sum(k * k))  # least squares tc = k T/2
+
+
+def bar_error(b: Built, c_max, cfl) -> tuple[float, Any]:
+    x = b.particles.x
+    v0 = np.zeros_like(x)
+    v0[:, 0] = BAR_V0 * np.sin(0.5 * np.pi * x[:, 0] / BAR_L)
+    duration = 2.2 * BAR_T
+    ctrl = _static(b, c_max)
+    r = run(b, duration, 40.0 / BAR_T, controller=ctrl, v0=v0, cfl=cfl)
+    tip = x[:, 0] > BAR_L - 0.1 * BAR_L
+    u = r.positions[:, tip, 0].mean(axis=1) - r.positions[0, tip, 0].mean()
+    T = _crossing_period(r.times, u)
+    return abs(T / BAR_T - 1.0), r
+
+
+# ---------------------------------------------------------------- block: free fall, sliding
+BLK, BLK_E, BLK_RHO, MU, V0 = 0.08, 2.0e5, 1000.0, 0.5, 1.0
+FALL_T, FALL_Z0 = 0.2, 0.22
+SLIDE_D = V0 * V0 / (2 * MU * G)
+SLIDE_T = 1.4 * V0 / (MU * G)
+BLK_C = math.sqrt(BLK_E * (1 - 0.3) / ((1 + 0.3) * (1 - 0.6)) / BLK_RHO)
+
+
+def _block_layout(grid: int) -> tuple[list[Box], Any, float]:
+    dom = ((-0.04, -0.08, 0.0), (0.28, 0.08, 0.32))
+    cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
+    boxes = [
+        Box("block", (0.0, -BLK / 2, 0.0), (BLK, BLK / 2, BLK), "elastic", BLK_E, 0.3, BLK_RHO,
+            velocity=(V0, 0.0, 0.0), friction=MU)
+    ]
+    return boxes, cfg, 0.32 / grid / 2
+
+
+def fall_error(b: Built, c_max, cfl) -> tuple[float, Any]:
+    x0 = b.particles.x.copy()
+    x0[:, 2] += FALL_Z0
+    r = run(b, FALL_T, 20.0, controller=_static(b, c_max), x0=x0, v0=np.zeros_like(x0), cfl=cfl)
+    drop = float(x0[:, 2].mean() - r.positions[-1][:, 2].mean())
+    exact = 0.5 * G * r.times[-1] ** 2
+    return abs(drop / exact - 1.0), r
+
+
+def slide_error(b: Built, c_max, cfl) -> tuple[float, Any]:
+    r = run(b, SLIDE_T, 24.0, controller=_static(b, c_max), cfl=cfl)
+    d = float(r.positions[-1][:, 0].mean() - r.positions[0][:, 0].mean())
+    return abs(d / SLIDE_D - 1.0), r
+
+
+# ---------------------------------------------------------------- dam break
+DAM_A, DAM_E, DAM_RHO = 0.05, 2.0e5, 1000.0
+DAM_C = math.sqrt(DAM_E * (1 - 0.3) / ((1 + 0.3) * (1 - 0.6)) / DAM_RHO)
+
+
+def _dam_layout(grid: int) -> tuple[list[Box], Any, float]:
+    dom = ((0.0, 0.0, 0.0), (0.56, 0.02, 0.12))
+    cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
+    boxes = [Box("water", (0.0, 0.0, 0.0), (DAM_A, 0.02, 2 * DAM_A), "fluid", DAM_E, 0.3, DAM_RHO, friction=0.0)]
+    return boxes, cfg, 0.56 / grid / 2
+
+
+def dam_error(b: Built, c_max, cfl) -> tuple[float, Any]:
+    scale = math.sqrt(2 * G / DAM_A)
+    t_end = MARTIN_MOYCE[-1][0] / scale
+    r = run(b, t_end * 1.02, 60.0, controller=_static(b, c_max), cfl=cfl)
+    front = r.positions[:, :, 0].max(axis=1) / DAM_A
+    T = r.times * scale
+    errs = [abs(np.interp(Tm, T, front) / Zm - 1.0) for Tm, Zm in MARTIN_MOYCE if Tm <= T[-1] + 1e-9]
+    return float(np.mean(errs)) if errs else math.nan, r
+
+
+def _static(b: Built, c_max):
+    from engine.control import StaticController
+
+    return StaticController(b.particles, b.fields, with_c_max(b.scene, c_max))
+
+
+CASES: dict[str, tuple[CaseDef, Any, Any]] = {
+    "axial_bar": (CaseDef("axial_bar", (24, 48, 96), (16,), (None, 30.0, 15.0, 7.5), (None, 15.0), BAR_C),
+                  _bar_layout, bar_error),
+    "free_fall": (CaseDef("free_fall", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
+                  _block_layout, fall_error),
+    "sliding_block": (CaseDef("sliding_block", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
+                      _block_layout, slide_error),
+    "dam_break": (CaseDef("dam_break", (28, 56, 112), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
+                  _dam_layout, dam_error),
+}
+QUICK_CASES = ("axial_bar", "free_fall", "sliding_block")
+
+
+def _settings(cd: CaseDef, quick: bool) -> list[tuple[str, int, float | None, float]]:
+    grids = cd.quick_grids if quick else cd.grids
+    cms = cd.quick_c_maxes if quick else cd.c_maxes
+    cfls = (0.4, 0.8) if quick else CFLS
+    g0 = grids[len(grids) // 2]
+    out: list[tuple[str, int, float | None, float]] = []
+    seen = set()
+    for sweep, items in (
+        ("grid", [(g, cms[0], BASE_CFL) for g in grids]),
+        ("c_max", [(g0, c, BASE_CFL) for c in cms]),
+        ("cfl", [(g0, cms[0], c) for c in cfls]),
+    ):
+        for g, c, f in items:
+            key = (g, c, f)
+            out.append((sweep, g, c, f))
+            seen.add(key)
+    return out
+
+
+def setting_name(grid: int, c_max, cfl: float) -> str:
+    return f"grid={grid} c_max={'none' if c_max is None else f'{c_max:g}'} cfl={cfl:g}"
+
+
+def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=print) -> dict:
+    """Run the sweeps; returns {"rows": [...], "bound_price": [...], "layouts": [...]}."""
+    from engine.runtime import init_taichi
+
+    backend = init_taichi("cpu")
+    names = cases or (QUICK_CASES if quick else tuple(CASES))
+    rows: list[dict] = []
+    layouts: list[dict] = []
+    built_cache: dict[tuple[str, int], Built] = {}
+    t_start = time.perf_counter()
+    for name in names:
+        cd, layout, measure = CASES[name]
+        results: dict[tuple[int, Any, float], dict] = {}
+        for sweep, grid, c_max, cfl in _settings(cd, quick):
+            key = (grid, c_max, cfl)
+            if key in results:
+                rows.append({**results[key], "sweep": sweep})
+                continue
+            boxes, cfg, spacing = layout(grid)
+            lkey = (layout.__name__, grid)
+            if lkey not in built_cache:
+                b = build(boxes, cfg, spacing)
+                built_cache[lkey] = b
+                layouts.append({"layout": layout.__name__.strip("_"), "grid": grid, "particles": b.particles.n,
+                                "compile_s": b.compile_s, "build_s": b.build_s})
+            b = built_cache[lkey]
+            err, r = measure(b, c_max, cfl)
+            row = {
+                "case": name,
+                "setting": setting_name(grid, c_max, cfl),
+                "error": float(err) if math.isfinite(err) else None,
+                "wall_s": r.wall_s,
+                "grid": grid,
+                "c_max": c_max,
+                "cfl": cfl,
+                "particles": r.particles,
+                "steps": r.steps,
+                "dt_min": r.dt_min,
+                "dt_max": r.dt_max,
+                "scale_min": r.scale_min,
+                "diverged": r.diverged,
+            }
+            results[key] = row
+            rows.append({**row, "sweep": sweep})
+            log(f"  {name:14s} {row['setting']:32s} error {_pct(row['error']):>9s}  wall {r.wall_s:7.2f} s  "
+                f"{r.steps:6d} steps  {r.particles:6d} particles")
+        # free the layouts of this case that no later case shares
+        for lk in [k for k in built_cache if k[0] == layout.__name__]:
+            later = [n for n in names[names.index(name) + 1:] if CASES[n][1] is layout]
+            if not later:
+                built_cache.pop(lk).close()
+    for b in built_cache.values():
+        b.close()
+    return {
+        "backend": backend,
+        "quick": quick,
+        "rows": rows,
+        "bound_price": bound_price(rows),
+        "layouts": layouts,
+        "wave_speeds": {n: CASES[n][0].wave_speed for n in names},
+        "total_s": time.perf_counter() - t_start,
+    }
+
+
+def bound_price(rows: list[dict]) -> list[dict]:
+    """Per case, each c_max row against the unbounded row of the same grid and CFL: the error it
+    adds and the wall time it saves."""
+    out = []
+    for r in rows:
+        if r["sweep"] != "c_max" or r["c_max"] is None:
+            continue
+        ref = next((q for q in rows if q["case"] == r["case"] and q["sweep"] == "c_max" and q["c_max"] is None), None)
+        if ref is None:
+            continue
+        e, e0 = r["error"], ref["error"]
+        out.append({
+            "case": r["case"],
+            "c_max": r["c_max"],
+            "error": e,
+            "error_unbounded": e0,
+            "error_added": None if e is None or e0 is None else e - e0,
+            "wall_s": r["wall_s"],
+            "wall_s_unbounded": ref["wall_s"],
+            "speedup": ref["wall_s"] / r["wall_s"] if r["wall_s"] > 0 else None,
+            "steps": r["steps"],
+            "steps_unbounded": ref["steps"],
+        })
+    return out
+
+
+def _pct(e) -> str:
+    return "diverged" if e is None else f"{100 * e:.3g} %"
+
+
+def table(report: dict) -> str:
+    lines = [f"{'case':14s} {'sweep':6s} {'setting':32s} {'error':>10s} {'wall_s':>8s} {'steps':>7s}"]
+    for r in report["rows"]:
+        lines.append(f"{r['case']:14s} {r['sweep']:6s} {r['setting']:32s} {_pct(r['error']):>10s} "
+                     f"{r['wall_s']:8.2f} {r['steps']:7d}")
+    if report["bound_price"]:
+        lines.append("")
+        lines.append("price of the wave-speed bound (against c_max = none, same grid and CFL):")
+        lines.append(f"{'case':14s} {'c_max':>6s} {'error':>10s} {'unbounded':>10s} {'speedup':>8s}")
+        for p in report["bound_price"]:
+            sp = "-" if p["speedup"] is None else f"{p['speedup']:.2f}x"
+            lines.append(f"{p['case']:14s} {p['c_max']:6g} {_pct(p['error']):>10s} "
+                         f"{_pct(p['error_unbounded']):>10s} {sp:>8s}")
+    return "\n".join(lines)
+
+
+def plot(report: dict, path) -> None:
+    """Log-log error against wall time: one colour per case, marker per sweep; the grid sweep
+    joined by a line, c_max points labelled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5.5), dpi=120)
+    markers = {"grid": "o", "c_max": "s", "cfl": "^"}
+    cases = list(dict.fromkeys(r["case"] for r in report["rows"]))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, case in enumerate(cases):
+        col = colors[i % len(colors)]
+        for sweep, mk in markers.items():
+            pts = [r for r in report["rows"] if r["case"] == case and r["sweep"] == sweep and r["error"]]
+            if not pts:
+                continue
+            w = [max(r["wall_s"], 1e-3) for r in pts]
+            e = [max(r["error"], 1e-6) for r in pts]
+            ls = "-" if sweep == "grid" else "none"
+            ax.plot(w, e, marker=mk, color=col, linestyle=ls, label=f"{case} ({sweep})" if sweep == "grid" else None,
+                    markerfacecolor=col if sweep != "c_max" else "white")
+            if sweep == "c_max":
+                for r, wi, ei in zip(pts, w, e, strict=True):
+                    ax.annotate("none" if r["c_max"] is None else f"{r['c_max']:g}", (wi, ei), fontsize=7,
+                                xytext=(3, 3), textcoords="offset points", color=col)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time of the rollout (s)")
+    ax.set_ylabel("relative error")
+    ax.set_title("Error against run time (o grid sweep, □ c_max sweep [labels: c_max m/s], △ CFL sweep)",
+                 fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,132 @@
+"""Inference API used by the pipeline: ``predict_object``.
+
+The checkpoint (default: the shipped ``assets/predictor/predictor.pt``) and the text encoder are
+loaded once and cached across calls. Any number of points: the model sees a subsample of its
+``n_points`` (every known part keeps some points), and the result is propagated to all points by
+nearest neighbour, within the same known part where the part is known.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from app.predictor import DEFAULT_CHECKPOINT
+from app.predictor.dataset import normalize_points
+from app.predictor.encoders import default_text_encoder
+from app.predictor.train import load_checkpoint, stratified_subset
+
+_LOCK = threading.Lock()
+_MODELS: dict[tuple[str, float], tuple] = {}
+NU_OUT_MAX = 0.499
+
+
+def _load(checkpoint) -> tuple:
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    if not path.exists():
+        raise FileNotFoundError(f"predictor checkpoint {path} not found (train one with `physchoreo train`)")
+    key = (str(path.resolve()), path.stat().st_mtime)
+    with _LOCK:
+        if key not in _MODELS:
+            _MODELS.clear()
+            _MODELS[key] = load_checkpoint(path)
+        return _MODELS[key]
+
+
+def _propagate(src_x: np.ndarray, src_part: np.ndarray, dst_x: np.ndarray, dst_part: np.ndarray) -> np.ndarray:
+    """Index of the nearest source point for each destination point, same known part when possible."""
+    out = cKDTree(src_x).query(dst_x, k=1)[1].astype(np.int64)
+    for k in np.unique(dst_part[dst_part >= 0]):
+        s = np.nonzero(src_part == k)[0]
+        d = np.nonzero(dst_part == k)[0]
+        if len(s) and len(d):
+            out[d] = s[cKDTree(src_x[s]).query(dst_x[d], k=1)[1]]
+    return out
+
+
+def predict_object(points: np.ndarray, part_index: np.ndarray, part_prompts: list[str],
+                   global_prompt: str | None = None, checkpoint: str | Path | None = None,
+                   seed: int = 0) -> dict:
+    """Per-point physics of one object.
+
+    points: (N, 3) float32, any frame and scale (normalized internally).
+    part_index: (N,) int32, the prompt index of each point's known part, -1 where unknown.
+    part_prompts: K prompts (K >= 1; with K = 0 the global prompt describes the whole object).
+    global_prompt: the object's description, or None.
+
+    Returns dict: material (N,) int8 (engine.materials.MATERIALS order), E (N,) float32 Pa,
+    nu (N,) float32, rho (N,) float32 kg/m^3, assignment (N, K) float32 (rows sum to 1),
+    prompts (list[str], the K prompts used).
+    """
+    x = np.asarray(points, dtype=np.float32)
+    if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
+        raise ValueError(f"points must be (N, 3) with N > 0, got {x.shape}")
+    N = len(x)
+    pi = np.full(N, -1, np.int64) if part_index is None else np.asarray(part_index, dtype=np.int64).reshape(-1)
+    if len(pi) != N:
+        raise ValueError(f"part_index has {len(pi)} entries for {N} points")
+    prompts = [str(p) for p in (part_prompts or [])]
+    if not prompts:
+        prompts = [global_prompt or "an object"]
+        pi = np.where(pi >= 0, 0, -1)
+    K = len(prompts)
+    if pi.max(initial=-1) >= K or pi.min(initial=-1) < -1:
+        raise ValueError(f"part_index values must lie in [-1, {K - 1}]")
+    g = global_prompt if global_prompt else "; ".join(prompts)
+
+    model, seg, norm, _ = _load(checkpoint)
+    enc = default_text_encoder()
+    emb = enc.encode(prompts + [g])
+    os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+
+    xn = normalize_points(x)
+    n = min(model.cfg.n_points, N)
+    rng = np.random.default_rng(seed)
+    sub = stratified_subset(np.where(pi >= 0, pi, K), n, rng) if N > n else np.arange(N)
+    xs = torch.from_numpy(xn[sub]).unsqueeze(0)
+    region = torch.from_numpy(pi[sub]).unsqueeze(0)
+    T = torch.from_numpy(emb[:K]).unsqueeze(0)
+    t0 = torch.from_numpy(emb[K]).unsqueeze(0)
+    mask = torch.ones(1, K, dtype=torch.bool)
+    with torch.no_grad():
+        s = seg(xs) if (seg is not None and model.cfg.use_seg_prior) else None
+        out = model(xs, s, T, mask, t0, region)
+        tag = out["logits"][0].argmax(-1).numpy().astype(np.int8)
+        val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
+        A = out["assignment"][0].numpy().astype(np.float32)
+    nn_idx = _propagate(xn[sub], pi[sub], xn, pi) if N > n else np.arange(N)
+    logE, nu, logrho = val[nn_idx, 0], val[nn_idx, 1], val[nn_idx, 2]
+    A = A[nn_idx]
+    A = A / np.maximum(A.sum(1, keepdims=True), 1e-12)
+    return {
+        "material": tag[nn_idx],
+        "E": np.power(10.0, logE).astype(np.float32),
+        "nu": np.clip(nu, -0.99, NU_OUT_MAX).astype(np.float32),
+        "rho": np.power(10.0, logrho).astype(np.float32),
+        "assignment": A.astype(np.float32),
+        "prompts": prompts,
+    }
+
+
+def describe(result: dict, part_index: np.ndarray | None = None) -> list[dict]:
+    """Per-part summary (median E, nu, rho and majority material) of a predict_object result."""
+    from engine.materials import MATERIALS
+
+    pi = np.zeros(len(result["E"]), np.int64) if part_index is None else np.asarray(part_index)
+    rows = []
+    for k in np.unique(pi):
+        m = pi == k
+        rows.append({
+            "part": int(k),
+            "material": MATERIALS[int(np.bincount(result["material"][m].astype(np.int64), minlength=6).argmax())],
+            "E": float(np.median(result["E"][m])), "nu": float(np.median(result["nu"][m])),
+            "rho": float(np.median(result["rho"][m])),
+            "log10E": float(math.log10(float(np.median(result["E"][m])))),
+        })
+    return rows

@@ -1,0 +1,233 @@
+"""Evaluation: the Table-1-style table on our splits, baselines on the same points, and ablations.
+
+Metrics are per point (each sample's fixed point subset), averaged per sample then over samples:
+Mat.Acc (simulator material), mean absolute error of log10 E, nu and log10 rho, and their sum
+("Total Err.", as in Tables 4-5).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from app.predictor.dataset import CATEGORIES, SPLITS, load_or_generate
+from app.predictor.encoders import default_text_encoder
+from app.predictor.losses import LossWeights
+from app.predictor.materials_table import TABLE, lookup_names
+from app.predictor.model import ModelConfig
+from app.predictor.train import Data, TrainConfig, load_checkpoint, make_batch, run_model, train, write_json
+
+PAPER = {"acc": 0.789, "logE": 0.661, "nu": 0.061, "logrho": 0.249}
+EVAL_SPLITS = ("test", "heldout_cat", "heldout_phrase", "counterfactual")
+
+
+def _metric(pred_tag, pred_val, gt_tag, gt_val) -> np.ndarray:
+    """Per-sample rows [acc, |dlogE|, |dnu|, |dlogrho|] from per-point arrays (B,N), (B,N,3)."""
+    acc = (pred_tag == gt_tag).mean(1)
+    err = np.abs(pred_val - gt_val).mean(1)
+    return np.concatenate([acc[:, None], err], 1)
+
+
+def _summ(rows: list[np.ndarray]) -> dict:
+    m = np.concatenate(rows).mean(0)
+    return {"acc": float(m[0]), "logE": float(m[1]), "nu": float(m[2]), "logrho": float(m[3]),
+            "total": float(m[1] + m[2] + m[3]), "n": int(sum(len(r) for r in rows))}
+
+
+def split_indices(ds, max_samples: int) -> dict[str, np.ndarray]:
+    out = {s: ds.indices(s)[:max_samples] for s in ("test", "heldout_cat", "heldout_phrase")}
+    cf = np.concatenate([ds.indices(s)[ds.counterfactual[ds.indices(s)]] for s in ("test", "heldout_cat", "heldout_phrase")])
+    out["counterfactual"] = cf
+    return out
+
+
+@torch.no_grad()
+def eval_model(model, seg, norm, data: Data, idx: np.ndarray, region: str, prompts: str, seed: int = 7) -> dict:
+    model.eval()
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in range(0, len(idx), 64):
+        b = make_batch(data, idx[s:s + 64], model.cfg.n_points, rng, None, mode={"region": region, "prompts": prompts})
+        out = run_model(model, seg, b, norm)
+        pt = out["logits"].argmax(-1).numpy()
+        pv = norm.decode(out["reg"]).numpy()
+        rows.append(_metric(pt, pv, b["labels"].numpy(), b["target_phys"].numpy()))
+    return _summ(rows)
+
+
+class PriorBaseline:
+    """Category-and-part-name prior that ignores the text: the majority material and median values of
+    (category, part) in the train split; unseen categories fall back to the part name, then to all."""
+
+    def __init__(self, ds) -> None:
+        tr = ds.indices("train")
+        by_cp: dict[tuple, list] = {}
+        by_p: dict[str, list] = {}
+        allv = []
+        for i in tr:
+            cat = CATEGORIES[ds.category[i]]
+            for j in range(ds.n_parts[i]):
+                rec = (int(ds.tag[i, j]), ds.values[i, j])
+                by_cp.setdefault((cat.name, cat.parts[j].name), []).append(rec)
+                by_p.setdefault(cat.parts[j].name, []).append(rec)
+                allv.append(rec)
+        self.cp = {k: self._stat(v) for k, v in by_cp.items()}
+        self.p = {k: self._stat(v) for k, v in by_p.items()}
+        self.all = self._stat(allv)
+
+    @staticmethod
+    def _stat(recs):
+        tags = np.array([r[0] for r in recs])
+        vals = np.stack([r[1] for r in recs])
+        return int(np.bincount(tags, minlength=6).argmax()), np.median(vals, 0)
+
+    def part(self, cat: str, part: str):
+        return self.cp.get((cat, part)) or self.p.get(part) or self.all
+
+
+class TextLookupBaseline:
+    """Nearest material name (or synonym) by MiniLM cosine similarity to the prompt; its typical values."""
+
+    def __init__(self, encoder=None) -> None:
+        self.enc = encoder or default_text_encoder()
+        names = lookup_names()
+        self.keys = self.enc.encode([n for n, _ in names])
+        self.mat = np.array([i for _, i in names])
+
+    def predict(self, emb: np.ndarray):
+        j = self.mat[np.argmax(emb @ self.keys.T, axis=1)]
+        out = []
+        for i in j:
+            m = TABLE[i]
+            E, nu, rho = m.center()
+            out.append((m.tag_id, np.array([math.log10(E), nu, math.log10(rho)])))
+        return out
+
+
+def eval_baselines(ds, data: Data, idx: np.ndarray, prior: PriorBaseline, lookup: TextLookupBaseline) -> dict:
+    rows_p, rows_t = [], []
+    for i in idx:
+        cat = CATEGORIES[ds.category[i]]
+        part = data.part[i].numpy()
+        gt_tag = data.tag[i].numpy()[part]
+        gt_val = data.values[i].numpy()[part]
+        k = int(ds.n_parts[i])
+        pri = [prior.part(cat.name, cat.parts[j].name) for j in range(k)]
+        emb = data.emb[data.prompt_idx[i, :k]].numpy()
+        lk = lookup.predict(emb)
+        for preds, rows in ((pri, rows_p), (lk, rows_t)):
+            tag = np.array([p[0] for p in preds])[part]
+            val = np.stack([p[1] for p in preds])[part]
+            rows.append(_metric(tag[None], val[None], gt_tag[None], gt_val[None]))
+    return {"prior": _summ(rows_p), "lookup": _summ(rows_t)}
+
+
+def _fmt_row(name: str, m: dict) -> str:
+    return f"| {name} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | {m['logrho']:.3f} | {m['total']:.3f} | {m['n']} |"
+
+
+def markdown(res: dict) -> str:
+    lines = ["# Predictor evaluation", "", f"checkpoint: `{res['checkpoint']}`; command: `{res['command']}`", ""]
+    head = "| method | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ | samples |"
+    sep = "| --- | --- | --- | --- | --- | --- | --- |"
+    for split in EVAL_SPLITS:
+        lines += [f"## {split}", "", head, sep]
+        for name, m in res["splits"][split].items():
+            lines.append(_fmt_row(name, m))
+        lines.append("")
+    lines += ["Paper (Table 1, their data): Mat.Acc 0.789, log E 0.661, nu 0.061, log rho 0.249.", ""]
+    if "ablations" in res:
+        a = res["ablations"]
+        lines += [f"## Ablations (reduced budget: {a['minutes']} min of training each, same data and seed; "
+                  "no region given: the assignment alone decides)", "",
+                  "| variant | split | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ | best epoch |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for name, r in a["runs"].items():
+            for split in ("test", "heldout_cat"):
+                m = r[split]
+                lines.append(f"| {name} | {split} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | "
+                             f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+ABLATIONS = {
+    # Table 4 (one module removed from the full model) and (a): no text at all
+    "full (reduced budget)": {},
+    "(a) no text": {"model": {"use_text": False, "use_cross_attn": False, "use_assignment": False}},
+    "no cross-attention": {"model": {"use_cross_attn": False}},
+    "no dual stage": {"model": {"dual_stage": False}},
+    "no assignment": {"model": {"use_assignment": False}},
+    "no seg prior": {"model": {"use_seg_prior": False}},
+    # Table 5 (one loss removed)
+    "w/o L_assign": {"weights": {"assign": 0.0}},
+    "w/o L_smooth": {"weights": {"smooth": 0.0}},
+    "w/o L_con": {"weights": {"con": 0.0}},
+}
+
+
+def run_ablations(ds, data: Data, seg, base_cfg: ModelConfig, minutes: float, idx: dict, seed: int, log=print,
+                  tmp_dir: Path | None = None) -> dict:
+    tmp_dir = tmp_dir or Path(".cache/predictor/ablations")
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for name, ch in ABLATIONS.items():
+        mc = replace(base_cfg, **ch.get("model", {}))
+        w = replace(LossWeights(), **ch.get("weights", {}))
+        tc = TrainConfig(seed=seed, model=mc, weights=w, max_minutes=minutes, max_epochs=100, patience=10)
+        path = tmp_dir / ("abl_" + "".join(c if c.isalnum() else "_" for c in name) + ".pt")
+        t0 = time.time()
+        hist = train(tc, path, dataset=ds, data=data, seg=seg, log=lambda m, n=name: log(f"[{n}] {m}"))
+        model, _, norm, _ = load_checkpoint(path)
+        r = {"best_epoch": hist["best_epoch"], "stop_reason": hist["stop_reason"], "wall_s": time.time() - t0}
+        for split in ("test", "heldout_cat"):
+            r[split] = eval_model(model, seg, norm, data, idx[split], region="none", prompts="part")
+        log(f"ablation {name}: test {r['test']} heldout_cat {r['heldout_cat']}")
+        runs[name] = r
+    return {"minutes": minutes, "runs": runs}
+
+
+def run_evaluation(checkpoint: Path, out_dir: Path, max_samples: int = 400, ablations: bool = False,
+                   ablation_minutes: float = 3.0, seed: int = 0, log=print) -> dict:
+    torch.set_num_threads(2)
+    t0 = time.time()
+    model, seg, norm, ck = load_checkpoint(checkpoint)
+    ds = load_or_generate(seed)
+    data = Data(ds, model.cfg.n_points, seed=seed, knn=LossWeights().knn)
+    idx = split_indices(ds, max_samples)
+    if seg is not None:
+        data.attach_seg(seg, log)
+    prior, lookup = PriorBaseline(ds), TextLookupBaseline()
+    res = {"checkpoint": str(checkpoint), "command": f"physchoreo eval --max-samples {max_samples}"
+           + (f" --ablations --ablation-minutes {ablation_minutes}" if ablations else ""),
+           "paper": PAPER, "splits": {}, "splits_sizes": {s: int(len(ds.indices(s))) for s in SPLITS}}
+    for split in EVAL_SPLITS:
+        i = idx[split]
+        r = {
+            "ours, parts known (named mesh parts)": eval_model(model, seg, norm, data, i, "full", "part"),
+            "ours, parts unknown (assignment alone)": eval_model(model, seg, norm, data, i, "none", "part"),
+            "global prompt alone (ours, no part prompts)": eval_model(model, seg, norm, data, i, "none", "global"),
+        }
+        r.update({"category+part prior (no text)": None, "text lookup (nearest material name)": None})
+        b = eval_baselines(ds, data, i, prior, lookup)
+        r["category+part prior (no text)"] = b["prior"]
+        r["text lookup (nearest material name)"] = b["lookup"]
+        res["splits"][split] = r
+        log(f"{split}: " + json.dumps({k: {kk: round(vv, 4) for kk, vv in v.items()} for k, v in r.items()}))
+    if ablations:
+        res["ablations"] = run_ablations(ds, data, seg, model.cfg, ablation_minutes, idx, seed, log)
+    res["wall_s"] = time.time() - t0
+    out_dir = Path(out_dir)
+    write_json(out_dir / "predictor_metrics.json", res)
+    md = markdown(res)
+    tmp = out_dir / "predictor_metrics.md.tmp"
+    tmp.write_text(md)
+    tmp.replace(out_dir / "predictor_metrics.md")
+    print(md)
+    return res

@@ -1,0 +1,684 @@
+"""The viser glue of the authoring app: panels, scene nodes and callbacks over a :class:`Studio`.
+
+Everything that decides something lives in the Studio and the plain modules; this file only
+turns GUI events into Studio calls and Studio state into scene nodes and GUI values.
+Playback follows viser's record3d demo: one point-cloud node per frame, switched by visibility,
+so scrubbing sends two visibility flags, never the points.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from engine.materials import MATERIALS
+from engine.yamlio import InputError
+
+from .colors import COLOR_MODES
+from .keyframes import KIND_HELP, KINDS, describe, form_fields
+from .selection import CameraView
+from .studio import Job, Studio
+
+NEW_KEYFRAME = "(new keyframe)"
+REGIONS = ("all", "surface", "interior")
+
+
+def _err_text(exc: BaseException) -> str:
+    if isinstance(exc, InputError):
+        return "; ".join(str(p) for p in exc.problems)
+    return f"{exc.__class__.__name__}: {exc}"
+
+
+class ViewerApp:
+    """Builds the GUI on `server` for `studio` and keeps them in sync."""
+
+    def __init__(self, studio: Studio, server: Any):
+        self.studio = studio
+        self.server = server
+        self.frame_nodes: list[Any] = []
+        self.frame_shown = -1
+        self.playing = False
+        self._play_thread: threading.Thread | None = None
+        self._paint_cbs: list[Any] = []
+        self._stop = threading.Event()
+        self.last_error = ""
+        self.frame_switches: list[float] = []  # server-side time to issue each frame switch (s)
+        studio.on_job_end = self._on_job_end
+        self._setup_scene()
+        self._build_gui()
+        self.refresh_colors()
+        self.refresh_keyframes()
+        self._ticker = threading.Thread(target=self._tick, name="physchoreo-ticker", daemon=True)
+        self._ticker.start()
+
+    # ------------------------------------------------------------------ scene
+    def _setup_scene(self) -> None:
+        st, sv = self.studio, self.server
+        ps = st.particles
+        cam = st.base_scene.camera
+        lo, hi = ps.x.min(axis=0), ps.x.max(axis=0)
+        center = 0.5 * (lo + hi)
+        if cam is not None:
+            sv.initial_camera.position = tuple(cam.position)
+            sv.initial_camera.look_at = tuple(cam.look_at)
+            sv.initial_camera.fov = float(np.radians(cam.fov))
+        else:
+            size = float(np.max(hi - lo))
+            sv.initial_camera.position = tuple(center + np.array([1.6, -1.6, 1.1]) * max(size, 0.05))
+            sv.initial_camera.look_at = tuple(center)
+        sv.initial_camera.up = (0.0, 0.0, 1.0)
+        sv.scene.set_up_direction("+z")
+        extent = float(max(np.max(hi - lo), 0.1))
+        sv.scene.add_grid("/ground", width=4 * extent, height=4 * extent, cell_size=extent / 10, section_size=extent / 2, position=(center[0], center[1], 0.0))
+        from .colors import palette
+
+        self.mesh_nodes = []
+        pal = palette(len(st.mesh_part_names))
+        k = 0
+        for om in st.prep.meshes:
+            for pname, m in zip(om.part_names, om.parts, strict=True):
+                self.mesh_nodes.append(
+                    sv.scene.add_mesh_simple(
+                        f"/meshes/{om.name}/{pname}",
+                        np.asarray(m.vertices, np.float32),
+                        np.asarray(m.faces, np.uint32),
+                        color=tuple(int(c) for c in pal[k % len(pal)]),
+                        opacity=0.25,
+                        visible=False,
+                    )
+                )
+                k += 1
+        self.point_size = float(ps.spacing) * 1.2
+        self.rest_node = sv.scene.add_point_cloud(
+            "/particles", ps.x, np.full((ps.n, 3), 200, np.uint8), point_size=self.point_size, precision="float32"
+        )
+        self.sel_node = sv.scene.add_point_cloud(
+            "/selection", np.zeros((1, 3), np.float32), (255, 40, 40), point_size=self.point_size * 1.3, visible=False
+        )
+
+    # ------------------------------------------------------------------ GUI
+    def _build_gui(self) -> None:
+        st, gui = self.studio, self.server.gui
+        gui.configure_theme(control_width="large", show_share_button=False)
+        self.status = gui.add_markdown(self._status_text())
+        self.msg = gui.add_markdown("")
+        tabs = gui.add_tab_group()
+        self.tabs = tabs
+        with tabs.add_tab("Parts"):
+            self._build_parts(gui)
+        with tabs.add_tab("Fields"):
+            self._build_fields(gui)
+        with tabs.add_tab("Timeline"):
+            self._build_timeline(gui)
+        with tabs.add_tab("Simulate"):
+            self._build_simulate(gui)
+        with tabs.add_tab("Export"):
+            self._build_export(gui)
+        del st
+
+    def _status_text(self) -> str:
+        st = self.studio
+        saves = st.saves
+        return (
+            f"**{st.scene_path.name}** · {st.particles.n} particles · {len(st.part_names)} parts · "
+            f"{len(st.keyframes)} keyframes · saved: scene {saves['scene']}, paint {saves['paint']}, "
+            f"timeline {saves['timeline']}"
+        )
+
+    def _say(self, text: str, error: bool = False) -> None:
+        if error:
+            self.last_error = text
+        self.msg.content = ("**Error:** " if error else "") + text
+        self.status.content = self._status_text()
+
+    def _guard(self, fn):
+        """Wrap a callback: user errors are shown, never raised into viser."""
+
+        def run(*a, **kw):
+            try:
+                return fn(*a, **kw)
+            except InputError as exc:
+                self._say(_err_text(exc), error=True)
+            except Exception as exc:  # noqa: BLE001
+                traceback.print_exc()
+                self._say(_err_text(exc), error=True)
+
+        return run
+
+    # --- Parts
+    def _build_parts(self, gui) -> None:
+        st = self.studio
+        self.obj_dd = gui.add_dropdown("Object", st.particles.object_names)
+        self.obj_prompt = gui.add_text("Object prompt", st.object_prompts.get(self.obj_dd.value) or "")
+        self.part_dd = gui.add_dropdown("Part", st.part_names)
+        self.part_prompt = gui.add_text("Part prompt", st.part_prompts.get(self.part_dd.value, ""))
+        self.parts_md = gui.add_markdown(self._parts_text())
+
+        @self.obj_dd.on_update
+        def _(_e) -> None:
+            self.obj_prompt.value = st.object_prompts.get(self.obj_dd.value) or ""
+
+        @self.obj_prompt.on_update
+        @self._guard
+        def _(_e) -> None:
+            st.set_object_prompt(self.obj_dd.value, self.obj_prompt.value)
+            self._after_parts_change()
+
+        @self.part_dd.on_update
+        def _(_e) -> None:
+            self.part_prompt.value = st.part_prompts.get(self.part_dd.value, "")
+
+        @self.part_prompt.on_update
+        @self._guard
+        def _(_e) -> None:
+            st.set_prompt(self.part_dd.value, self.part_prompt.value)
+            self._after_parts_change()
+
+        with gui.add_folder("Paint"):
+            self.paint_cb = gui.add_checkbox("Paint mode", False, hint="drag: rectangle select; click: brush")
+            self.paint_action = gui.add_dropdown("Brush action", ("add", "remove", "replace"), initial_value="add")
+            self.brush = gui.add_slider("Brush radius", 0.005, 0.25, 0.005, 0.04)
+            self.visible_only = gui.add_checkbox("Visible points only", True)
+            self.sel_md = gui.add_markdown("Selected: 0")
+            clear = gui.add_button("Clear selection")
+            self.new_name = gui.add_text("New part name", "painted")
+            self.new_prompt = gui.add_text("New part prompt", "")
+            new_btn = gui.add_button("New part from selection")
+            add_btn = gui.add_button("Add selection to part")
+
+        self.predict_btn = gui.add_button("Predict changed parts", color="green")
+        self.predict_md = gui.add_markdown(f"Predictor: {st.predictor_name}")
+
+        @self.paint_cb.on_update
+        def _(_e) -> None:
+            self._set_paint_mode(self.paint_cb.value)
+
+        @clear.on_click
+        def _(_e) -> None:
+            st.clear_selection()
+            self._show_selection()
+
+        @new_btn.on_click
+        @self._guard
+        def _(_e) -> None:
+            full = st.new_part(self.new_name.value, self.new_prompt.value)
+            self._show_selection()
+            self._after_parts_change()
+            self.part_dd.value = full
+            self._say(f"new part {full} ({st.part_counts()[full]} particles)")
+
+        @add_btn.on_click
+        @self._guard
+        def _(_e) -> None:
+            n = st.add_to_part(self.part_dd.value)
+            self._show_selection()
+            self._after_parts_change()
+            self._say(f"{n} particles added to {self.part_dd.value}")
+
+        @self.predict_btn.on_click
+        @self._guard
+        def _(_e) -> None:
+            self.predict_btn.disabled = True
+            try:
+                t0 = time.perf_counter()
+                done = st.predict()
+                self._say(f"predicted {', '.join(done) or 'nothing (no change)'} in {time.perf_counter() - t0:.1f} s")
+                self.predict_md.content = f"Predictor: {st.predictor_name}"
+            finally:
+                self.predict_btn.disabled = False
+            self._after_parts_change()
+
+    def _parts_text(self) -> str:
+        st = self.studio
+        counts = st.part_counts()
+        stale = st.stale_objects()
+        lines = []
+        for n in st.part_names:
+            tag = " (painted)" if n in st.painted else ""
+            lines.append(f"- `{n}`{tag}: {counts[n]} particles — {st.part_prompts.get(n) or '(object prompt)'}")
+        if stale:
+            lines.append(f"\n**Changed since the last prediction:** {', '.join(stale)}")
+        return "\n".join(lines)
+
+    def _after_parts_change(self) -> None:
+        st = self.studio
+        names = st.part_names
+        cur = self.part_dd.value
+        self.part_dd.options = names
+        if cur in names:
+            self.part_dd.value = cur
+        self.parts_md.content = self._parts_text()
+        targets = st.targets()
+        if tuple(self.kf_target.options) != tuple(targets):
+            v = self.kf_target.value
+            self.kf_target.options = targets
+            if v in targets:
+                self.kf_target.value = v
+        self.status.content = self._status_text()
+        self.refresh_colors()
+        self.refresh_plot()
+
+    def _set_paint_mode(self, on: bool) -> None:
+        sc = self.server.scene
+        sc.remove_click_callback("all")
+        sc.remove_rect_select_callback("all")
+        if not on:
+            return
+
+        @sc.on_rect_select()
+        @self._guard
+        def _(ev) -> None:
+            cam = CameraView.from_client(ev.client.camera)
+            n = self.studio.select_rect(cam, ev.screen_min, ev.screen_max, self.paint_action.value, self.visible_only.value)
+            self._show_selection()
+            self._say(f"rectangle: {n} selected")
+
+        @sc.on_click()
+        @self._guard
+        def _(ev) -> None:
+            cam = CameraView.from_client(ev.client.camera)
+            n = self.studio.select_brush(
+                cam, ev.screen_pos, float(self.brush.value), self.paint_action.value, self.visible_only.value
+            )
+            self._show_selection()
+            self._say(f"brush: {n} selected")
+
+    def _show_selection(self) -> None:
+        st = self.studio
+        sel = st.selection
+        self.sel_md.content = f"Selected: {sel.size}"
+        if sel.size == 0:
+            self.sel_node.visible = False
+            return
+        self.sel_node = self.server.scene.add_point_cloud(
+            "/selection", st.particles.x[sel], (255, 40, 40), point_size=self.point_size * 1.3, precision="float32"
+        )
+
+    # --- Fields
+    def _build_fields(self, gui) -> None:
+        self.color_dd = gui.add_dropdown("Colour by", COLOR_MODES, initial_value="part")
+        self.legend = gui.add_html("")
+        self.show_meshes = gui.add_checkbox("Show meshes", False)
+        gui.add_markdown("**Per-part summary**")
+        self.summary_md = gui.add_markdown("")
+
+        @self.color_dd.on_update
+        def _(_e) -> None:
+            self.refresh_colors()
+            self._upload_frames()
+
+        @self.show_meshes.on_update
+        def _(_e) -> None:
+            for m in self.mesh_nodes:
+                m.visible = self.show_meshes.value
+
+    def refresh_colors(self) -> None:
+        from .colors import summary_markdown
+
+        st = self.studio
+        c, leg = st.colors(self.color_dd.value)
+        self.legend_data = leg
+        self.rest_node.colors = c
+        self.legend.content = leg.to_html()
+        self.summary_md.content = summary_markdown(st.summary())
+
+    # --- Timeline
+    def _build_timeline(self, gui) -> None:
+        st = self.studio
+        self.time_md = gui.add_markdown("Current time: 0 s (frame 0)")
+        self.kf_dd = gui.add_dropdown("Keyframes", (NEW_KEYFRAME,))
+        self.kf_kind = gui.add_dropdown("Kind", KINDS, initial_value="set")
+        self.kf_help = gui.add_markdown(KIND_HELP["set"])
+        self.kf_target = gui.add_dropdown("Target", st.targets())
+        self.kf_region = gui.add_dropdown("Region", REGIONS, initial_value="all")
+        self.kf_E = gui.add_text("E [Pa]", "")
+        self.kf_nu = gui.add_text("nu", "")
+        self.kf_rho = gui.add_text("rho [kg/m³]", "")
+        self.kf_tau = gui.add_number("tau [s]", 0.0, min=0.0, step=0.01)
+        self.kf_mat = gui.add_dropdown("Material", ("(none)", *MATERIALS), initial_value="(none)")
+        self.kf_vec = gui.add_text("Vector x, y, z", "")
+        self.kf_tend = gui.add_text("t end [s]", "")
+        self.kf_contact = gui.add_dropdown("Contact", ("ground", *st.particles.object_names), initial_value="ground")
+        add = gui.add_button("Add at current time", color="green")
+        upd = gui.add_button("Update selected")
+        dele = gui.add_button("Delete selected", color="red")
+        self.kf_list_md = gui.add_markdown("")
+        self.plot = gui.add_uplot(
+            data=(np.zeros(2), np.ones(2), np.ones(2)),
+            series=(
+                {"label": "t [s]"},
+                {"label": "E(t) [Pa]", "stroke": "#2f7ed8", "scale": "E", "width": 2},
+                {"label": "s(t)", "stroke": "#d8572f", "scale": "s", "width": 2},
+            ),
+            scales={"x": {"time": False}, "E": {"distr": 3}, "s": {"range": [0.0, 1.05]}},
+            axes=({}, {"scale": "E", "label": "E [Pa]"}, {"scale": "s", "side": 1, "label": "s", "grid": {"show": False}}),
+            title="schedule of the target",
+            aspect=1.6,
+        )
+
+        @self.kf_kind.on_update
+        def _(_e) -> None:
+            self.kf_help.content = KIND_HELP[self.kf_kind.value]
+
+        @self.kf_target.on_update
+        def _(_e) -> None:
+            self.refresh_plot()
+
+        @self.kf_dd.on_update
+        def _(_e) -> None:
+            i = self._kf_index()
+            if i is not None:
+                self._fill_form(st.keyframes[i])
+
+        @add.on_click
+        @self._guard
+        def _(_e) -> None:
+            i = st.add_keyframe(**self._form(self.current_time()))
+            self.refresh_keyframes(select=i)
+            self._say(f"keyframe added: {describe(st.keyframes[i])}")
+            self._after_timeline_edit()
+
+        @upd.on_click
+        @self._guard
+        def _(_e) -> None:
+            i = self._kf_index()
+            if i is None:
+                raise InputError([])
+            t = form_fields(st.keyframes[i])["t"]
+            j = st.update_keyframe(i, **self._form(t))
+            self.refresh_keyframes(select=j)
+            self._say(f"keyframe updated: {describe(st.keyframes[j])}")
+            self._after_timeline_edit()
+
+        @dele.on_click
+        @self._guard
+        def _(_e) -> None:
+            i = self._kf_index()
+            if i is None:
+                return
+            st.delete_keyframe(i)
+            self.refresh_keyframes()
+            self._say("keyframe deleted")
+            self._after_timeline_edit()
+
+    def _kf_index(self) -> int | None:
+        v = self.kf_dd.value
+        if v == NEW_KEYFRAME:
+            return None
+        try:
+            return int(v.split(" ", 1)[0].lstrip("#"))
+        except ValueError:
+            return None
+
+    def _form(self, t: float) -> dict:
+        mat = self.kf_mat.value
+        return dict(
+            kind=self.kf_kind.value,
+            t=t,
+            target=self.kf_target.value,
+            region=self.kf_region.value,
+            E=self.kf_E.value,
+            nu=self.kf_nu.value,
+            rho=self.kf_rho.value,
+            tau=self.kf_tau.value,
+            material=None if mat == "(none)" else mat,
+            vector=self.kf_vec.value,
+            t_end=self.kf_tend.value,
+            contact=self.kf_contact.value,
+        )
+
+    def _fill_form(self, kf: dict) -> None:
+        f = form_fields(kf)
+        self.kf_kind.value = f["kind"]
+        if f["target"] in self.kf_target.options:
+            self.kf_target.value = f["target"]
+        self.kf_region.value = f["region"]
+        for box, key in ((self.kf_E, "E"), (self.kf_nu, "nu"), (self.kf_rho, "rho")):
+            box.value = "" if f[key] is None else f"{f[key]:g}"
+        self.kf_tau.value = f["tau"]
+        self.kf_mat.value = f["material"] or "(none)"
+        self.kf_vec.value = "" if f["vector"] is None else ", ".join(f"{v:g}" for v in f["vector"])
+        self.kf_tend.value = "" if f["t_end"] is None else f"{f['t_end']:g}"
+        if f["contact"]:
+            self.kf_contact.value = f["contact"]
+
+    def refresh_keyframes(self, select: int | None = None) -> None:
+        st = self.studio
+        opts = [NEW_KEYFRAME] + [f"#{i} {describe(k)}" for i, k in enumerate(st.keyframes)]
+        self.kf_dd.options = opts
+        self.kf_dd.value = opts[select + 1] if select is not None and select + 1 < len(opts) else NEW_KEYFRAME
+        self.kf_list_md.content = "\n".join(f"{i}. {describe(k)}" for i, k in enumerate(st.keyframes)) or "(no keyframes)"
+        self.status.content = self._status_text()
+        self.refresh_plot()
+
+    def refresh_plot(self) -> None:
+        try:
+            d = self.studio.schedule(self.kf_target.value)
+        except Exception as exc:  # noqa: BLE001  (a plot must never break the panel)
+            self.plot_data = None
+            self._say(f"schedule plot: {_err_text(exc)}", error=True)
+            return
+        self.plot_data = d
+        E = np.where(np.isfinite(d["E"]), d["E"], np.nan)
+        self.plot.data = (d["t"], E, d["s"])
+
+    def _after_timeline_edit(self) -> None:
+        if self.studio.result is not None and self.auto_resim.value and not self.studio.sim_job.running:
+            self._start_sim()
+
+    # --- Simulate / playback
+    def _build_simulate(self, gui) -> None:
+        st = self.studio
+        sim = st.base_scene.sim
+        gui.add_markdown(f"{sim.duration:g} s at {sim.fps:g} fps ({sim.n_frames} frames), grid {sim.grid}")
+        self.sim_btn = gui.add_button("Simulate", color="green")
+        self.cancel_btn = gui.add_button("Cancel", disabled=True, color="red")
+        self.sim_bar = gui.add_progress_bar(0.0, animated=False)
+        self.sim_md = gui.add_markdown("not simulated yet")
+        self.auto_resim = gui.add_checkbox("Re-simulate after edits", True)
+        self.play_btn = gui.add_button("Play")
+        self.pause_btn = gui.add_button("Pause")
+        self.frame_slider = gui.add_slider("Frame", 0, max(sim.n_frames - 1, 1), 1, 0, disabled=True)
+        self.fps_num = gui.add_number("fps", float(sim.fps), min=1.0, max=240.0, step=1.0)
+        self.show_rest = gui.add_checkbox("Show rest particles", True)
+
+        @self.sim_btn.on_click
+        @self._guard
+        def _(_e) -> None:
+            self._start_sim()
+
+        @self.cancel_btn.on_click
+        def _(_e) -> None:
+            st.cancel()
+            st.cancel(st.export_job)
+
+        @self.play_btn.on_click
+        def _(_e) -> None:
+            self.play()
+
+        @self.pause_btn.on_click
+        def _(_e) -> None:
+            self.playing = False
+
+        @self.frame_slider.on_update
+        def _(_e) -> None:
+            self.show_frame(int(self.frame_slider.value))
+
+        @self.show_rest.on_update
+        def _(_e) -> None:
+            self._update_rest_visibility()
+
+    def _start_sim(self) -> None:
+        self.playing = False
+        self.studio.simulate()
+        self.sim_btn.disabled = True
+        self.cancel_btn.disabled = False
+        self.sim_md.content = "running…"
+
+    def current_time(self) -> float:
+        fps = float(self.studio.base_scene.sim.fps)
+        return float(self.frame_slider.value) / fps
+
+    def _tick(self) -> None:
+        while not self._stop.wait(0.25):
+            for job, bar, md in ((self.studio.sim_job, self.sim_bar, self.sim_md), (self.studio.export_job, self.exp_bar, self.exp_md)):
+                if job.running:
+                    bar.value = 100.0 * job.progress
+                    md.content = f"running: {job.message}"
+
+    def _on_job_end(self, job: Job) -> None:
+        if job.kind == "simulate":
+            self.sim_btn.disabled = False
+            self.cancel_btn.disabled = True
+            self.sim_bar.value = 100.0 * job.progress
+            self.sim_md.content = f"{job.state}: {job.message} ({job.finished - job.started:.1f} s)"
+            if job.state in ("done", "diverged"):
+                self._upload_frames()
+        else:
+            self.exp_bar.value = 100.0 * job.progress
+            self.exp_md.content = f"{job.state}: {job.message}"
+            self._refresh_downloads()
+        self.status.content = self._status_text()
+
+    def _upload_frames(self) -> None:
+        """One point cloud per frame, all hidden but the current one."""
+        st = self.studio
+        res = st.result
+        if res is None:
+            return
+        cols, _ = st.frame_colors(self.color_dd.value)
+        sv = self.server
+        nf = len(res.times)
+        keep = min(max(self.frame_shown, 0), nf - 1)
+        with sv.atomic():
+            for node in self.frame_nodes[nf:]:
+                node.remove()
+            nodes = []
+            for i in range(nf):
+                nodes.append(
+                    sv.scene.add_point_cloud(
+                        f"/frames/f{i:04d}", res.positions[i], cols[i], point_size=self.point_size,
+                        precision="float32", visible=i == keep,
+                    )
+                )
+            self.frame_nodes = nodes
+        self.frame_shown = keep
+        self.frame_slider.max = max(nf - 1, 1)
+        self.frame_slider.disabled = False
+        self._update_rest_visibility()
+
+    def _update_rest_visibility(self) -> None:
+        has_frames = bool(self.frame_nodes)
+        self.rest_node.visible = self.show_rest.value or not has_frames
+        if has_frames and self.frame_shown >= 0:
+            self.frame_nodes[self.frame_shown].visible = not self.show_rest.value
+
+    def show_frame(self, i: int) -> None:
+        """Switch the visible frame node (two visibility messages)."""
+        t0 = time.perf_counter()
+        fps = float(self.studio.base_scene.sim.fps)
+        self.time_md.content = f"Current time: {i / fps:.3f} s (frame {i})"
+        if not self.frame_nodes:
+            return
+        i = max(0, min(i, len(self.frame_nodes) - 1))
+        if self.show_rest.value:  # scrubbing means looking at the rollout
+            self.show_rest.value = False
+            self.rest_node.visible = False
+        with self.server.atomic():
+            if 0 <= self.frame_shown < len(self.frame_nodes) and self.frame_shown != i:
+                self.frame_nodes[self.frame_shown].visible = False
+            self.frame_nodes[i].visible = True
+        self.frame_shown = i
+        self.frame_switches.append(time.perf_counter() - t0)
+
+    def play(self) -> None:
+        if not self.frame_nodes or self.playing:
+            return
+        self.playing = True
+
+        def loop() -> None:
+            while self.playing and not self._stop.is_set():
+                nxt = (int(self.frame_slider.value) + 1) % len(self.frame_nodes)
+                self.frame_slider.value = nxt
+                self.show_frame(nxt)
+                time.sleep(1.0 / max(float(self.fps_num.value), 1.0))
+
+        self._play_thread = threading.Thread(target=loop, name="physchoreo-play", daemon=True)
+        self._play_thread.start()
+
+    # --- Export
+    def _build_export(self, gui) -> None:
+        st = self.studio
+        self.exp_folder = gui.add_text("Folder", str(st.out_dir.relative_to(st.folder)), hint="inside the scene's folder")
+        self.exp_video = gui.add_checkbox("Video (tracking + depth)", True)
+        self.exp_rrd = gui.add_checkbox("Rerun .rrd", True)
+        self.exp_ply = gui.add_checkbox("PLY sequence", True)
+        self.exp_frames = gui.add_number("Video frames (4k+1)", 121, min=5, step=4)
+        self.exp_fps = gui.add_number("Video fps", 24.0, min=1.0, step=1.0)
+        self.exp_size = gui.add_text("Size WxH", "1280x704")
+        exp_btn = gui.add_button("Export", color="green")
+        self.exp_bar = gui.add_progress_bar(0.0)
+        self.exp_md = gui.add_markdown("")
+        self.dl_buttons: dict[str, Any] = {}
+        for name in ("video", "depth video", "rrd", "ply"):
+            b = gui.add_button(f"Download {name}", visible=False)
+            self.dl_buttons[name] = b
+            b.on_click(self._guard(lambda e, n=name: self._download(e, n)))
+
+        @exp_btn.on_click
+        @self._guard
+        def _(_e) -> None:
+            w, h = (int(v) for v in self.exp_size.value.lower().split("x"))
+            st.export(
+                self.exp_folder.value, video=self.exp_video.value, rrd=self.exp_rrd.value, ply=self.exp_ply.value,
+                frames=int(self.exp_frames.value), fps=float(self.exp_fps.value), size=(w, h),
+            )
+            self.exp_md.content = "running…"
+
+    def _refresh_downloads(self) -> None:
+        for name, b in self.dl_buttons.items():
+            b.visible = name in self.studio.exports
+
+    def _download(self, event, name: str) -> None:
+        fname, data = self.studio.download(name)
+        event.client.send_file_download(fname, data, save_immediately=True)
+        self._say(f"sent {fname} ({len(data) / 1e6:.1f} MB)")
+
+    def close(self) -> None:
+        self.playing = False
+        self._stop.set()
+
+
+def make_app(studio: Studio, host: str = "127.0.0.1", port: int = 8080) -> ViewerApp:
+    """Start a viser server on host:port for `studio` (never 0.0.0.0 unless asked)."""
+    import viser
+
+    server = viser.ViserServer(host=host, port=port, label="PhysChoreo Studio", verbose=False)
+    return ViewerApp(studio, server)
+
+
+def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
+    """`physchoreo view`: load, print the URL, serve until Ctrl-C."""
+    print(f"loading {scene_path} …", flush=True)
+    studio = Studio(scene_path, timeline)
+    app = make_app(studio, host=host, port=port)
+    shown = "127.0.0.1" if host in ("127.0.0.1", "localhost") else host
+    print(f"PhysChoreo Studio: http://{shown}:{app.server.get_port()}  (Ctrl-C to stop)", flush=True)
+    print(f"  scene {studio.scene_path}; timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.close()
+        app.server.stop()
+    return 0
+
+
+__all__ = ["ViewerApp", "make_app", "serve", "Path"]

@@ -1,0 +1,102 @@
+"""Benchmarks: quick mode of each command writes its JSON + PNG with the documented rows, and
+the measured figures make physical sense (the bound's price on the bar is the predicted one,
+our solver and the reference kernel move the particles alike, every stability case is finite)."""
+
+import argparse
+import json
+import math
+
+import numpy as np
+import pytest
+
+from app.bench import add_bench_args, run_bench
+from app.bench.accuracy import BAR_C, _crossing_period, bound_price
+from app.bench.stability import cases
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _run(tmp_path, which, capsys):
+    args = add_bench_args(argparse.ArgumentParser()).parse_args([which, "--out", str(tmp_path), "--quick"])
+    rc = run_bench(args)
+    out = capsys.readouterr().out
+    report = json.loads((tmp_path / f"{which}.json").read_text())
+    assert (tmp_path / f"{which}.png").read_bytes()[:8] == PNG
+    return rc, report, out
+
+
+def test_accuracy_quick(tmp_path, capsys):
+    rc, rep, out = _run(tmp_path, "accuracy", capsys)
+    assert rc == 0
+    rows = rep["rows"]
+    assert {"case", "setting", "error", "wall_s"} <= set(rows[0])
+    assert len({r["case"] for r in rows}) >= 3
+    for case in {r["case"] for r in rows}:
+        assert {r["sweep"] for r in rows if r["case"] == case} == {"grid", "c_max", "cfl"}
+        unb = [r for r in rows if r["case"] == case and r["c_max"] is None]
+        assert all(r["error"] is not None and r["error"] < 0.2 for r in unb), unb
+    # price of the bound on the bar: the period grows by c / c_max, so the error is c / c_max - 1
+    bar = next(p for p in rep["bound_price"] if p["case"] == "axial_bar" and p["c_max"] == 15.0)
+    assert bar["error"] == pytest.approx(BAR_C / 15.0 - 1.0, abs=0.1)
+    assert bar["steps"] < bar["steps_unbounded"]
+    assert "price of the wave-speed bound" in out
+
+
+def test_stability_quick_all_finite(tmp_path, capsys):
+    rc, rep, out = _run(tmp_path, "stability", capsys)
+    rows = rep["rows"]
+    assert {"case", "finite", "inside", "energy_growth", "wall_s"} <= set(rows[0])
+    bad = [r["case"] for r in rows if not (r["finite"] and r["inside"])]
+    assert bad == [] and rc == 0
+    assert all(r["energy_growth"] < 0.05 for r in rows), [(r["case"], r["energy_growth"]) for r in rows]
+
+
+def test_stability_case_list_covers_the_extremes():
+    cs = cases()
+    assert len(cs) >= 20
+    assert min(c.E for c in cs) <= 1e2 and max(c.E for c in cs) >= 1e12
+    assert min(c.nu for c in cs) == 0.0 and max(c.nu for c in cs) >= 0.499
+    assert min(c.rho for c in cs) <= 1 and max(c.rho for c in cs) >= 20000
+    assert any(max(abs(v) for v in c.v0) >= 50 for c in cs)
+    assert any(max(abs(a) for a in c.accel) >= 1e4 for c in cs)
+    swaps = {(c.material, c.swap_to) for c in cs if c.swap_to}
+    assert len(swaps) == 30  # every ordered pair of the six materials
+
+
+def test_speed_quick(tmp_path, capsys):
+    rc, rep, out = _run(tmp_path, "speed", capsys)
+    assert rc == 0
+    row = rep["rows"][0]
+    assert row["ours_throughput"] > 0 and row["reference_throughput"] > 0
+    assert rep["ratio_vs_reference"] == pytest.approx(row["ours_throughput"] / row["reference_throughput"])
+    # same particles, grid and dt: the two solvers move the block the same way
+    assert row["max_position_difference_m"] < 1e-4
+    assert row["field_bytes_per_particle"] is None or row["field_bytes_per_particle"] > 50
+
+
+def test_crossing_period_of_a_sine():
+    t = np.linspace(0, 0.25, 400)
+    u = 0.01 * np.sin(2 * np.pi * t / 0.1)
+    assert _crossing_period(t, u) == pytest.approx(0.1, rel=1e-3)
+    assert math.isnan(_crossing_period(t[:10], u[:10]))
+
+
+def test_bound_price_rows():
+    rows = [
+        {"case": "a", "sweep": "c_max", "c_max": None, "error": 0.01, "wall_s": 4.0, "steps": 400},
+        {"case": "a", "sweep": "c_max", "c_max": 10.0, "error": 0.05, "wall_s": 1.0, "steps": 100},
+        {"case": "a", "sweep": "grid", "c_max": None, "error": 0.02, "wall_s": 2.0, "steps": 200},
+    ]
+    (p,) = bound_price(rows)
+    assert p["speedup"] == 4.0 and p["error_added"] == pytest.approx(0.04)
+
+
+@pytest.mark.slow
+def test_accuracy_error_falls_with_run_time(tmp_path):
+    """Full sweep: along the grid sweep of every case the finest grid beats the coarsest."""
+    from app.bench.accuracy import run_accuracy
+
+    rep = run_accuracy(quick=False, log=lambda s: None)
+    for case in {r["case"] for r in rep["rows"]}:
+        g = sorted((r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["wall_s"])
+        assert g[-1]["error"] < g[0]["error"], case

@@ -1,0 +1,270 @@
+"""End to end in a real headless Chromium (Debian's /usr/bin/chromium driven by Playwright):
+load, paint a region and give it a prompt, predict, add a keyframe, simulate, scrub, add a
+keyframe after frame 3 (re-simulated from its checkpoint), export and download, reload and
+reopen. Asserts on what the app then holds and on the saved files. Screenshots go to
+test-artifacts/viewer/ (and the README's panel shots to docs/screenshots/).
+
+The viewer runs in this process (a thread), so the test can read its state directly.
+"""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.app.viewer_util import tiny_scene
+
+CHROMIUM = Path("/usr/bin/chromium")
+ROOT = Path(__file__).resolve().parents[2]
+ARTIFACTS = ROOT / "test-artifacts" / "viewer"
+SHOTS = ROOT / "docs" / "screenshots"
+LAUNCH_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
+]
+
+JS_VISIBLE = """(name) => {
+  const m = window.__viserMutable;
+  const o = m && m.nodeRefFromName ? m.nodeRefFromName[name] : null;
+  return o ? o.visible : null;
+}"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until(cond, timeout: float = 30.0, what: str = "condition", step: float = 0.1):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def gui_row(page, label: str):
+    lab = page.locator("label", has_text=label).first
+    return lab.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]")
+
+
+def fill(page, label: str, text: str) -> None:
+    box = gui_row(page, label).locator("input:not([type='hidden'])").last
+    box.fill(text)
+    box.press("Enter")
+
+
+def choose(page, label: str, option: str) -> None:
+    gui_row(page, label).locator("input:not([type='hidden'])").first.click()
+    page.get_by_role("option", name=option, exact=True).first.click()
+
+
+def shot(page, name: str, readme: bool = False) -> None:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.wait_for_timeout(400)
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
+    if readme:
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        shutil.copy(ARTIFACTS / f"{name}.png", SHOTS / f"{name}.png")
+
+
+def connect(page, port: int) -> None:
+    page.goto(f"http://127.0.0.1:{port}")
+    page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
+    page.wait_for_function(f"(name) => ({JS_VISIBLE})(name) === true", arg="/particles", timeout=60_000)
+    # the "software WebGL" notice covers part of the canvas: close it when it is there
+    page.wait_for_timeout(500)
+    for b in page.locator(".mantine-Notification-closeButton").all():
+        try:
+            b.click(timeout=1000)
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def test_viewer_end_to_end(tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    from app.viewer import files
+    from app.viewer.app import make_app
+    from app.viewer.selection import CameraView, project
+    from app.viewer.studio import Studio
+
+    scene_path = tiny_scene(tmp_path / "scene", duration=0.25, grid=36, two_objects=False)
+    studio = Studio(scene_path)
+    port = free_port()
+    app = make_app(studio, host="127.0.0.1", port=port)
+    assert app.server.get_host() == "127.0.0.1"
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=LAUNCH_ARGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800}, accept_downloads=True)
+            connect(page, port)
+            n = studio.particles.n
+            assert 300 < n < 5000
+            shot(page, "parts", readme=True)
+
+            # ---- paint: rectangle over the upper part of the jelly
+            gui_row(page, "Paint mode").locator("input").first.check()
+            wait_until(lambda: app.paint_cb.value, 5, "paint mode")
+            page.wait_for_timeout(800)  # the client learns about the rect-select callback
+            canvas = page.locator("canvas").first.bounding_box()
+            x0, y0, x1, y1 = 560, 300, 720, 400
+            page.mouse.move(x0, y0)
+            page.mouse.down()
+            page.mouse.move(x1, y1, steps=12)
+            page.mouse.up()
+            wait_until(lambda: studio.selection.size > 0, 15, "a selection")
+            sel = studio.selection.copy()
+            assert sel.size < n
+            # the selected particles project into the dragged rectangle with the browser's camera
+            client = next(iter(app.server.get_clients().values()))
+            cam = CameraView.from_client(client.camera)
+            uv, z = project(studio.particles.x, cam)
+            lo = np.array([(x0 - canvas["x"]) / canvas["width"], (y0 - canvas["y"]) / canvas["height"]])
+            hi = np.array([(x1 - canvas["x"]) / canvas["width"], (y1 - canvas["y"]) / canvas["height"]])
+            assert np.all(uv[sel] >= lo - 0.01) and np.all(uv[sel] <= hi + 0.01)
+            inside = np.flatnonzero(np.all((uv >= lo) & (uv <= hi), axis=1))
+            assert z[sel].mean() < z[inside].mean()  # the visible (front) particles, not all behind
+            wait_until(lambda: page.evaluate(JS_VISIBLE, "/selection") is True, 10, "the selection overlay")
+            shot(page, "paint")
+
+            fill(page, "New part name", "crust")
+            fill(page, "New part prompt", "a crisp caramel crust")
+            wait_until(lambda: app.new_prompt.value == "a crisp caramel crust", 5, "the prompt text")
+            page.get_by_role("button", name="New part from selection").click()
+            wait_until(lambda: "jelly/crust" in studio.part_names, 10, "the new part")
+            assert studio.part_counts()["jelly/crust"] == sel.size
+            assert studio.painted == {"jelly/crust": "a crisp caramel crust"}
+            assert studio.stale_objects() == ["jelly"]
+
+            page.get_by_role("button", name="Predict changed parts").click()
+            wait_until(lambda: studio.stale_objects() == [] and "predicted jelly" in app.msg.content, 120, "prediction")
+            assert "jelly: a crisp caramel crust" in studio.assignment()[1]
+
+            # ---- Fields: colour by E (log legend)
+            page.get_by_role("tab", name="Fields").click()
+            choose(page, "Colour by", "E")
+            wait_until(lambda: app.legend_data.title == "E", 10, "the E legend")
+            assert app.legend_data.log and app.legend_data.lo > 0
+            assert "jelly/crust" in app.summary_md.content
+            shot(page, "fields", readme=True)
+
+            # ---- Timeline: soften the crust from t = 0
+            page.get_by_role("tab", name="Timeline").click()
+            choose(page, "Target", "jelly/crust")
+            fill(page, "E [Pa]", "2e4")
+            fill(page, "tau [s]", "0.02")
+            wait_until(lambda: app.kf_E.value == "2e4" and abs(app.kf_tau.value - 0.02) < 1e-9, 5, "the form")
+            page.get_by_role("button", name="Add at current time").click()
+            wait_until(lambda: len(studio.keyframes) == 1, 10, "the keyframe")
+            assert studio.keyframes[0] == {"t": 0.0, "target": "jelly/crust", "set": {"E": 20000.0}, "tau": 0.02}
+            # the schedule plot of the target follows: E(t) reaches the new value
+            wait_until(lambda: abs(app.plot_data["E"][-1] - 2e4) < 20, 10, "the schedule plot")
+            assert app.plot_data["E"][0] < app.plot_data["E"][-1]
+            shot(page, "timeline", readme=True)
+
+            # ---- Simulate
+            page.get_by_role("tab", name="Simulate").click()
+            page.get_by_role("button", name="Simulate", exact=True).click()
+            wait_until(lambda: studio.sim_job.state not in ("idle", "running"), 400, "the simulation", step=0.5)
+            assert studio.sim_job.state == "done", studio.sim_job.message
+            nf = studio.base_scene.sim.n_frames
+            assert len(studio.result.times) == nf and len(app.frame_nodes) == nf
+            wait_until(lambda: page.evaluate(JS_VISIBLE, f"/frames/f{nf - 1:04d}") is not None, 30, "frame nodes")
+            first = studio.result.positions.copy()
+
+            # ---- scrub to frame 3 (the slider's number box)
+            fill(page, "Frame", "3")
+            wait_until(lambda: page.evaluate(JS_VISIBLE, "/frames/f0003") is True, 10, "frame 3 shown")
+            assert page.evaluate(JS_VISIBLE, "/frames/f0000") is False
+            assert app.frame_shown == 3 and app.current_time() == pytest.approx(3 / 24)
+            shot(page, "simulate", readme=True)
+
+            # ---- an edit after frame 3 re-simulates from the checkpoint of frame 3
+            page.get_by_role("tab", name="Timeline").click()
+            choose(page, "Kind", "impulse")
+            choose(page, "Target", "jelly")
+            fill(page, "Vector x, y, z", "0, 0, 1")
+            wait_until(lambda: app.kf_vec.value == "0, 0, 1" and app.kf_kind.value == "impulse", 5, "the form")
+            page.get_by_role("button", name="Add at current time").click()
+            wait_until(lambda: len(studio.keyframes) == 2, 10, "the second keyframe")
+            assert studio.keyframes[1] == {"t": 0.125, "target": "jelly", "impulse": [0.0, 0.0, 1.0]}
+            wait_until(lambda: studio.sim_job.state == "running" or studio.last_resim_frame == 3, 10, "re-simulation start")
+            wait_until(lambda: studio.sim_job.state not in ("idle", "running"), 300, "the re-simulation", step=0.5)
+            assert studio.sim_job.state == "done", studio.sim_job.message
+            assert studio.last_resim_frame == 3
+            pos = studio.result.positions
+            assert np.array_equal(pos[:4], first[:4])
+            assert pos[-1][:, 2].mean() > first[-1][:, 2].mean() + 0.02  # the impulse lifted it
+
+            # ---- play a little, then pause
+            page.get_by_role("tab", name="Simulate").click()
+            page.get_by_role("button", name="Play").click()
+            wait_until(lambda: app.frame_shown != 3, 10, "playback")
+            page.get_by_role("button", name="Pause").click()
+            wait_until(lambda: not app._play_thread.is_alive(), 5, "pause")
+
+            # ---- Export: a path outside the scene's folder is refused, then a real export
+            page.get_by_role("tab", name="Export").click()
+            fill(page, "Folder", "../outside")
+            wait_until(lambda: app.exp_folder.value == "../outside", 5, "the folder text")
+            page.get_by_role("button", name="Export", exact=True).click()
+            wait_until(lambda: "refused" in app.last_error, 10, "the refusal")
+            assert not (tmp_path / "outside").exists()
+            fill(page, "Folder", "exports")
+            fill(page, "Video frames (4k+1)", "9")
+            fill(page, "Size WxH", "160x96")
+            wait_until(lambda: app.exp_size.value == "160x96" and app.exp_frames.value == 9, 5, "the export form")
+            page.get_by_role("button", name="Export", exact=True).click()
+            wait_until(lambda: studio.export_job.state not in ("idle", "running"), 240, "the export", step=0.5)
+            assert studio.export_job.state == "done", studio.export_job.message
+            out = scene_path.parent / "exports"
+            for f in ("control.mp4", "control_depth.mp4", "rollout.rrd"):
+                assert (out / f).stat().st_size > 0, f
+            assert len(list((out / "ply").glob("*.ply"))) == nf
+            btn = page.get_by_role("button", name="Download rrd")
+            btn.wait_for(state="visible", timeout=10_000)
+            with page.expect_download(timeout=30_000) as dl:
+                btn.click()
+            d = dl.value
+            assert d.suggested_filename == "rollout.rrd"
+            assert Path(d.path()).read_bytes() == (out / "rollout.rrd").read_bytes()
+            shot(page, "export", readme=True)
+
+            # ---- reload the page: the app shows the same state
+            page.reload()
+            connect(page, port)
+            assert "jelly/crust" in page.inner_text("body")
+            assert "2 keyframes" in page.inner_text("body")
+            browser.close()
+    finally:
+        app.close()
+        app.server.stop()
+
+    # ---- reopen from the files: every part, prompt, label and keyframe is back
+    assert files.paint_path(scene_path).is_file() and files.default_timeline_path(scene_path).is_file()
+    again = Studio(scene_path)
+    assert again.part_names == studio.part_names
+    assert np.array_equal(again.particles.part, studio.particles.part)
+    assert again.part_prompts == studio.part_prompts
+    assert again.painted == {"jelly/crust": "a crisp caramel crust"}
+    assert again.keyframes == studio.keyframes
