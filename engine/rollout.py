@@ -24,6 +24,9 @@ from .control import Control, Controller
 DT_FLOOR = 1e-9
 #: Growth limit of dt from one step to the next.
 DT_GROWTH = 1.5
+#: Key added to checkpointed sim states: the rollout's last dt, so that a resumed rollout takes
+#: the same steps (removed again before sim.set_state).
+PREV_DT_KEY = "rollout_prev_dt"
 
 
 @dataclass
@@ -76,10 +79,15 @@ def rollout(
     t_wall = time.perf_counter()
     n_frames = int(round(duration * fps)) + 1
     start = 0
+    prev_dt: float | None = None
     if start_state is not None:
         start = int(start_state[0])
-        sim.set_state(start_state[1])
+        st = dict(start_state[1])
+        pd = st.pop(PREV_DT_KEY, None)
+        sim.set_state(st)
         controller.set_state(start_state[2])
+        if pd is not None and math.isfinite(float(pd)):
+            prev_dt = float(pd)
     frame_t = np.arange(n_frames, dtype=np.float64) / float(fps)
     n = sim.n
     F = n_frames - start
@@ -105,14 +113,18 @@ def rollout(
         nu[i] = c.nu
         rho[i] = c.rho
 
+    def snapshot(frame: int) -> tuple:
+        st = sim.get_state()
+        st[PREV_DT_KEY] = np.float64(prev_dt if prev_dt is not None else math.nan)
+        return (frame, st, controller.get_state())
+
     t = float(frame_t[start])
     positions[0] = sim.positions()
-    last_good = (start, sim.get_state(), controller.get_state())
+    last_good = snapshot(start)
     if checkpoint_every_frame:
         checkpoints.append(last_good)
     if progress is not None:
         progress(start, n_frames)
-    prev_dt: float | None = None
     step = 0
     frames_done = 1
     first_control = True
@@ -163,7 +175,7 @@ def rollout(
         if c is not None:
             record_fields(i, c)
         frames_done = i + 1
-        last_good = (f, sim.get_state(), controller.get_state())
+        last_good = snapshot(f)
         if checkpoint_every_frame:
             checkpoints.append(last_good)
         if progress is not None:

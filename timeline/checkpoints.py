@@ -212,6 +212,12 @@ def _store_from(result: Any, ctrl: TimelineController, timeline: Timeline, fps: 
     )
 
 
+def _default_rollout() -> Callable:
+    from engine.rollout import rollout
+
+    return rollout
+
+
 def run_with_checkpoints(
     sim: Any,
     timeline: Timeline,
@@ -223,12 +229,9 @@ def run_with_checkpoints(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Any, CheckpointStore]:
     """A whole rollout that keeps a checkpoint at every frame. Returns (result, store)."""
-    if rollout_fn is None:
-        from engine.rollout import rollout as rollout_fn
+    run = rollout_fn if rollout_fn is not None else _default_rollout()
     ctrl = TimelineController(timeline, particles, fields, scene, track_contacts=True)
-    res = rollout_fn(
-        sim, ctrl, scene.sim.duration, scene.sim.fps, progress=progress, checkpoint_every_frame=True
-    )
+    res = run(sim, ctrl, scene.sim.duration, scene.sim.fps, progress=progress, checkpoint_every_frame=True)
     return res, _store_from(res, ctrl, timeline, scene.sim.fps)
 
 
@@ -268,8 +271,7 @@ def resimulate_from(
 
     Returns (merged result over all frames, the updated store, the frame simulation restarted
     from; -1 when nothing changed and the stored result is returned as it is)."""
-    if rollout_fn is None:
-        from engine.rollout import rollout as rollout_fn
+    run = rollout_fn if rollout_fn is not None else _default_rollout()
     t_change = change_time(store.timeline, new_timeline, store.first_contact, store.object_names)
     if t_change == float("inf"):
         store.timeline = new_timeline
@@ -280,7 +282,7 @@ def resimulate_from(
         # from the start: restore the initial state when the store has it
         first = store.before(0.0)
         start = None if first is None else (0, first.sim_state, ctrl.get_state())
-        res = rollout_fn(
+        res = run(
             sim,
             ctrl,
             scene.sim.duration,
@@ -292,7 +294,7 @@ def resimulate_from(
         new_store = _store_from(res, ctrl, new_timeline, scene.sim.fps)
         return res, new_store, 0
     replay_controller(ctrl, ck.t, store.step_t, store.first_contact)
-    res = rollout_fn(
+    res = run(
         sim,
         ctrl,
         scene.sim.duration,

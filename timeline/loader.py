@@ -263,8 +263,8 @@ def _keyframe(
             if "material" in s:
                 m = s["material"]
                 if not isinstance(m, str) or m not in MATERIALS:
-                    allowed = ", ".join(MATERIALS)
-                    msg = f"unknown material {m!r}{suggest(str(m), MATERIALS)}; allowed: {allowed}"
+                    six = ", ".join(MATERIALS)
+                    msg = f"unknown material {m!r}{suggest(str(m), MATERIALS)}; allowed: {six}"
                     ck.add(sp + ("material",), msg)
                 else:
                     kw["material"] = m
@@ -283,6 +283,8 @@ def _keyframe(
         ck.add(p, f"the keyframe does nothing; give one of: {', '.join(ACTIONS)}")
     if "gravity" in raw and "target" in raw:
         ck.add(p + ("target",), "gravity is global and takes no target; use acceleration to push one target")
+    if "gravity" in raw and "region" in raw:
+        ck.add(p + ("region",), "gravity is global and takes no region")
     if "gravity" in raw and has_when:
         ck.add(p + ("when",), "gravity changes are global: give a time t, not an event")
     if interval or "duration" in raw:
@@ -371,15 +373,18 @@ def read_timeline(
 def parse_timeline(
     data: Any,
     lines: dict | None,
-    path: str | Path,
+    path: str | Path | None,
     targets: Targets,
     duration: float | None,
 ) -> tuple[Timeline | None, list[Problem], list[str]]:
-    """Check parsed timeline data (as from YAML; the viewer passes its own dicts)."""
-    ck = Checker(path, lines or {})
+    """Check parsed timeline data (as from YAML; the viewer passes its own dicts). ``lines``
+    maps YAML paths to line numbers (None: no lines); ``targets`` is object -> part names
+    (``scene_targets``); ``duration`` the scene's, s (None: not checked)."""
+    ck = Checker(path if path is not None else "timeline", lines or {})
+    tl_path = Path(path) if path is not None else None
     warnings: list[str] = []
     if data is None:
-        return Timeline((), Path(path), duration, ()), [], []  # an empty file: no edits
+        return Timeline((), tl_path, duration, ()), [], []  # an empty file: no edits
     if not isinstance(data, dict):
         ck.add((), "the timeline must be a mapping with a 'keyframes' list")
         return None, ck.problems, warnings
@@ -403,7 +408,7 @@ def parse_timeline(
             )
     if ck.problems:
         return None, ck.problems, warnings
-    return Timeline(tuple(kfs), Path(path), duration, tuple(warnings)), [], warnings
+    return Timeline(tuple(kfs), tl_path, duration, tuple(warnings)), [], warnings
 
 
 def validate_timeline(path: str | Path, scene: Any) -> list[Problem]:

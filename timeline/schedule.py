@@ -27,6 +27,7 @@ in file order. ``control(t, dt)`` has no side effects (the rollout may call it t
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,8 @@ from .schema import SMOOTHED, Keyframe, Timeline
 
 #: Relative distance below which a transition counts as finished (θ snaps to θ̃).
 SNAP_RTOL = 1e-12
+#: Largest elapsed/tau undone when a keyframe fires inside a step (limits error growth: e^20).
+REWIND_MAX = 20.0
 #: Every this many commits, finished transitions are taken out of the active sets.
 SNAP_EVERY = 16
 #: Times within this (relative, at least absolute 1e-9 s) count as equal when firing keyframes.
@@ -60,7 +63,8 @@ def relax(theta, target, tau, dt: float):
     target = np.asarray(target, dtype=np.float64)
     tau = np.asarray(tau, dtype=np.float64)
     # (1 - gamma) = exp(-dt/tau) exactly; this form keeps full precision when gamma is near 1
-    keep = np.where(tau > 0, np.exp(-dt / np.where(tau > 0, tau, 1.0)), 0.0)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        keep = np.where(tau > 0, np.exp(-dt / np.where(tau > 0, tau, 1.0)), 0.0)
     return target + (theta - target) * keep
 
 
@@ -103,7 +107,7 @@ class TimelineController:
         )
         E, nu, rho = safe_values(fields.E, fields.nu, fields.rho)
         theta = {"E": E.astype(np.float64), "nu": nu.astype(np.float64), "rho": rho.astype(np.float64)}
-        self._init = {
+        self._init: dict[str, Any] = {
             "theta": theta,
             "material": np.asarray(fields.material, dtype=np.int8).copy(),
             "pinned": pinned_mask(particles, scene),
@@ -203,16 +207,21 @@ class TimelineController:
         """Caches of what does not move while the active sets stay as they are."""
         n = self.n
         self._full = {q: self._active[q].size > n // 8 for q in SMOOTHED}
-        self._inv_tau = {}
+        self._inv_tau: dict[str, Any] = {}
         for q in SMOOTHED:
             a = self._active[q]
             if a.size:
-                tau = self._tau[q] if self._full[q] else self._tau[q][a]
-                self._inv_tau[q] = np.where(tau > 0, 1.0 / np.where(tau > 0, tau, 1.0), 0.0)
+                taus = np.unique(self._tau[q][a])
+                if taus.size == 1:  # one time constant (the usual case): a scalar factor
+                    self._inv_tau[q] = 1.0 / max(float(taus[0]), 1e-300)
+                else:
+                    tau = self._tau[q] if self._full[q] else self._tau[q][a]
+                    self._inv_tau[q] = np.where(tau > 0, 1.0 / np.maximum(tau, 1e-300), 0.0)
         self._out32 = {q: self._theta[q].astype(np.float32) for q in SMOOTHED if not self._active[q].size}
         self._fnu = None
         if "nu" in self._out32:
             self._fnu = _stiff_factor(self._out32["nu"])
+        self._rho64 = self._out32["rho"].astype(np.float64) if "rho" in self._out32 else None
         parts = [self._active[q] for q in SMOOTHED if self._active[q].size]
         self._union = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
         self._union_full = self._union.size > n // 8
@@ -228,16 +237,21 @@ class TimelineController:
         self._trial: tuple[tuple[float, float], dict] | None = None
         self._commits = 0
 
-    @staticmethod
-    def _c2(E, nu32, rho32, where=None, fnu=None) -> float:
-        """max c^2 = E (1 - nu) / ((1 + nu)(1 - 2 nu)) / rho over `where` (float64 math)."""
+    def _c2(self, E, nu32, rho32, where=None, fnu=None) -> float:
+        """max c^2 = E (1 - nu) / ((1 + nu)(1 - 2 nu)) / rho over `where` (float64 math on the
+        float32 nu and rho the solver gets)."""
+        rho64 = self._rho64 if rho32 is self._out32.get("rho") else None
         if where is not None:
             E, nu32, rho32 = E[where], nu32[where], rho32[where]
             fnu = None if fnu is None else fnu[where]
+            rho64 = None if rho64 is None else rho64[where]
         if E.size == 0:
             return 0.0
         f = _stiff_factor(nu32) if fnu is None else fnu
-        return float(np.max(np.asarray(E, dtype=np.float64) * f / rho32.astype(np.float64)))
+        r = rho32.astype(np.float64) if rho64 is None else rho64
+        c2 = np.asarray(E, dtype=np.float64) * f
+        c2 /= r
+        return float(np.max(c2))
 
     # ------------------------------------------------------------------ events
     def _touching(self, trig: tuple[np.ndarray, int], contacts: Any) -> bool:
@@ -249,8 +263,8 @@ class TimelineController:
 
     def _record_contacts(self, t: float, contacts: Any) -> None:
         g = np.asarray(contacts.ground, dtype=bool)
-        for o in np.nonzero(g)[0]:
-            self.first_contact.setdefault((int(o), -1), t)
+        for og in np.nonzero(g)[0]:
+            self.first_contact.setdefault((int(og), -1), t)
         for o, others in enumerate(contacts.touching):
             for j in others:
                 self.first_contact.setdefault((o, int(j)), t)
@@ -300,10 +314,10 @@ class TimelineController:
             changed = True
             if i in self._saved_pins:
                 self._pinned[self._masks[i]] = self._saved_pins.pop(i)
-            if i in self._saved_g:
-                g, tau = self._saved_g.pop(i)
-                self._g_target, self._g_tau = g.copy(), tau
-                if tau == 0:
+            if i in self._saved_g:  # back to the gravity before the interval, with this tau
+                g, _ = self._saved_g.pop(i)
+                self._g_target, self._g_tau = g.copy(), k.tau
+                if k.tau == 0:
                     self._g = g.copy()
         return changed
 
@@ -313,12 +327,19 @@ class TimelineController:
         t0 = k.t if k.t is not None else t
         elapsed = max(0.0, t - t0)
         for q, v in k.sets.items():
+            if k.tau > 0 and elapsed > 0:
+                # The step that just ended ran the old law past t0: take the value back to t0
+                # (inverse of the old exponential), then run the new law from t0 to t.
+                th, tg, tau_old = self._theta[q][idx], self._target[q][idx], self._tau[q][idx]
+                x = np.where(
+                    tau_old > 0, np.minimum(elapsed / np.where(tau_old > 0, tau_old, 1.0), REWIND_MAX), 0.0
+                )
+                th0 = tg + (th - tg) * np.exp(x)
+                self._theta[q][idx] = relax(th0, v, k.tau, elapsed)
+            elif k.tau == 0:
+                self._theta[q][idx] = v
             self._target[q][idx] = v
             self._tau[q][idx] = k.tau
-            if k.tau == 0:
-                self._theta[q][idx] = v
-            elif elapsed > 0:
-                self._theta[q][idx] = relax(self._theta[q][idx], v, k.tau, elapsed)
         if k.material is not None:
             self._material[idx] = MATERIAL_ID[k.material]
         if k.impulse is not None and idx.size:
@@ -328,6 +349,9 @@ class TimelineController:
         if k.gravity is not None:
             if k.is_interval:
                 self._saved_g[i] = (self._g_target.copy(), self._g_tau)
+            if k.tau > 0 and elapsed > 0 and self._g_tau > 0:
+                xg = min(float(elapsed / self._g_tau), REWIND_MAX)
+                self._g = self._g_target + (self._g - self._g_target) * math.exp(xg)
             self._g_target = np.asarray(k.gravity, dtype=np.float64)
             self._g_tau = k.tau
             if k.tau == 0:
@@ -350,15 +374,25 @@ class TimelineController:
         out: dict[str, Any] = {}
         for q in SMOOTHED:
             a = self._active[q]
-            if a.size == 0:
+            if a.size == 0 or dt <= 0:
                 out[q] = self._theta[q]
                 continue
             th, tg = self._theta[q], self._target[q]
+            inv = self._inv_tau[q]
+            with np.errstate(over="ignore", invalid="ignore"):
+                keep = (
+                    math.exp(-min(dt * inv, 800.0))
+                    if isinstance(inv, float)
+                    else np.exp(-np.minimum(dt * inv, 800.0))
+                )
             if self._full[q]:  # particles at rest have θ = θ̃, so the formula leaves them alone
-                out[q] = tg + (th - tg) * np.exp(-dt * self._inv_tau[q])
+                d = th - tg
+                d *= keep
+                d += tg
+                out[q] = d
             else:
                 new = th.copy()
-                new[a] = tg[a] + (th[a] - tg[a]) * np.exp(-dt * self._inv_tau[q])
+                new[a] = tg[a] + (th[a] - tg[a]) * keep
                 out[q] = new
         if self._g_tau > 0 and not np.array_equal(self._g, self._g_target):
             out["g"] = relax(self._g, self._g_target, self._g_tau, dt)

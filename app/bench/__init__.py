@@ -64,7 +64,9 @@ def run_bench(args: argparse.Namespace) -> int:
     report = run_report(args.which, args.out, quick=args.quick, log=lambda s: print(s, flush=True))
     print(report["table"])
     out = Path(args.out)
-    print(f"wrote {out / (args.which + '.json')} and {out / (args.which + '.png')} in {report['wall_s']:.0f} s")
+    print(
+        f"wrote {out / (args.which + '.json')} and {out / (args.which + '.png')} in {report['wall_s']:.0f} s"
+    )
     if args.which == "stability" and not (report["all_finite"] and report["all_inside"]):
         bad = [r["case"] for r in report["rows"] if not (r["finite"] and r["inside"])]
         print(f"error: {len(bad)} case(s) did not end finite and inside: {', '.join(bad)}", file=sys.stderr)

@@ -7,7 +7,6 @@ parameters, no active-box bookkeeping, no reductions, no materials switch. It ta
 particles, grid (shape, origin, dx) and dt as the solver under test.
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
@@ -24,8 +23,18 @@ class ReferenceMPM:
     """x0: (N, 3) float32 m; vol: rest volume per particle m^3; shape: grid nodes per axis;
     origin: (3,) m of node (0, 0, 0); dx: m; E (Pa), nu, rho (kg/m^3); gravity (3,) m/s^2."""
 
-    def __init__(self, x0: np.ndarray, vol: float, shape, origin, dx: float, E: float, nu: float,
-                 rho: float, gravity=(0.0, 0.0, -9.81)):
+    def __init__(
+        self,
+        x0: np.ndarray,
+        vol: float,
+        shape,
+        origin,
+        dx: float,
+        E: float,
+        nu: float,
+        rho: float,
+        gravity=(0.0, 0.0, -9.81),
+    ):
         n = int(x0.shape[0])
         self.n = n
         self.shape = tuple(int(s) for s in shape)
@@ -68,7 +77,9 @@ class ReferenceMPM:
             U, sig, V = ti.svd(F)
             J = sig[0, 0] * sig[1, 1] * sig[2, 2]
             R = U @ V.transpose()
-            tau = 2.0 * self.mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (self.la * J * (J - 1.0))
+            tau = 2.0 * self.mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (
+                self.la * J * (J - 1.0)
+            )
             affine = (-dt * self.vol * 4.0 * inv_dx * inv_dx) * tau + self.mass * self.C[p]
             for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
                 offset = ti.Vector([i, j, k])

@@ -59,7 +59,17 @@ BAR_V0 = 0.01 * BAR_C  # 1 % strain amplitude
 def _bar_layout(grid: int) -> tuple[list[Box], Any, float]:
     dom = ((-BAR_L - 0.1, -0.1, -0.1), (BAR_L + 0.1, 0.1, 0.1))
     cfg = sim_config(grid=grid, domain=dom, ground=False, gravity=(0.0, 0.0, 0.0), c_max=None, cfl=BASE_CFL)
-    boxes = [Box("bar", (-BAR_L, -BAR_W / 2, -BAR_W / 2), (BAR_L, BAR_W / 2, BAR_W / 2), "elastic", BAR_E, 0.0, BAR_RHO)]
+    boxes = [
+        Box(
+            "bar",
+            (-BAR_L, -BAR_W / 2, -BAR_W / 2),
+            (BAR_L, BAR_W / 2, BAR_W / 2),
+            "elastic",
+            BAR_E,
+            0.0,
+            BAR_RHO,
+        )
+    ]
     dx = (2 * BAR_L + 0.2) / grid
     return boxes, cfg, dx / 2
 
@@ -104,8 +114,17 @@ def _block_layout(grid: int) -> tuple[list[Box], Any, float]:
     dom = ((-0.04, -0.08, 0.0), (0.28, 0.08, 0.32))
     cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
     boxes = [
-        Box("block", (0.0, -BLK / 2, 0.0), (BLK, BLK / 2, BLK), "elastic", BLK_E, 0.3, BLK_RHO,
-            velocity=(V0, 0.0, 0.0), friction=MU)
+        Box(
+            "block",
+            (0.0, -BLK / 2, 0.0),
+            (BLK, BLK / 2, BLK),
+            "elastic",
+            BLK_E,
+            0.3,
+            BLK_RHO,
+            velocity=(V0, 0.0, 0.0),
+            friction=MU,
+        )
     ]
     return boxes, cfg, 0.32 / grid / 2
 
@@ -133,7 +152,9 @@ DAM_C = math.sqrt(DAM_E * (1 - 0.3) / ((1 + 0.3) * (1 - 0.6)) / DAM_RHO)
 def _dam_layout(grid: int) -> tuple[list[Box], Any, float]:
     dom = ((0.0, 0.0, 0.0), (0.56, 0.02, 0.12))
     cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
-    boxes = [Box("water", (0.0, 0.0, 0.0), (DAM_A, 0.02, 2 * DAM_A), "fluid", DAM_E, 0.3, DAM_RHO, friction=0.0)]
+    boxes = [
+        Box("water", (0.0, 0.0, 0.0), (DAM_A, 0.02, 2 * DAM_A), "fluid", DAM_E, 0.3, DAM_RHO, friction=0.0)
+    ]
     return boxes, cfg, 0.56 / grid / 2
 
 
@@ -154,14 +175,26 @@ def _static(b: Built, c_max):
 
 
 CASES: dict[str, tuple[CaseDef, Any, Any]] = {
-    "axial_bar": (CaseDef("axial_bar", (24, 48, 96), (16,), (None, 30.0, 15.0, 7.5), (None, 15.0), BAR_C),
-                  _bar_layout, bar_error),
-    "free_fall": (CaseDef("free_fall", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
-                  _block_layout, fall_error),
-    "sliding_block": (CaseDef("sliding_block", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
-                      _block_layout, slide_error),
-    "dam_break": (CaseDef("dam_break", (28, 56, 112), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
-                  _dam_layout, dam_error),
+    "axial_bar": (
+        CaseDef("axial_bar", (24, 48, 96), (16,), (None, 30.0, 15.0, 7.5), (None, 15.0), BAR_C),
+        _bar_layout,
+        bar_error,
+    ),
+    "free_fall": (
+        CaseDef("free_fall", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
+        _block_layout,
+        fall_error,
+    ),
+    "sliding_block": (
+        CaseDef("sliding_block", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
+        _block_layout,
+        slide_error,
+    ),
+    "dam_break": (
+        CaseDef("dam_break", (28, 56, 112), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
+        _dam_layout,
+        dam_error,
+    ),
 }
 QUICK_CASES = ("axial_bar", "free_fall", "sliding_block")
 
@@ -212,8 +245,15 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
             if lkey not in built_cache:
                 b = build(boxes, cfg, spacing)
                 built_cache[lkey] = b
-                layouts.append({"layout": layout.__name__.strip("_"), "grid": grid, "particles": b.particles.n,
-                                "compile_s": b.compile_s, "build_s": b.build_s})
+                layouts.append(
+                    {
+                        "layout": layout.__name__.strip("_"),
+                        "grid": grid,
+                        "particles": b.particles.n,
+                        "compile_s": b.compile_s,
+                        "build_s": b.build_s,
+                    }
+                )
             b = built_cache[lkey]
             err, r = measure(b, c_max, cfl)
             row = {
@@ -233,11 +273,13 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
             }
             results[key] = row
             rows.append({**row, "sweep": sweep})
-            log(f"  {name:14s} {row['setting']:32s} error {_pct(row['error']):>9s}  wall {r.wall_s:7.2f} s  "
-                f"{r.steps:6d} steps  {r.particles:6d} particles")
+            log(
+                f"  {name:14s} {row['setting']:32s} error {_pct(row['error']):>9s}  wall {r.wall_s:7.2f} s  "
+                f"{r.steps:6d} steps  {r.particles:6d} particles"
+            )
         # free the layouts of this case that no later case shares
         for lk in [k for k in built_cache if k[0] == layout.__name__]:
-            later = [n for n in names[names.index(name) + 1:] if CASES[n][1] is layout]
+            later = [n for n in names[names.index(name) + 1 :] if CASES[n][1] is layout]
             if not later:
                 built_cache.pop(lk).close()
     for b in built_cache.values():
@@ -260,22 +302,26 @@ def bound_price(rows: list[dict]) -> list[dict]:
     for r in rows:
         if r["sweep"] != "c_max" or r["c_max"] is None:
             continue
-        ref = next((q for q in rows if q["case"] == r["case"] and q["sweep"] == "c_max" and q["c_max"] is None), None)
+        ref = next(
+            (q for q in rows if q["case"] == r["case"] and q["sweep"] == "c_max" and q["c_max"] is None), None
+        )
         if ref is None:
             continue
         e, e0 = r["error"], ref["error"]
-        out.append({
-            "case": r["case"],
-            "c_max": r["c_max"],
-            "error": e,
-            "error_unbounded": e0,
-            "error_added": None if e is None or e0 is None else e - e0,
-            "wall_s": r["wall_s"],
-            "wall_s_unbounded": ref["wall_s"],
-            "speedup": ref["wall_s"] / r["wall_s"] if r["wall_s"] > 0 else None,
-            "steps": r["steps"],
-            "steps_unbounded": ref["steps"],
-        })
+        out.append(
+            {
+                "case": r["case"],
+                "c_max": r["c_max"],
+                "error": e,
+                "error_unbounded": e0,
+                "error_added": None if e is None or e0 is None else e - e0,
+                "wall_s": r["wall_s"],
+                "wall_s_unbounded": ref["wall_s"],
+                "speedup": ref["wall_s"] / r["wall_s"] if r["wall_s"] > 0 else None,
+                "steps": r["steps"],
+                "steps_unbounded": ref["steps"],
+            }
+        )
     return out
 
 
@@ -286,16 +332,20 @@ def _pct(e) -> str:
 def table(report: dict) -> str:
     lines = [f"{'case':14s} {'sweep':6s} {'setting':32s} {'error':>10s} {'wall_s':>8s} {'steps':>7s}"]
     for r in report["rows"]:
-        lines.append(f"{r['case']:14s} {r['sweep']:6s} {r['setting']:32s} {_pct(r['error']):>10s} "
-                     f"{r['wall_s']:8.2f} {r['steps']:7d}")
+        lines.append(
+            f"{r['case']:14s} {r['sweep']:6s} {r['setting']:32s} {_pct(r['error']):>10s} "
+            f"{r['wall_s']:8.2f} {r['steps']:7d}"
+        )
     if report["bound_price"]:
         lines.append("")
         lines.append("price of the wave-speed bound (against c_max = none, same grid and CFL):")
         lines.append(f"{'case':14s} {'c_max':>6s} {'error':>10s} {'unbounded':>10s} {'speedup':>8s}")
         for p in report["bound_price"]:
             sp = "-" if p["speedup"] is None else f"{p['speedup']:.2f}x"
-            lines.append(f"{p['case']:14s} {p['c_max']:6g} {_pct(p['error']):>10s} "
-                         f"{_pct(p['error_unbounded']):>10s} {sp:>8s}")
+            lines.append(
+                f"{p['case']:14s} {p['c_max']:6g} {_pct(p['error']):>10s} "
+                f"{_pct(p['error_unbounded']):>10s} {sp:>8s}"
+            )
     return "\n".join(lines)
 
 
@@ -320,18 +370,32 @@ def plot(report: dict, path) -> None:
             w = [max(r["wall_s"], 1e-3) for r in pts]
             e = [max(r["error"], 1e-6) for r in pts]
             ls = "-" if sweep == "grid" else "none"
-            ax.plot(w, e, marker=mk, color=col, linestyle=ls, label=f"{case} ({sweep})" if sweep == "grid" else None,
-                    markerfacecolor=col if sweep != "c_max" else "white")
+            ax.plot(
+                w,
+                e,
+                marker=mk,
+                color=col,
+                linestyle=ls,
+                label=f"{case} ({sweep})" if sweep == "grid" else None,
+                markerfacecolor=col if sweep != "c_max" else "white",
+            )
             if sweep == "c_max":
                 for r, wi, ei in zip(pts, w, e, strict=True):
-                    ax.annotate("none" if r["c_max"] is None else f"{r['c_max']:g}", (wi, ei), fontsize=7,
-                                xytext=(3, 3), textcoords="offset points", color=col)
+                    ax.annotate(
+                        "none" if r["c_max"] is None else f"{r['c_max']:g}",
+                        (wi, ei),
+                        fontsize=7,
+                        xytext=(3, 3),
+                        textcoords="offset points",
+                        color=col,
+                    )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time of the rollout (s)")
     ax.set_ylabel("relative error")
-    ax.set_title("Error against run time (o grid sweep, □ c_max sweep [labels: c_max m/s], △ CFL sweep)",
-                 fontsize=9)
+    ax.set_title(
+        "Error against run time (o grid sweep, □ c_max sweep [labels: c_max m/s], △ CFL sweep)", fontsize=9
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

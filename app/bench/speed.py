@@ -128,8 +128,9 @@ def measure(n: int, grid: int, work: float) -> dict:
     from engine.mpm.solver import PAD
 
     origin = lo - PAD * sim.dx
-    ref = ReferenceMPM(b.particles.x, float(b.particles.volume[0]), shape, origin, sim.dx, E, NU, RHO,
-                       cfg.gravity)
+    ref = ReferenceMPM(
+        b.particles.x, float(b.particles.volume[0]), shape, origin, sim.dx, E, NU, RHO, cfg.gravity
+    )
     t0 = time.perf_counter()
     for _ in range(3):
         ref.step(DT)
@@ -174,7 +175,7 @@ def _worker(n: int, grid: int, work: float, timeout: float) -> dict:
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1")
     cmd = [sys.executable, "-m", "app.bench.speed", str(n), str(grid), str(work)]
     root = Path(__file__).resolve().parents[2]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=root)
+    p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout, env=env, cwd=root)
     for line in reversed(p.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
@@ -198,13 +199,21 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
         "ex = export(out, video=out + '/control.mp4')\n"
         "t2 = time.perf_counter()\n"
         "print(json.dumps({'simulate_s': t1 - t0, 'export_s': t2 - t1, 'total_s': t2 - t0,\n"
-        "  'report': {k: rep.get(k) for k in ('wall_s','compile_s','sim_wall_s','predict_s','fill_s','build_s',\n"
+        "  'report': {k: rep.get(k) for k in ('wall_s','compile_s','sim_wall_s','predict_s',\n"
+        "  'fill_s','build_s',\n"
         "  'steps','particles','frames','backend','diverged')}, 'export_wall_s': ex['wall_s']}))\n"
     )
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", code, str(out / "demo")], capture_output=True, text=True,
-                       timeout=timeout, env=env, cwd=root)
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(out / "demo")],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=root,
+    )
     wall = time.perf_counter() - t0
     for line in reversed(p.stdout.splitlines()):
         if line.startswith("{"):
@@ -227,12 +236,16 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
             row = _worker(n, grid, work, timeout=900)
         rows.append(row)
         mem = row["peak_memory_bytes_per_particle"]
-        log(f"    fields {row.get('field_bytes_per_particle')} B/particle, resident growth "
-            f"{row.get('resident_growth_bytes_per_particle')} B/particle")
-        log(f"  {row['particles']:7d} particles: ours {row['ours_throughput'] / 1e6:7.2f} M/s, reference "
+        log(
+            f"    fields {row.get('field_bytes_per_particle')} B/particle, resident growth "
+            f"{row.get('resident_growth_bytes_per_particle')} B/particle"
+        )
+        log(
+            f"  {row['particles']:7d} particles: ours {row['ours_throughput'] / 1e6:7.2f} M/s, reference "
             f"{row['reference_throughput'] / 1e6:7.2f} M/s, ratio {row['ratio_vs_reference']:.2f}, "
             f"peak {'-' if mem is None else f'{mem:.0f}'} B/particle, |x_ours - x_ref| "
-            f"{row['max_position_difference_m']:.2e} m")
+            f"{row['max_position_difference_m']:.2e} m"
+        )
     at50 = min(rows, key=lambda r: abs(math.log(r["particles"] / 50_000)))
     report = {
         "quick": quick,
@@ -249,7 +262,10 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
         report["end_to_end"] = end_to_end(Path(out))
         d = report["end_to_end"]
         if "total_s" in d:
-            log(f"  end-to-end: {d['total_s']:.1f} s (simulate {d['simulate_s']:.1f} s, export {d['export_s']:.1f} s)")
+            log(
+                f"  end-to-end: {d['total_s']:.1f} s (simulate {d['simulate_s']:.1f} s, "
+                f"export {d['export_s']:.1f} s)"
+            )
         else:
             log(f"  end-to-end failed: {d.get('error', '')[-300:]}")
     report["total_s"] = time.perf_counter() - t_start
@@ -257,18 +273,26 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
 
 
 def table(report: dict) -> str:
-    lines = [f"{'particles':>9s} {'ours M/s':>9s} {'ref M/s':>9s} {'ratio':>6s} {'B/particle':>10s} {'steps':>6s}"]
+    lines = [
+        f"{'particles':>9s} {'ours M/s':>9s} {'ref M/s':>9s} {'ratio':>6s} {'B/particle':>10s} {'steps':>6s}"
+    ]
     for r in report["rows"]:
         mem = r["peak_memory_bytes_per_particle"]
-        lines.append(f"{r['particles']:9d} {r['ours_throughput'] / 1e6:9.2f} {r['reference_throughput'] / 1e6:9.2f} "
-                     f"{r['ratio_vs_reference']:6.2f} {'-' if mem is None else f'{mem:.0f}':>10s} {r['steps']:6d}")
-    lines.append(f"ratio_vs_reference at {report['ratio_at_particles']} particles: {report['ratio_vs_reference']:.2f}")
+        lines.append(
+            f"{r['particles']:9d} {r['ours_throughput'] / 1e6:9.2f} {r['reference_throughput'] / 1e6:9.2f} "
+            f"{r['ratio_vs_reference']:6.2f} {'-' if mem is None else f'{mem:.0f}':>10s} {r['steps']:6d}"
+        )
+    lines.append(
+        f"ratio_vs_reference at {report['ratio_at_particles']} particles: {report['ratio_vs_reference']:.2f}"
+    )
     d = report.get("end_to_end")
     if d and "total_s" in d:
         rep = d.get("report", {})
-        lines.append(f"end-to-end demo: {d['total_s']:.1f} s (simulate {d['simulate_s']:.1f} s of which compile "
-                     f"{rep.get('compile_s') or 0:.1f} s, predict {rep.get('predict_s') or 0:.1f} s; export "
-                     f"{d['export_s']:.1f} s; {rep.get('particles')} particles, {rep.get('steps')} steps)")
+        lines.append(
+            f"end-to-end demo: {d['total_s']:.1f} s (simulate {d['simulate_s']:.1f} s of which compile "
+            f"{rep.get('compile_s') or 0:.1f} s, predict {rep.get('predict_s') or 0:.1f} s; export "
+            f"{d['export_s']:.1f} s; {rep.get('particles')} particles, {rep.get('steps')} steps)"
+        )
     elif d:
         lines.append("end-to-end demo: failed (see speed.json)")
     return "\n".join(lines)

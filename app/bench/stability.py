@@ -39,7 +39,7 @@ class StabCase:
     nu: float = 0.3
     rho: float = 1000.0
     v0: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    z0: float = 0.2  #: bottom of the cube, m
+    z0: float = 0.03  #: bottom of the cube, m (it lands after about 0.08 s)
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     accel: tuple[float, float, float] = (0.0, 0.0, 0.0)
     swap_to: str | None = None
@@ -69,8 +69,16 @@ def cases(quick: bool = False) -> list[StabCase]:
         E, nu, rho = DEFAULT_PROPS[a]
         out.append(StabCase(f"swap {a}->{b}", material=a, E=E, nu=nu, rho=1000.0, z0=0.0, swap_to=b))
     if quick:
-        keep = {"elastic E=1e12", "elastic nu=0.499", "elastic rho=1", "metal impact 50 m/s",
-                "accel 1e4 m/s2 down", "swap elastic->fluid", "swap sand->rigid", "swap fluid->metal"}
+        keep = {
+            "elastic E=1e12",
+            "elastic nu=0.499",
+            "elastic rho=1",
+            "metal impact 50 m/s",
+            "accel 1e4 m/s2 down",
+            "swap elastic->fluid",
+            "swap sand->rigid",
+            "swap fluid->metal",
+        }
         out = [c for c in out if c.name in keep]
     return out
 
@@ -94,9 +102,17 @@ class CaseController:
             Ea, nua, rhoa = safe_values(np.full(n, E), np.full(n, nu), np.full(n, case.rho))
             mat = np.full(n, MATERIAL_ID[material], np.int8)
             s = wave_bound_scale(Ea, nua, rhoa, mat, case.c_max)
-            return Control(E=(Ea * np.float32(s)).astype(np.float32), nu=nua, rho=rhoa, material=mat,
-                           gravity=self._gravity, accel=self._accel, impulse=self._zero,
-                           pinned=self._pinned, scale=float(s))
+            return Control(
+                E=(Ea * np.float32(s)).astype(np.float32),
+                nu=nua,
+                rho=rhoa,
+                material=mat,
+                gravity=self._gravity,
+                accel=self._accel,
+                impulse=self._zero,
+                pinned=self._pinned,
+                scale=float(s),
+            )
 
         self._before = make(case.material, case.E, case.nu)
         self._after = None
@@ -125,7 +141,9 @@ class CaseController:
 def layout(quick: bool):
     grid = 12 if quick else 20
     dom = ((-0.3, -0.3, 0.0), (0.3, 0.3, 0.6))
-    cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -9.81), duration=DURATION, fps=FPS)
+    cfg = sim_config(
+        grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -9.81), duration=DURATION, fps=FPS
+    )
     h = CUBE / 2
     boxes = [Box("cube", (-h, -h, 0.0), (h, h, CUBE), "elastic", 1e5, 0.3, 1000.0)]
     return boxes, cfg, 0.6 / grid / 2
@@ -140,22 +158,40 @@ def run_case(b: Built, case: StabCase) -> dict:
     v0 = np.tile(np.asarray(case.v0, np.float32), (n, 1))
     f = b.fields
     fields = Fields(
-        material=np.full(n, MATERIAL_ID[case.material], np.int8), E=np.full(n, case.E, np.float32),
-        nu=np.full(n, case.nu, np.float32), rho=np.full(n, case.rho, np.float32),
-        yield_stress=f.yield_stress, friction_angle=f.friction_angle, viscosity=f.viscosity, hardening=f.hardening,
+        material=np.full(n, MATERIAL_ID[case.material], np.int8),
+        E=np.full(n, case.E, np.float32),
+        nu=np.full(n, case.nu, np.float32),
+        rho=np.full(n, case.rho, np.float32),
+        yield_stress=f.yield_stress,
+        friction_angle=f.friction_angle,
+        viscosity=f.viscosity,
+        hardening=f.hardening,
     )
     ctrl = CaseController(b, case)
     scene = with_c_max(b.scene, case.c_max)
     b2 = Built(b.sim, b.particles, fields, scene, b.state0, b.build_s, b.compile_s)
     t0 = time.perf_counter()
-    r = run(b2, case.duration, FPS, controller=ctrl, x0=x0, v0=v0, gravity=case.gravity,
-            accel=np.tile(np.asarray(case.accel), (n, 1)) if any(case.accel) else None, fields=fields)
+    r = run(
+        b2,
+        case.duration,
+        FPS,
+        controller=ctrl,
+        x0=x0,
+        v0=v0,
+        gravity=case.gravity,
+        accel=np.tile(np.asarray(case.accel), (n, 1)) if any(case.accel) else None,
+        fields=fields,
+    )
     wall = time.perf_counter() - t0
     lo, hi = r.domain
     tol = 1e-5 + 1e-3 * float(np.max(hi - lo))
     pos = r.positions
-    inside = bool(np.all(np.isfinite(pos)) and np.all(pos >= lo - tol) and np.all(pos <= hi + tol)
-                  and np.all(pos[..., 2] >= -tol))
+    inside = bool(
+        np.all(np.isfinite(pos))
+        and np.all(pos >= lo - tol)
+        and np.all(pos <= hi + tol)
+        and np.all(pos[..., 2] >= -tol)
+    )
     # potential -sum m g.x: with gravity along -z it is m |g| z, zero at the ground
     energy = r.kinetic + r.potential
     scale = energy[0] + float(np.max(np.abs(r.work))) + 1e-12
@@ -194,8 +230,10 @@ def run_stability(quick: bool = False, log=print) -> dict:
     for case in cases(quick):
         row = run_case(b, case)
         rows.append(row)
-        log(f"  {row['case']:34s} finite {str(row['finite']):5s} inside {str(row['inside']):5s} "
-            f"energy_growth {row['energy_growth']:9.3g}  wall {row['wall_s']:6.2f} s  {row['steps']:5d} steps")
+        log(
+            f"  {row['case']:34s} finite {str(row['finite']):5s} inside {str(row['inside']):5s} "
+            f"energy_growth {row['energy_growth']:9.3g}  wall {row['wall_s']:6.2f} s  {row['steps']:5d} steps"
+        )
     b.close()
     return {
         "backend": backend,
@@ -211,10 +249,14 @@ def run_stability(quick: bool = False, log=print) -> dict:
 
 
 def table(report: dict) -> str:
-    lines = [f"{'case':34s} {'finite':>6s} {'inside':>6s} {'energy_growth':>13s} {'wall_s':>7s} {'steps':>6s}"]
+    lines = [
+        f"{'case':34s} {'finite':>6s} {'inside':>6s} {'energy_growth':>13s} {'wall_s':>7s} {'steps':>6s}"
+    ]
     for r in report["rows"]:
-        lines.append(f"{r['case']:34s} {str(r['finite']):>6s} {str(r['inside']):>6s} "
-                     f"{r['energy_growth']:13.3g} {r['wall_s']:7.2f} {r['steps']:6d}")
+        lines.append(
+            f"{r['case']:34s} {str(r['finite']):>6s} {str(r['inside']):>6s} "
+            f"{r['energy_growth']:13.3g} {r['wall_s']:7.2f} {r['steps']:6d}"
+        )
     n_ok = sum(r["finite"] and r["inside"] for r in report["rows"])
     lines.append(f"{n_ok}/{len(report['rows'])} cases finite and inside")
     return "\n".join(lines)

@@ -202,7 +202,10 @@ def run_evaluation(checkpoint: Path, out_dir: Path, max_samples: int = 400, abla
     data = Data(ds, model.cfg.n_points, seed=seed, knn=LossWeights().knn)
     idx = split_indices(ds, max_samples)
     if seg is not None:
-        data.attach_seg(seg, log)
+        need = np.concatenate(list(idx.values()))
+        if ablations:
+            need = np.concatenate([need, ds.indices("train"), ds.indices("val")])
+        data.attach_seg(seg, log, indices=need)
     prior, lookup = PriorBaseline(ds), TextLookupBaseline()
     res = {"checkpoint": str(checkpoint), "command": f"physchoreo eval --max-samples {max_samples}"
            + (f" --ablations --ablation-minutes {ablation_minutes}" if ablations else ""),

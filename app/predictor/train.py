@@ -80,13 +80,17 @@ class Data:
         self.seg: torch.Tensor | None = None
 
     @torch.no_grad()
-    def attach_seg(self, seg: SegPriorEncoder, log=print) -> None:
+    def attach_seg(self, seg: SegPriorEncoder, log=print, indices=None) -> None:
+        """Compute the frozen segmentation features (all samples, or only ``indices``)."""
         t0 = time.time()
-        out = []
-        for s in range(0, len(self.points), 128):
-            out.append(seg(self.points[s:s + 128]).half())
-        self.seg = torch.cat(out)
-        log(f"segmentation features for {len(self.points)} samples in {time.time() - t0:.0f}s")
+        S, n = self.points.shape[:2]
+        if self.seg is None:
+            self.seg = torch.zeros(S, n, seg.cfg.out_dim, dtype=torch.float16)
+        idx = np.arange(S) if indices is None else np.unique(np.asarray(indices))
+        for s in range(0, len(idx), 128):
+            it = torch.as_tensor(idx[s:s + 128])
+            self.seg[it] = seg(self.points[it]).half()
+        log(f"segmentation features for {len(idx)} samples in {time.time() - t0:.0f}s")
 
 
 def stratified_subset(part: np.ndarray, n: int, rng: np.random.Generator, min_per_part: int = 8) -> np.ndarray:

@@ -69,7 +69,7 @@ class ViewerApp:
             sv.initial_camera.fov = float(np.radians(cam.fov))
         else:
             size = float(np.max(hi - lo))
-            sv.initial_camera.position = tuple(center + np.array([1.6, -1.6, 1.1]) * max(size, 0.05))
+            sv.initial_camera.position = tuple(center + np.array([2.0, -2.0, 1.4]) * max(size, 0.05))
             sv.initial_camera.look_at = tuple(center)
         sv.initial_camera.up = (0.0, 0.0, 1.0)
         sv.scene.set_up_direction("+z")
@@ -95,7 +95,8 @@ class ViewerApp:
                 k += 1
         self.point_size = float(ps.spacing) * 1.2
         self.rest_node = sv.scene.add_point_cloud(
-            "/particles", ps.x, np.full((ps.n, 3), 200, np.uint8), point_size=self.point_size, precision="float32"
+            "/particles", ps.x, np.full((ps.n, 3), 200, np.uint8), point_size=self.point_size, precision="float32",
+            point_shape="rounded",
         )
         self.sel_node = sv.scene.add_point_cloud(
             "/selection", np.zeros((1, 3), np.float32), (255, 40, 40), point_size=self.point_size * 1.3, visible=False
@@ -331,6 +332,21 @@ class ViewerApp:
     def _build_timeline(self, gui) -> None:
         st = self.studio
         self.time_md = gui.add_markdown("Current time: 0 s (frame 0)")
+        self.kf_list_md = gui.add_markdown("")
+        self.plot = gui.add_uplot(
+            data=(np.zeros(2), np.ones(2), np.ones(2), np.ones(2)),
+            series=(
+                {"label": "t [s]"},
+                {"label": "E(t) [Pa]", "stroke": "#2f7ed8", "scale": "E", "width": 2},
+                {"label": "E'(t) = s E [Pa]", "stroke": "#7fb3e8", "scale": "E", "width": 1, "dash": [4, 4]},
+                {"label": "s(t)", "stroke": "#d8572f", "scale": "s", "width": 2},
+            ),
+            scales={"x": {"time": False}, "E": {"distr": 3}, "s": {"range": [0.0, 1.05]}},
+            axes=({}, {"scale": "E", "label": "E [Pa]"}, {"scale": "s", "side": 1, "label": "s", "grid": {"show": False}}),
+            title="schedule of the target: E(t) (log) and the bound's s(t)",
+            aspect=2.0,
+        )
+
         self.kf_dd = gui.add_dropdown("Keyframes", (NEW_KEYFRAME,))
         self.kf_kind = gui.add_dropdown("Kind", KINDS, initial_value="set")
         self.kf_help = gui.add_markdown(KIND_HELP["set"])
@@ -347,20 +363,6 @@ class ViewerApp:
         add = gui.add_button("Add at current time", color="green")
         upd = gui.add_button("Update selected")
         dele = gui.add_button("Delete selected", color="red")
-        self.kf_list_md = gui.add_markdown("")
-        self.plot = gui.add_uplot(
-            data=(np.zeros(2), np.ones(2), np.ones(2)),
-            series=(
-                {"label": "t [s]"},
-                {"label": "E(t) [Pa]", "stroke": "#2f7ed8", "scale": "E", "width": 2},
-                {"label": "s(t)", "stroke": "#d8572f", "scale": "s", "width": 2},
-            ),
-            scales={"x": {"time": False}, "E": {"distr": 3}, "s": {"range": [0.0, 1.05]}},
-            axes=({}, {"scale": "E", "label": "E [Pa]"}, {"scale": "s", "side": 1, "label": "s", "grid": {"show": False}}),
-            title="schedule of the target",
-            aspect=1.6,
-        )
-
         @self.kf_kind.on_update
         def _(_e) -> None:
             self.kf_help.content = KIND_HELP[self.kf_kind.value]
@@ -465,7 +467,8 @@ class ViewerApp:
             return
         self.plot_data = d
         E = np.where(np.isfinite(d["E"]), d["E"], np.nan)
-        self.plot.data = (d["t"], E, d["s"])
+        E_eff = np.where(np.isfinite(d["E_eff"]), d["E_eff"], np.nan)
+        self.plot.data = (d["t"], E, E_eff, d["s"])
 
     def _after_timeline_edit(self) -> None:
         if self.studio.result is not None and self.auto_resim.value and not self.studio.sim_job.running:
@@ -563,7 +566,7 @@ class ViewerApp:
                 nodes.append(
                     sv.scene.add_point_cloud(
                         f"/frames/f{i:04d}", res.positions[i], cols[i], point_size=self.point_size,
-                        precision="float32", visible=i == keep,
+                        precision="float32", point_shape="rounded", visible=i == keep,
                     )
                 )
             self.frame_nodes = nodes

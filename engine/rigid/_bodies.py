@@ -65,7 +65,12 @@ def _estimate_normals(p: np.ndarray, which: np.ndarray, spacing: float) -> np.nd
 
 
 def build_geometry(
-    x: np.ndarray, idx: np.ndarray, surface: np.ndarray, normal: np.ndarray, spacing: float, origin: np.ndarray
+    x: np.ndarray,
+    idx: np.ndarray,
+    surface: np.ndarray,
+    normal: np.ndarray,
+    spacing: float,
+    origin: np.ndarray,
 ) -> BodyGeometry:
     """Contact features of one body from its particles (world positions x[idx] at t = 0)."""
     from scipy.spatial import cKDTree
@@ -105,3 +110,35 @@ def mass_properties(
     inertia = np.eye(3) * float((mass_i * r2).sum()) - np.einsum("i,ij,ik->jk", mass_i, r, r)
     inertia += np.eye(3) * M * spacing * spacing / 6.0
     return M, com, inertia
+
+
+def particle_masses(rho: np.ndarray, volume: np.ndarray, surface: np.ndarray, spacing: float) -> np.ndarray:
+    """(n,) kg masses of one body's particles for its rigid mass properties.
+
+    The total is sum(rho * volume), as given. How it is spread matters for the centre of mass
+    and the inertia: engine/particles.py gives every particle the same volume, but its interior
+    lattice points each stand for one cell (spacing^3) while the surface samples, many and close
+    together, share only the thin shell left over. So interior particles weigh rho * spacing^3
+    and surface samples rho * (shell volume / count), then all are scaled to the given total.
+    (Without this, a filled box's inertia comes out about 20% high.) Lattice sets whose surface
+    points are cells like the others come out unchanged.
+    """
+    rho = np.asarray(rho, dtype=np.float64)
+    volume = np.asarray(volume, dtype=np.float64)
+    total = float((rho * volume).sum())
+    n_surf = int(surface.sum())
+    n_int = len(volume) - n_surf
+    if total <= 0.0 or n_surf == 0 or n_int == 0:
+        return rho * volume
+    V = float(volume.sum())
+    cell = spacing**3
+    shell = V - n_int * cell
+    w = np.empty(len(volume))
+    if shell > 0.0:
+        w[~surface] = cell
+        w[surface] = shell / n_surf
+    else:  # the lattice alone overfills the volume: keep a thin shell on the surface samples
+        w[surface] = 0.1 * V / len(volume)
+        w[~surface] = (V - n_surf * w[surface][0]) / n_int
+    m = rho * w
+    return m * (total / float(m.sum()))

@@ -3,15 +3,21 @@
 Geometry, all in the bodies' rest frames (see `_bodies`):
 - planes (the ground z = 0 and the domain walls) against each body's convex-hull vertices;
 - body A against body B: A's surface samples against B's surface, where B's surface near a
-  point is the tangent plane of the B sample (nearby, laterally within one spacing) that gives
-  the largest signed distance -- the local signed distance of a convex patch, so points near
-  an edge see the face they are above rather than the side face below it.
+  point is the tangent plane, among B's samples within SEARCH spacings, that gives the largest
+  signed distance. For a convex patch that is its signed distance (exact inside, never the
+  wrong sign outside), so points near an edge see the face they are above rather than the side
+  face below it, whatever the sampling; in concave corners it can miss a contact within SEARCH
+  spacings of the corner. The radius is wide enough for the gaps of even surface sampling
+  (trimesh's sample_surface_even at 0.8 spacing leaves holes of about 2 spacings).
 Surface samples lie on the object surface (engine/particles.py), so contacts have no skin.
 
-A candidate is a (point on a, point on b or on a plane, normal) triple, fixed in the body
-frames for the whole step; each substep re-evaluates its separation c = n . (p_a - p_b) with the
-current poses (Mueller et al. 2020, Sec. 3.5: pairs collected once per step, constraints
-evaluated every substep).
+A candidate is a point of one body with up to PLANES tangent planes of the other (or one plane
+of the world), fixed in the body frames for the whole step; each substep re-evaluates the
+separation c = max over its planes of n . (p - s) with the current poses (Mueller et al. 2020,
+Sec. 3.5: pairs collected once per step, constraints evaluated every substep). Keeping several
+planes lets a point that slides from beside a face to under it (a block sliding on a ramp
+passes over the ramp's samples) switch planes within the step instead of being pushed back by
+the side face it started next to.
 """
 
 from __future__ import annotations
@@ -21,10 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 
 GROUND, WALL, BODY = 0, 1, 2
-#: A B sample's tangent plane serves A points laterally within this many spacings of it; a
-#: little over 1, so that on lattices the next row of samples, one spacing away, is always in
-#: (float rounding must not decide between mirror-image rows).
-LATERAL = 1.001
+#: Search radius for B's surface samples around an A point, in spacings (plus the step's
+#: growth). Not a lattice distance (1, 1.41, 2, 2.24, 2.83): float rounding must not decide
+#: between mirror-image rows of a lattice.
+SEARCH = 2.5
+#: Tangent planes kept per candidate point (the best one, then the best ones whose normals
+#: differ from those kept by more than PLANE_ANGLE): enough for a box edge or corner.
+PLANES = 3
+PLANE_COS = float(np.cos(np.radians(30.0)))
 #: Contacts kept per (body, plane) or (body, body) group each substep.
 MAX_PER_GROUP = 4
 
@@ -33,21 +43,23 @@ MAX_PER_GROUP = 4
 class Candidates:
     """K contact candidates of one step (struct of arrays), sorted by group.
 
-    a: (K,) int64 one body; ra: (K, 3) the contact point on it, body frame relative to its
-    centre of mass, m. b: (K,) int64 the other body (a < b), or -1 for a plane. rb: (K, 3) the
-    matching point on b (body frame, relative to b's centre of mass) or on the plane (world).
-    nb: (K, 3) unit normal pointing from b into a, in the body frame of body `nframe` (K,) int64
-    (-1: world). mu, e: (K,) friction and restitution. kind: (K,) int8 GROUND / WALL / BODY.
-    group: (K,) int64, one id per (body, plane) and per body pair; starts, ends: (G,) slices of
-    the groups.
+    Each is a point of body `pb` against the surface of body `sb` (-1: a plane), given by up
+    to PLANES tangent planes; each substep the plane giving the largest separation is the one
+    used (so a point sliding from beside a face to under it changes plane within the step).
+
+    pb: (K,) int64; rp: (K, 3) the point, pb's body frame relative to its centre of mass, m.
+    sb: (K,) int64; rs: (K, PLANES, 3) a point of each plane, sb's body frame relative to its
+    centre of mass (world for a plane); ns: (K, PLANES, 3) the planes' unit normals, outward
+    from sb, in sb's body frame (world for a plane). mu, e: (K,) friction and restitution.
+    kind: (K,) int8 GROUND / WALL / BODY. group: (K,) int64, one id per (body, plane) and per
+    unordered body pair; starts, ends: (G,) slices of the groups.
     """
 
-    a: np.ndarray
-    ra: np.ndarray
-    b: np.ndarray
-    rb: np.ndarray
-    nb: np.ndarray
-    nframe: np.ndarray
+    pb: np.ndarray
+    rp: np.ndarray
+    sb: np.ndarray
+    rs: np.ndarray
+    ns: np.ndarray
     mu: np.ndarray
     e: np.ndarray
     kind: np.ndarray
@@ -57,10 +69,10 @@ class Candidates:
 
     @property
     def k(self) -> int:
-        return int(self.a.shape[0])
+        return int(self.pb.shape[0])
 
 
-FIELDS = ("a", "ra", "b", "rb", "nb", "nframe", "mu", "e", "kind", "group")
+FIELDS = ("pb", "rp", "sb", "rs", "ns", "mu", "e", "kind", "group")
 
 
 def make_candidates(parts: list[dict]) -> Candidates:
@@ -73,16 +85,17 @@ def make_candidates(parts: list[dict]) -> Candidates:
     g = cols["group"]
     starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
     ends = np.r_[starts[1:], len(g)]
-    for f in ("a", "b", "nframe", "group"):
+    for f in ("pb", "sb", "group"):
         cols[f] = cols[f].astype(np.int64)
     return Candidates(**cols, starts=starts, ends=ends)
 
 
 def empty_candidates() -> Candidates:
     z3 = np.zeros((0, 3))
+    zp = np.zeros((0, PLANES, 3))
     zi = np.zeros(0, dtype=np.int64)
     zf = np.zeros(0)
-    return Candidates(zi, z3, zi, z3, z3, zi, zf, zf, np.zeros(0, dtype=np.int8), zi, zi, zi)
+    return Candidates(zi, z3, zi, zp, zp, zf, zf, np.zeros(0, dtype=np.int8), zi, zi, zi)
 
 
 def reduce_group(p: np.ndarray, c: np.ndarray, n: np.ndarray) -> list[int]:
@@ -97,48 +110,63 @@ def reduce_group(p: np.ndarray, c: np.ndarray, n: np.ndarray) -> list[int]:
     i2 = int(np.argmax(np.einsum("ij,ij->i", d, d)))
     u = d[i2]
     nm = n.sum(axis=0)
-    side = d @ np.array([nm[1] * u[2] - nm[2] * u[1], nm[2] * u[0] - nm[0] * u[2], nm[0] * u[1] - nm[1] * u[0]])
+    side = d @ np.array(
+        [nm[1] * u[2] - nm[2] * u[1], nm[2] * u[0] - nm[0] * u[2], nm[0] * u[1] - nm[1] * u[0]]
+    )
     return sorted({i1, i2, int(np.argmax(side)), int(np.argmin(side))})
 
 
 def surface_candidates(
     pa_rest_b: np.ndarray, tree, surf_pos: np.ndarray, surf_normal: np.ndarray, spacing: float, grow: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For points of A given in B's rest frame (m, 3): (mask (m,), contact point on B's surface
-    (m', 3) rest frame, normal (m', 3) rest frame) of the points within `grow` of B's surface
-    (or inside it, to a depth of 1.5 spacings plus `grow`).
+    """For points of A given in B's rest frame (m, 3): (mask (m,), points (m', PLANES, 3) and
+    normals (m', PLANES, 3) of the tangent planes, B's rest frame) of the points within `grow`
+    of B's surface (or inside it, to a depth of 1.5 spacings plus `grow`).
 
-    B's surface near a point is the tangent plane, among B's samples within 1.5 spacings plus
-    `grow` and laterally within LATERAL spacings, that gives the largest signed distance. A
-    radius search (not k nearest) keeps the choice free of the order in which equidistant samples
-    come back, so mirror-symmetric contacts stay symmetric."""
+    B's surface near a point is the tangent plane, among B's samples within SEARCH spacings plus
+    `grow`, that gives the largest signed distance (see the module docstring). A radius search
+    (not k nearest) keeps the choice free of the order in which equidistant samples come back,
+    so mirror-symmetric contacts stay symmetric."""
     m = len(pa_rest_b)
     if m == 0 or tree is None:
-        return np.zeros(m, dtype=bool), np.zeros((0, 3)), np.zeros((0, 3))
+        return np.zeros(m, dtype=bool), np.zeros((0, PLANES, 3)), np.zeros((0, PLANES, 3))
     from scipy.spatial import cKDTree
 
-    pairs = tree.sparse_distance_matrix(cKDTree(pa_rest_b), 1.5 * spacing + grow, output_type="ndarray")
+    pairs = tree.sparse_distance_matrix(cKDTree(pa_rest_b), SEARCH * spacing + grow, output_type="ndarray")
     if not len(pairs):
-        return np.zeros(m, dtype=bool), np.zeros((0, 3)), np.zeros((0, 3))
+        return np.zeros(m, dtype=bool), np.zeros((0, PLANES, 3)), np.zeros((0, PLANES, 3))
     cols = pairs["i"].astype(np.int64)  # B sample
     rows = pairs["j"].astype(np.int64)  # A point
     dv = pa_rest_b[rows] - surf_pos[cols]
-    ns = surf_normal[cols]
-    dn = (dv * ns).sum(axis=1)
-    tang = dv - dn[:, None] * ns
-    ok = (tang * tang).sum(axis=1) <= (LATERAL * spacing) ** 2
-    rows, cols, dn = rows[ok], cols[ok], dn[ok]
-    if not len(rows):
-        return np.zeros(m, dtype=bool), np.zeros((0, 3)), np.zeros((0, 3))
-    # per row, the largest dn (ties: the lowest sample index, for determinism)
+    dn = np.einsum("ij,ij->i", dv, surf_normal[cols])
+    # per row: the largest dn, then the largest among normals > 30 degrees from those kept
     order = np.lexsort((cols, -dn, rows))
     rows, cols, dn = rows[order], cols[order], dn[order]
-    first = np.r_[True, rows[1:] != rows[:-1]]
-    rows, cols, dn = rows[first], cols[first], dn[first]
-    keep = (dn < grow) & (dn > -(1.5 * spacing + grow))
-    rows, cols, dn = rows[keep], cols[keep], dn[keep]
-    mask = np.zeros(m, dtype=bool)
-    mask[rows] = True
+    first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    best_rows = rows[first]
+    keep = (dn[first] < grow) & (dn[first] > -(1.5 * spacing + grow))
+    if not keep.any():
+        return np.zeros(m, dtype=bool), np.zeros((0, PLANES, 3)), np.zeros((0, PLANES, 3))
+    slot = np.full(m, -1, dtype=np.int64)  # row -> kept candidate index
+    slot[best_rows[keep]] = np.arange(int(keep.sum()))
+    kept = slot[rows] >= 0
+    rows, cols, dn = rows[kept], cols[kept], dn[kept]
     nrm = surf_normal[cols]
-    point = pa_rest_b[rows] - dn[:, None] * nrm  # projection onto B's tangent plane
-    return mask, point, nrm
+    k = int(keep.sum())
+    planes = np.zeros((k, PLANES), dtype=np.int64)  # pair index of each plane
+    start = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    planes[:, 0] = start
+    free = np.ones(len(rows), dtype=bool)
+    for q in range(1, PLANES):
+        prev = planes[slot[rows], q - 1]
+        free &= np.einsum("ij,ij->i", nrm, nrm[prev]) < PLANE_COS
+        idx = np.flatnonzero(free)
+        sel_rows, at = np.unique(rows[idx], return_index=True)
+        planes[:, q] = planes[:, q - 1]  # none left: repeat the last plane
+        planes[slot[sel_rows], q] = idx[at]
+    mask = np.zeros(m, dtype=bool)
+    mask[rows[start]] = True
+    p_rows = pa_rest_b[rows[start]]
+    n_pl = nrm[planes]  # (k, PLANES, 3)
+    point = p_rows[:, None, :] - dn[planes][..., None] * n_pl  # projections onto each plane
+    return mask, point, n_pl

@@ -41,11 +41,12 @@ from ..control import ContactInfo as _ControlContactInfo
 from ..fields import Fields, ParticleSet
 from ..materials import MATERIALS, RIGID
 from ..scene import Scene
-from ._bodies import BodyGeometry, build_geometry, mass_properties
+from ._bodies import BodyGeometry, build_geometry, mass_properties, particle_masses
 from ._contacts import (
     BODY,
     GROUND,
     MAX_PER_GROUP,
+    PLANES,
     WALL,
     Candidates,
     empty_candidates,
@@ -111,8 +112,14 @@ class RigidSimulation:
     fields: its Fields (rho gives the masses). scene: the Scene (gravity, ground, domain, and per
     object friction, restitution, pinned, velocity).
     substeps: XPBD substeps per step. domain: (2, 3) box whose faces are walls; default the
-    scene's `sim.domain`, else the box `engine.particles.scene_domain` would fit (from the
-    particle bounds). walls: False to drop the domain walls (the ground stays if the scene has it).
+    scene's `sim.domain`, else the box `engine.mpm.sim.fit_domain` would fit (the same rule).
+    walls: False to drop the domain walls (the ground stays if the scene has it).
+
+    Pinned: a body is static (infinite mass) while any of its particles is pinned (the scene's
+    `pinned`, then each step's control.pinned); unpinned, it starts from rest. Density edits in
+    control.rho recompute mass, centre of mass and inertia (the particles stay where they are).
+    Materials other than rigid are refused here (engine.simulation.make_simulation sends those
+    scenes to the MPM solver), and control.material, E, nu and scale are not used.
 
     Body state (struct of arrays, float64, world frame): body_x (B, 3) centre of mass, m;
     body_q (B, 4) orientation (w, x, y, z) relative to the rest frame; body_v (B, 3) m/s;
@@ -140,6 +147,7 @@ class RigidSimulation:
         self._n = particles.n
         self.spacing = float(particles.spacing)
         self.volume = np.asarray(particles.volume, dtype=np.float64)
+        self.surface = np.asarray(particles.surface, dtype=bool)
         self.n_bodies = len(particles.object_names)
         self.object_names = list(particles.object_names)
         B = self.n_bodies
@@ -160,11 +168,14 @@ class RigidSimulation:
         self.empty = np.zeros(B, dtype=bool)
         for b, name in enumerate(self.object_names):
             idx = np.flatnonzero(obj == b)
-            mi = rho[idx] * self.volume[idx]
-            origin = (mi[:, None] * x0[idx]).sum(axis=0) / mi.sum() if len(idx) and mi.sum() > 0 else np.zeros(3)
+            mi = particle_masses(rho[idx], self.volume[idx], self.surface[idx], self.spacing)
+            origin = (
+                (mi[:, None] * x0[idx]).sum(axis=0) / mi.sum() if len(idx) and mi.sum() > 0 else np.zeros(3)
+            )
             self.geom.append(
-                build_geometry(x0, idx, np.asarray(particles.surface), np.asarray(particles.normal),
-                               self.spacing, origin)
+                build_geometry(
+                    x0, idx, np.asarray(particles.surface), np.asarray(particles.normal), self.spacing, origin
+                )
             )
             self.body_x[b] = origin
             spec = scene.object(name)
@@ -172,15 +183,14 @@ class RigidSimulation:
                 self.friction[b] = float(spec.friction)
                 self.restitution[b] = float(spec.restitution)
                 self.body_v[b] = np.asarray(spec.velocity, dtype=np.float64)
-                self.body_pinned[b] = bool(spec.pinned) if isinstance(spec.pinned, bool) else len(spec.pinned) > 0
+                self.body_pinned[b] = (
+                    bool(spec.pinned) if isinstance(spec.pinned, bool) else len(spec.pinned) > 0
+                )
             else:
                 self.friction[b] = 0.5
             self.empty[b] = len(idx) == 0
         self.body_pinned |= self.empty
         self.body_v[self.body_pinned] = 0.0
-        self._body_of = np.full(self._n, -1, dtype=np.int64)
-        for b, g in enumerate(self.geom):
-            self._body_of[g.idx] = b
 
         # mass properties (rest frame) from the density
         self.mass = np.zeros(B)
@@ -190,10 +200,12 @@ class RigidSimulation:
         self.offsets: list[np.ndarray] = [g.rest.copy() for g in self.geom]
         self.radius = np.zeros(B)
         self.rho = rho.copy()
+        self.particle_mass = np.zeros(self._n)  #: (N,) kg, see _bodies.particle_masses
         self._mass_from_rho(rho, move=False)
 
         # ---- planes: ground, then walls (n . p >= d) ----------------------------------------
         planes: list[tuple[np.ndarray, float, int]] = []
+        self.domain: np.ndarray | None = None  #: (2, 3) walls box, m, or None
         if scene.sim.ground:
             planes.append((np.array([0.0, 0.0, 1.0]), 0.0, GROUND))
         if walls:
@@ -210,13 +222,13 @@ class RigidSimulation:
                     if not (ax == 2 and scene.sim.ground and abs(dom[0, 2]) < 1e-9):
                         planes.append((nrm.copy(), float(dom[0, ax]), WALL))
                     planes.append((-nrm, -float(dom[1, ax]), WALL))
-        if not hasattr(self, "domain"):
-            self.domain = None
         self.planes = planes
         self._cand = empty_candidates()
         self._contact_ground = np.zeros(B, dtype=bool)
         self._contact_pairs: set[tuple[int, int]] = set()
-        self.t = 0.0
+        self.t = 0.0  #: simulated time, s
+        self.steps = 0  #: steps taken
+        self.compile_s = 0.0  #: nothing to compile (plain numpy); kept for report.json
 
     # ------------------------------------------------------------------ properties
     @property
@@ -249,7 +261,8 @@ class RigidSimulation:
             if self.empty[b]:
                 self.mass[b] = 0.0
                 continue
-            mi = rho[g.idx] * self.volume[g.idx]
+            mi = particle_masses(rho[g.idx], self.volume[g.idx], self.surface[g.idx], self.spacing)
+            self.particle_mass[g.idx] = mi
             M, com, inertia = mass_properties(g.rest, mi, self.spacing)
             if move:
                 shift = R[b] @ (com - self.com_rest[b])
@@ -320,6 +333,7 @@ class RigidSimulation:
         pairs = np.array(sorted(self._contact_pairs), dtype=np.int32).reshape(-1, 2)
         return {
             "t": np.array(self.t),
+            "steps": np.array(self.steps),
             "body_x": self.body_x.copy(),
             "body_q": self.body_q.copy(),
             "body_v": self.body_v.copy(),
@@ -335,6 +349,7 @@ class RigidSimulation:
         if not np.array_equal(rho.astype(np.float32), self.rho.astype(np.float32)):
             self._mass_from_rho(rho, move=False)
         self.t = float(s["t"])
+        self.steps = int(s.get("steps", 0))
         self.body_x = np.array(s["body_x"], dtype=np.float64)
         self.body_q = np.array(s["body_q"], dtype=np.float64)
         self.body_v = np.array(s["body_v"], dtype=np.float64)
@@ -355,7 +370,9 @@ class RigidSimulation:
             g = np.asarray(control.gravity, dtype=np.float64)
         self._apply_control(control)
         lin, tau = self._body_loads(control)
-        self._cand = self._collect(dt)
+        self._cand = self._collect(
+            dt, float(np.linalg.norm(g)) + float(np.abs(lin).sum(axis=1).max(initial=0.0))
+        )
         self._contact_ground[:] = False
         self._contact_pairs = set()
         h = dt / self.substeps
@@ -377,6 +394,7 @@ class RigidSimulation:
         self.body_v = np.array(self._V, dtype=np.float64).reshape(-1, 3)
         self.body_omega = np.array(self._W, dtype=np.float64).reshape(-1, 3)
         self.t += dt
+        self.steps += 1
 
     def _apply_control(self, control) -> None:
         if control is None:
@@ -406,7 +424,7 @@ class RigidSimulation:
                     d = imp[gm.idx]
                     if not np.any(d):
                         continue
-                    mi = self.rho[gm.idx] * self.volume[gm.idx]
+                    mi = self.particle_mass[gm.idx]
                     r = self.offsets[b] @ R[b].T
                     P = (mi[:, None] * d).sum(axis=0)
                     L = (mi[:, None] * np.cross(r, d)).sum(axis=0)
@@ -431,20 +449,21 @@ class RigidSimulation:
             if self.body_pinned[b]:
                 continue
             a = acc[gm.idx]
-            mi = self.rho[gm.idx] * self.volume[gm.idx]
+            mi = self.particle_mass[gm.idx]
             r = self.offsets[b] @ R[b].T
             lin[b] = (mi[:, None] * a).sum(axis=0) / self.mass[b]
             tau[b] = (mi[:, None] * np.cross(r, a)).sum(axis=0)
         return lin, tau
 
     # ------------------------------------------------------------------ contacts
-    def _collect(self, dt: float) -> Candidates:
-        """Contact candidates of this step: every feature within reach, 2 dt |v| plus one spacing."""
+    def _collect(self, dt: float, acc: float) -> Candidates:
+        """Contact candidates of this step: every feature within reach of a body's motion over
+        the step, 2 dt |v| + 2 dt^2 |acc| (acc: the largest acceleration, m/s^2), plus one spacing."""
         B = self.n_bodies
         R = quat_to_mat(self.body_q)
         sp = self.spacing
         speed = np.linalg.norm(self.body_v, axis=1) + np.linalg.norm(self.body_omega, axis=1) * self.radius
-        grow = 2.0 * dt * speed + 2.0 * dt * dt * float(np.linalg.norm(self.gravity)) + sp
+        grow = 2.0 * dt * speed + 2.0 * dt * dt * acc + sp
         parts: list[dict] = []
         lo = np.zeros((B, 3))
         hi = np.zeros((B, 3))
@@ -466,12 +485,11 @@ class RigidSimulation:
                 proj = pw[sel] - dist[sel, None] * n
                 parts.append(
                     {
-                        "a": np.full(m, b),
-                        "ra": hull_off[sel],
-                        "b": np.full(m, -1),
-                        "rb": proj,
-                        "nb": np.tile(n, (m, 1)),
-                        "nframe": np.full(m, -1),
+                        "pb": np.full(m, b),
+                        "rp": hull_off[sel],
+                        "sb": np.full(m, -1),
+                        "rs": np.repeat(proj[:, None, :], PLANES, axis=1),
+                        "ns": np.tile(n, (m, PLANES, 1)),
                         "mu": np.full(m, self.friction[b]),
                         "e": np.full(m, self.restitution[b]),
                         "kind": np.full(m, kind, dtype=np.int8),
@@ -491,7 +509,8 @@ class RigidSimulation:
                     ga, gb = self.geom[a], self.geom[b]
                     off = self.offsets[a][ga.surf]
                     pw = self.body_x[a] + off @ R[a].T
-                    inside = np.flatnonzero(np.all((pw >= lo[b]) & (pw <= hi[b]), axis=1))
+                    near = (pw >= lo[b] - grow[a]) & (pw <= hi[b] + grow[a])  # a's reach too
+                    inside = np.flatnonzero(np.all(near, axis=1))
                     if not len(inside):
                         continue
                     u = (pw[inside] - self.body_x[b]) @ R[b] + self.com_rest[b]
@@ -501,24 +520,19 @@ class RigidSimulation:
                     m = int(mask.sum())
                     if not m:
                         continue
-                    # stored with the lower body index first (one orientation per pair):
-                    # the point of `a` and the surface point of `b`, normal from b into a
-                    pt_b = point - self.com_rest[b]
-                    pt_a = off[inside[mask]]
-                    if a < b:
-                        blk = {"a": a, "ra": pt_a, "b": b, "rb": pt_b, "nb": nrm, "nframe": b}
-                    else:
-                        blk = {"a": b, "ra": pt_b, "b": a, "rb": pt_a, "nb": -nrm, "nframe": b}
-                    blk.update(
-                        a=np.full(m, blk["a"]),
-                        b=np.full(m, blk["b"]),
-                        nframe=np.full(m, blk["nframe"]),
-                        mu=np.full(m, mu),
-                        e=np.full(m, e),
-                        kind=np.full(m, BODY, dtype=np.int8),
-                        group=np.full(m, i * (len(self.planes) + B) + len(self.planes) + j),
+                    parts.append(
+                        {
+                            "pb": np.full(m, a),
+                            "rp": off[inside[mask]],
+                            "sb": np.full(m, b),
+                            "rs": point - self.com_rest[b],
+                            "ns": nrm,
+                            "mu": np.full(m, mu),
+                            "e": np.full(m, e),
+                            "kind": np.full(m, BODY, dtype=np.int8),
+                            "group": np.full(m, i * (len(self.planes) + B) + len(self.planes) + j),
+                        }
                     )
-                    parts.append(blk)
         return make_candidates(parts)
 
     def _active(self, R: np.ndarray, x: np.ndarray) -> list[tuple]:
@@ -533,16 +547,30 @@ class RigidSimulation:
         cd = self._cand
         if cd.k == 0:
             return []
-        isb = cd.b >= 0
-        bb = np.where(isb, cd.b, 0)
-        pa = x[cd.a] + np.einsum("kij,kj->ki", R[cd.a], cd.ra)
-        pb = np.where(isb[:, None], x[bb] + np.einsum("kij,kj->ki", R[bb], cd.rb), cd.rb)
-        isf = cd.nframe >= 0
-        N = np.where(isf[:, None], np.einsum("kij,kj->ki", R[np.where(isf, cd.nframe, 0)], cd.nb), cd.nb)
-        c = ((pa - pb) * N).sum(axis=1)
+        # separation of each point from each of its planes; the largest one counts
+        isb = cd.sb >= 0
+        sb = np.where(isb, cd.sb, 0)
+        Rs = R[sb]
+        pp = x[cd.pb] + np.einsum("kij,kj->ki", R[cd.pb], cd.rp)
+        ps = np.where(isb[:, None, None], x[sb][:, None, :] + np.einsum("kij,kpj->kpi", Rs, cd.rs), cd.rs)
+        ns = np.where(isb[:, None, None], np.einsum("kij,kpj->kpi", Rs, cd.ns), cd.ns)
+        cp = np.einsum("kpi,kpi->kp", pp[:, None, :] - ps, ns)
+        jb = np.argmax(cp, axis=1)
+        rows = np.arange(cd.k)
+        c = cp[rows, jb]
         pen = c < 0.0
         if not pen.any():
             return []
+        rs_best = cd.rs[rows, jb]
+        n_best = ns[rows, jb]
+        # one orientation per body pair (a < b): c = n . (p_a - p_b) is unchanged by the swap
+        flip = isb & (cd.pb > cd.sb)
+        A = np.where(flip, cd.sb, cd.pb)
+        Bd = np.where(flip, cd.pb, cd.sb)
+        RA = np.where(flip[:, None], rs_best, cd.rp)
+        RB = np.where(flip[:, None], cd.rp, rs_best)
+        N = np.where(flip[:, None], -n_best, n_best)
+        pa = np.where(flip[:, None], ps[rows, jb], pp)
         act = np.flatnonzero(pen)
         g = cd.group[act]
         starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
@@ -551,8 +579,8 @@ class RigidSimulation:
         w = -c[act]
         wsum = np.add.reduceat(w, starts)
         wn = np.add.reduceat(w[:, None] * N[act], starts)
-        wra = np.add.reduceat(w[:, None] * cd.ra[act], starts)
-        wrb = np.add.reduceat(w[:, None] * cd.rb[act], starts)
+        wra = np.add.reduceat(w[:, None] * RA[act], starts)
+        wrb = np.add.reduceat(w[:, None] * RB[act], starts)
         ln = np.linalg.norm(wn, axis=1)
         out: list[tuple] = []
         for gi, (s, e) in enumerate(zip(starts.tolist(), ends, strict=True)):
@@ -567,8 +595,9 @@ class RigidSimulation:
             if e - s > MAX_PER_GROUP:
                 idx = idx[reduce_group(pa[idx], c[idx], N[idx])]
             k0 = int(idx[0])
-            a, b, mu, ee, kind = int(cd.a[k0]), int(cd.b[k0]), float(cd.mu[k0]), float(cd.e[k0]), int(cd.kind[k0])
-            ra, rb, nn = cd.ra[idx].tolist(), cd.rb[idx].tolist(), N[idx].tolist()
+            a, b = int(A[k0]), int(Bd[k0])
+            mu, ee, kind = float(cd.mu[k0]), float(cd.e[k0]), int(cd.kind[k0])
+            ra, rb, nn = RA[idx].tolist(), RB[idx].tolist(), N[idx].tolist()
             grp = [(a, b, tuple(ra[q]), tuple(rb[q]), tuple(nn[q]), mu, ee, kind) for q in range(len(idx))]
             out.append((centroid, grp))
         return out
@@ -815,15 +844,14 @@ def _rel_velocity(a, b, Ra, Rb, V, W):
 def _solve_velocities(groups, lams, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: float) -> None:
     """Restitution per group at its centroid (a flat face bounces without spin), then dynamic
     friction per contact, for the groups that pushed this substep."""
-    for (cen, grp), lam in zip(groups, lams, strict=True):
+    for (cen0, grp), lam in zip(groups, lams, strict=True):
         total = sum(lam)
         if total <= 0.0:
             continue
         a, b = grp[0][0], grp[0][1]
         mu, e = grp[0][5], grp[0][6]
         pn = 0.0
-        if cen is None:
-            cen = _centroid(grp, lam, total)
+        cen = cen0 if cen0 is not None else _centroid(grp, lam, total)
         if cen is not None:
             ra, rb, n = cen
             Ra, Rb = _arms(a, b, ra, rb, Q)

@@ -98,5 +98,7 @@ def test_accuracy_error_falls_with_run_time(tmp_path):
 
     rep = run_accuracy(quick=False, log=lambda s: None)
     for case in {r["case"] for r in rep["rows"]}:
-        g = sorted((r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["wall_s"])
+        g = sorted(
+            (r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["wall_s"]
+        )
         assert g[-1]["error"] < g[0]["error"], case

@@ -9,6 +9,7 @@ The viewer runs in this process (a thread), so the test can read its state direc
 
 from __future__ import annotations
 
+import re
 import shutil
 import socket
 import time
@@ -63,7 +64,7 @@ def wait_until(cond, timeout: float = 30.0, what: str = "condition", step: float
 
 
 def gui_row(page, label: str):
-    lab = page.locator("label", has_text=label).first
+    lab = page.locator("label").filter(has_text=re.compile("^" + re.escape(label) + "$")).first
     return lab.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]")
 
 
@@ -91,13 +92,10 @@ def connect(page, port: int) -> None:
     page.goto(f"http://127.0.0.1:{port}")
     page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
     page.wait_for_function(f"(name) => ({JS_VISIBLE})(name) === true", arg="/particles", timeout=60_000)
-    # the "software WebGL" notice covers part of the canvas: close it when it is there
-    page.wait_for_timeout(500)
-    for b in page.locator(".mantine-Notification-closeButton").all():
-        try:
-            b.click(timeout=1000)
-        except Exception:  # noqa: BLE001
-            pass
+    # headless Chromium renders WebGL in software and viser says so in a notification over the
+    # canvas; hide notifications so they cover neither the drag nor the screenshots
+    page.add_style_tag(content="[class*='Notification'] { display: none !important; }")
+    page.wait_for_timeout(300)
 
 
 def test_viewer_end_to_end(tmp_path):

@@ -83,8 +83,13 @@ def make_world(shapes, h, *, gravity=(0.0, 0.0, -G), ground=True, domain=((-5, -
     f32 = lambda v: np.full(N, v, dtype=np.float32)  # noqa: E731 - tiny table builder
     fields = Fields(
         material=np.full(N, RIGID, dtype=np.int8),
-        E=f32(1e10), nu=f32(0.3), rho=f32(1000.0),
-        yield_stress=f32(0), friction_angle=f32(30), viscosity=f32(0), hardening=f32(0),
+        E=f32(1e10),
+        nu=f32(0.3),
+        rho=f32(1000.0),
+        yield_stress=f32(0),
+        friction_angle=f32(30),
+        viscosity=f32(0),
+        hardening=f32(0),
     )
     scene = Scene(
         path=Path("/dev/null/scene.yaml"),
@@ -93,10 +98,15 @@ def make_world(shapes, h, *, gravity=(0.0, 0.0, -G), ground=True, domain=((-5, -
     )
     sim = RigidSimulation(particles, fields, scene, **kw)
     control = SimpleNamespace(
-        E=fields.E, nu=fields.nu, rho=fields.rho, material=fields.material,
+        E=fields.E,
+        nu=fields.nu,
+        rho=fields.rho,
+        material=fields.material,
         gravity=np.asarray(gravity, dtype=np.float64),
-        accel=np.zeros((N, 3), np.float32), impulse=np.zeros((N, 3), np.float32),
-        pinned=np.array([specs[o].pinned is True for o in obj]), scale=1.0,
+        accel=np.zeros((N, 3), np.float32),
+        impulse=np.zeros((N, 3), np.float32),
+        pinned=np.array([specs[o].pinned is True for o in obj]),
+        scale=1.0,
     )
     return sim, control, particles
 
@@ -170,8 +180,10 @@ def test_bounce_height_is_e_squared_h(e):
     t_fall = np.sqrt(2 * drop / G)
     run(sim, control, t_fall * (1 + 2 * e) + 0.05, record=rec)
     exact = e * e * bottom0
-    print(f"bounce e={e}: apex {state['apex']:.4f} m, closed form e^2 h = {exact:.4f} m, "
-          f"ratio {state['apex'] / exact:.3f}")
+    print(
+        f"bounce e={e}: apex {state['apex']:.4f} m, closed form e^2 h = {exact:.4f} m, "
+        f"ratio {state['apex'] / exact:.3f}"
+    )
     assert state["hit"]
     assert abs(state["apex"] / exact - 1) < 0.15
 
@@ -182,8 +194,12 @@ def test_resting_box_does_not_drift():
     sim, control, p = make_world([("box", shape, {"friction": 0.5})], h)
     x0 = sim.positions().copy()
     worst = [0.0]
-    run(sim, control, 2.0, record=lambda t, s: worst.__setitem__(
-        0, max(worst[0], float(np.abs(s.positions() - x0).max()))))
+    run(
+        sim,
+        control,
+        2.0,
+        record=lambda t, s: worst.__setitem__(0, max(worst[0], float(np.abs(s.positions() - x0).max()))),
+    )
     print(f"resting box: largest particle displacement over 2 s {worst[0] * 1000:.4f} mm")
     assert worst[0] < 1e-3
     assert sim.contacts().ground[0]
@@ -194,17 +210,28 @@ def test_colliding_bodies_conserve_linear_momentum():
     a = box_points((0.2, 0.2, 0.2), (-0.3, 0, 1.0), h)
     b = sphere_points(0.12, (0.3, 0.03, 1.02), h)
     sim, control, p = make_world(
-        [("a", a, {"velocity": (2.0, 0, 0), "restitution": 0.5}),
-         ("b", b, {"velocity": (-1.0, 0, 0), "restitution": 0.5})],
-        h, gravity=(0.0, 0.0, 0.0), ground=False,
+        [
+            ("a", a, {"velocity": (2.0, 0, 0), "restitution": 0.5}),
+            ("b", b, {"velocity": (-1.0, 0, 0), "restitution": 0.5}),
+        ],
+        h,
+        gravity=(0.0, 0.0, 0.0),
+        ground=False,
     )
     P0 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
     touched = [False]
-    run(sim, control, 0.5, record=lambda t, s: touched.__setitem__(0, touched[0] or s.contacts().touches(0, 1)))
+    run(
+        sim,
+        control,
+        0.5,
+        record=lambda t, s: touched.__setitem__(0, touched[0] or s.contacts().touches(0, 1)),
+    )
     P1 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
     err = np.linalg.norm(P1 - P0) / np.linalg.norm(P0)
-    print(f"collision: momentum before {P0}, after {P1}, relative change {err:.2e}; "
-          f"velocities after {sim.body_v[:, 0]}")
+    print(
+        f"collision: momentum before {P0}, after {P1}, relative change {err:.2e}; "
+        f"velocities after {sim.body_v[:, 0]}"
+    )
     assert touched[0]
     assert sim.body_v[0, 0] < 2.0 - 0.5 and sim.body_v[1, 0] > -1.0 + 0.5  # they did exchange momentum
     assert err < 0.02
@@ -216,15 +243,21 @@ def test_head_on_boxes_restitution_without_spin(e):
     a = box_points((0.2, 0.2, 0.2), (-0.3, 0, 1.0), h)
     b = box_points((0.2, 0.2, 0.2), (0.3, 0, 1.0), h)
     sim, control, p = make_world(
-        [("a", a, {"velocity": (2.0, 0, 0), "restitution": e}),
-         ("b", b, {"velocity": (-1.0, 0, 0), "restitution": e})],
-        h, gravity=(0.0, 0.0, 0.0), ground=False,
+        [
+            ("a", a, {"velocity": (2.0, 0, 0), "restitution": e}),
+            ("b", b, {"velocity": (-1.0, 0, 0), "restitution": e}),
+        ],
+        h,
+        gravity=(0.0, 0.0, 0.0),
+        ground=False,
     )
     run(sim, control, 0.3)
     v = sim.body_v[:, 0]
     e_eff = (v[1] - v[0]) / 3.0
     spin = float(np.abs(sim.body_omega).max())
-    print(f"head-on boxes e={e}: separation/approach speed {e_eff:.4f}, velocities {v}, largest spin {spin:.2e}")
+    print(
+        f"head-on boxes e={e}: separation/approach speed {e_eff:.4f}, velocities {v}, largest spin {spin:.2e}"
+    )
     assert e_eff == pytest.approx(e, abs=0.03)
     assert (sim.mass * v).sum() == pytest.approx(sim.mass[0] * 2.0 - sim.mass[1] * 1.0, rel=1e-6)
     assert spin < 1e-2
@@ -232,9 +265,12 @@ def test_head_on_boxes_restitution_without_spin(e):
 
 @pytest.mark.parametrize(
     "footprints, h, duration",
-    [((0.3, 0.3, 0.3), 0.05, 1.0), ((0.4, 0.3, 0.2), 0.05, 1.0),
-     pytest.param((0.3, 0.3, 0.3), 0.025, 2.0, marks=pytest.mark.slow),
-     pytest.param((0.4, 0.3, 0.2), 0.025, 2.0, marks=pytest.mark.slow)],
+    [
+        ((0.3, 0.3, 0.3), 0.05, 1.0),
+        ((0.4, 0.3, 0.2), 0.05, 1.0),
+        pytest.param((0.3, 0.3, 0.3), 0.025, 2.0, marks=pytest.mark.slow),
+        pytest.param((0.4, 0.3, 0.2), 0.025, 2.0, marks=pytest.mark.slow),
+    ],
 )
 def test_stacked_boxes_stay_stacked(footprints, h, duration):
     shapes, z = [], 0.0
@@ -245,7 +281,10 @@ def test_stacked_boxes_stay_stacked(footprints, h, duration):
     x0 = sim.body_x.copy()
     run(sim, control, duration)
     moved = np.abs(sim.body_x - x0).max()
-    print(f"stack {footprints} h={h}: largest centre-of-mass displacement over {duration} s {moved * 1000:.3f} mm")
+    print(
+        f"stack {footprints} h={h}: largest centre-of-mass displacement "
+        f"over {duration} s {moved * 1000:.3f} mm"
+    )
     assert sim.finite()
     assert moved < 3e-3
     info = sim.contacts()
@@ -258,7 +297,12 @@ def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
     shape = sphere_points(0.1, (0, 0, 0.4), h)
     sim, control, p = make_world([("ball", shape, {"velocity": (3.0, 0, -50.0), "restitution": 0.3})], h)
     lowest = [np.inf]
-    run(sim, control, 0.3, record=lambda t, s: lowest.__setitem__(0, min(lowest[0], float(s.positions()[:, 2].min()))))
+    run(
+        sim,
+        control,
+        0.3,
+        record=lambda t, s: lowest.__setitem__(0, min(lowest[0], float(s.positions()[:, 2].min()))),
+    )
     print(f"50 m/s impact: lowest particle z {lowest[0] * 1000:.3f} mm, final v {sim.body_v[0]}")
     assert sim.finite()
     assert lowest[0] > -0.5 * h
@@ -269,8 +313,9 @@ def test_50_m_per_s_into_a_wall_stays_inside_domain():
     h = 0.02
     shape = box_points((0.1, 0.1, 0.1), (0.3, 0, 0.3), h)
     dom = ((-0.5, -0.5, 0.0), (0.5, 0.5, 1.0))
-    sim, control, p = make_world([("box", shape, {"velocity": (50.0, 5.0, 0.0), "restitution": 0.5})],
-                                 h, domain=dom)
+    sim, control, p = make_world(
+        [("box", shape, {"velocity": (50.0, 5.0, 0.0), "restitution": 0.5})], h, domain=dom
+    )
     lo, hi = np.array(dom)
     worst = [0.0]
 
@@ -296,8 +341,10 @@ def test_tilted_box_tumbles_and_settles_flat():
     sim, control, p = make_world([("box", (x, s, n @ R.T), {"friction": 0.6, "restitution": 0.2})], h)
     run(sim, control, 2.5)
     z = sim.positions()[:, 2]
-    print(f"tilted drop: final lowest z {z.min() * 1000:.3f} mm, |v| {np.linalg.norm(sim.body_v[0]):.2e}, "
-          f"|omega| {np.linalg.norm(sim.body_omega[0]):.2e}")
+    print(
+        f"tilted drop: final lowest z {z.min() * 1000:.3f} mm, |v| {np.linalg.norm(sim.body_v[0]):.2e}, "
+        f"|omega| {np.linalg.norm(sim.body_omega[0]):.2e}"
+    )
     assert sim.finite()
     assert z.min() > -0.5 * h
     assert np.linalg.norm(sim.body_v[0]) < 0.02 and np.linalg.norm(sim.body_omega[0]) < 0.1
@@ -371,8 +418,12 @@ def test_max_dt_limits_motion_per_step():
 def test_interface_shapes_and_built():
     h = 0.025
     sim, control, p = make_world(
-        [("a", box_points((0.1, 0.1, 0.1), (0, 0, 0.05), h), {}),
-         ("b", sphere_points(0.05, (0.5, 0, 0.3), h), {})], h)
+        [
+            ("a", box_points((0.1, 0.1, 0.1), (0, 0, 0.05), h), {}),
+            ("b", sphere_points(0.05, (0.5, 0, 0.3), h), {}),
+        ],
+        h,
+    )
     assert sim.n == p.n
     assert sim.positions().shape == (p.n, 3) and sim.positions().dtype == np.float32
     assert np.allclose(sim.positions(), p.x, atol=1e-6)
@@ -380,16 +431,23 @@ def test_interface_shapes_and_built():
     assert sim.velocities().shape == (p.n, 3)
     assert sim.built["solver"] == "xpbd" and sim.built["mpm_grid"] is None and sim.built["bodies"] == 2
     info = sim.contacts()
-    assert isinstance(info, ContactInfo) and info.ground.shape == (2,) and info.ground[0] and not info.ground[1]
+    assert (
+        isinstance(info, ContactInfo) and info.ground.shape == (2,) and info.ground[0] and not info.ground[1]
+    )
     assert sim.finite()
 
 
 def test_rejects_deformable_particles():
     h = 0.025
     sim, control, p = make_world([("a", box_points((0.1, 0.1, 0.1), (0, 0, 0.05), h), {})], h)
-    fields = Fields(**{k: np.array(v) for k, v in control.__dict__.items() if k in ("E", "nu", "rho")},
-                    material=np.zeros(p.n, np.int8), yield_stress=np.zeros(p.n), friction_angle=np.zeros(p.n),
-                    viscosity=np.zeros(p.n), hardening=np.zeros(p.n))
+    fields = Fields(
+        **{k: np.array(v) for k, v in control.__dict__.items() if k in ("E", "nu", "rho")},
+        material=np.zeros(p.n, np.int8),
+        yield_stress=np.zeros(p.n),
+        friction_angle=np.zeros(p.n),
+        viscosity=np.zeros(p.n),
+        hardening=np.zeros(p.n),
+    )
     with pytest.raises(ValueError, match="rigid"):
         RigidSimulation(p, fields, sim.scene)
 
@@ -408,3 +466,43 @@ def test_density_edit_keeps_particles_in_place():
     assert np.abs(sim.positions() - x0).max() < 1e-6
     mi = rho * p.volume
     assert sim.body_x[0, 0] == pytest.approx(float((mi * p.x[:, 0]).sum() / mi.sum()), abs=1e-6)
+
+
+def test_rollout_drives_the_rigid_solver():
+    """make_simulation picks the XPBD solver for an all-rigid scene; the shared rollout loop
+    with the StaticController drives it (pinned parts from the scene, checkpoint restart)."""
+    from engine.control import StaticController
+    from engine.rollout import rollout
+    from engine.simulation import make_simulation
+
+    h = 0.025
+    sim0, _, p = make_world(
+        [
+            ("ball", sphere_points(0.1, (0, 0, 1.0), h), {}),
+            ("post", box_points((0.1, 0.1, 0.1), (1, 0, 1), h), {"pinned": True}),
+        ],
+        h,
+    )
+    fields = Fields(
+        material=np.full(p.n, RIGID, dtype=np.int8),
+        E=np.full(p.n, 1e10, np.float32),
+        nu=np.full(p.n, 0.3, np.float32),
+        rho=np.full(p.n, 1000.0, np.float32),
+        yield_stress=np.zeros(p.n, np.float32),
+        friction_angle=np.zeros(p.n, np.float32),
+        viscosity=np.zeros(p.n, np.float32),
+        hardening=np.zeros(p.n, np.float32),
+    )
+    sim = make_simulation(p, fields, sim0.scene)
+    assert isinstance(sim, RigidSimulation) and sim.built["mpm_grid"] is None
+    res = rollout(
+        sim, StaticController(p, fields, sim0.scene), duration=0.3, fps=20, checkpoint_every_frame=True
+    )
+    assert res.diverged is None and res.positions.shape == (7, p.n, 3)
+    ball = p.object == 0
+    z = res.positions[:, ball, 2].mean(axis=1)
+    assert np.allclose(z, 1.0 - 0.5 * G * res.times**2, atol=2e-3)
+    assert np.abs(res.positions[:, ~ball] - p.x[~ball]).max() < 1e-6  # pinned by the scene
+    # restart from the frame-3 checkpoint reproduces the same frames
+    res2 = rollout(sim, StaticController(p, fields, sim0.scene), 0.3, 20, start_state=res.checkpoints[3])
+    assert np.allclose(res2.positions, res.positions[3:], atol=1e-6)

@@ -215,3 +215,101 @@ def run_from(ctrl, t0, t1, dt, sim=None):
 
 def test_fake_sim_unused():
     assert FakeSim(2).contacts().ground.shape == (2,)
+
+
+TARGETS = ["*", "jelly", "jelly/top", "jelly/bottom", "block"]
+REGIONS = ["all", "surface", "interior"]
+
+
+@st.composite
+def random_timelines(draw):
+    n = draw(st.integers(1, 5))
+    kfs = []
+    for _ in range(n):
+        kfs.append(
+            {
+                "t": draw(st.sampled_from([0.0, 0.01, 0.02, 0.035, 0.05, 0.0123])),
+                "target": draw(st.sampled_from(TARGETS)),
+                "region": draw(st.sampled_from(REGIONS)),
+                "E": draw(log_E),
+                "tau": draw(st.sampled_from([0.0, 0.005, 0.02, 0.1])),
+            }
+        )
+    return kfs
+
+
+def reference_E(kfs, particles, fields, i, T):
+    """Closed form of the documented law for particle i at time T (before the bound)."""
+    from timeline.schema import Keyframe
+
+    order = sorted(
+        range(len(kfs)),
+        key=lambda j: (
+            kfs[j]["t"],
+            Keyframe(index=0, line=None, t=0.0, target=kfs[j]["target"], region=kfs[j]["region"]).specificity,
+            j,
+        ),
+    )
+    pname = particles.part_names[particles.part[i]]
+    oname = particles.object_names[particles.object[i]]
+    v, t_prev, target, tau = float(fields.E[i]), 0.0, float(fields.E[i]), 0.0
+    for j in order:
+        k = kfs[j]
+        if k["t"] > T:
+            break
+        hit = k["target"] in ("*", oname, pname)
+        reg = k["region"] == "all" or (k["region"] == "surface") == bool(particles.surface[i])
+        if not (hit and reg):
+            continue
+        # advance to the keyframe's time under the old target, then switch
+        if tau > 0:
+            v = target + (v - target) * math.exp(-(k["t"] - t_prev) / tau)
+        t_prev, target, tau = k["t"], k["E"], k["tau"]
+        if tau == 0:
+            v = target
+    if tau > 0:
+        v = target + (v - target) * math.exp(-(T - t_prev) / tau)
+    return v
+
+
+@SETTINGS
+@given(
+    kfs=random_timelines(),
+    dts=st.lists(st.floats(5e-4, 1e-2), min_size=1, max_size=4),
+    c_max=st.floats(5, 100),
+)
+def test_random_timelines_follow_the_law_and_the_bound(tmp_path_factory, kfs, dts, c_max):
+    tmp = tmp_path_factory.mktemp("p")
+    lines = ["keyframes:"]
+    for k in kfs:
+        lines += [
+            f"  - t: {k['t']!r}",
+            f"    target: '{k['target']}'",
+            f"    region: {k['region']}",
+            f"    set: {{E: {k['E']!r}}}",
+            f"    tau: {k['tau']!r}",
+        ]
+    p, f, s = two_blocks(c_max=c_max)
+    try:
+        tl = load_timeline(write(tmp, "\n".join(lines) + "\n"), s, p)
+    except Exception as exc:  # contradictory random keyframes are rejected by design
+        assert "contradicts" in str(exc)
+        return
+    ctrl = TimelineController(tl, p, f, s)
+    t, i = 0.0, 0
+    limit = c_max * c_max * (1 + 1e-6)
+    while t < 0.08 - 1e-12:
+        h = min(dts[i % len(dts)], 0.08 - t)
+        ctrl.begin_step(t, None)
+        c = ctrl.control(t, h)
+        ctrl.commit(t, h)
+        t += h
+        i += 1
+        assert wave_speed_sq_max(c) <= limit
+    th = ctrl.smoothed()["E"]
+    rng = np.random.default_rng(0)
+    for idx in rng.choice(p.n, size=12, replace=False):
+        want = reference_E(kfs, p, f, int(idx), t)
+        assert th[idx] == pytest.approx(want, rel=1e-6), idx
+    c = ctrl.current()
+    np.testing.assert_allclose(c.E, th * c.scale, rtol=2e-6)

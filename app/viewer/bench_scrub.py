@@ -1,0 +1,224 @@
+"""Scrub benchmark: how long the browser takes to show another frame of a rollout.
+
+    python -m app.viewer.bench_scrub [--particles 30000] [--frames 121] [--switches 60] [--out F.json]
+
+It opens the real viewer (``ViewerApp``) on a generated one-object scene filled to about
+``--particles`` particles, gives it a synthetic rollout of ``--frames`` frames (the rest state
+with a wobble, so every frame differs; no physics is run), uploads the frames as the app does
+(one point cloud per frame) and drives headless Chromium: the Frame slider is focused and the
+right-arrow key pressed, one frame at a time. For each press it measures, in the page, the time
+from the keydown event to the first animation frame after the new frame's node became visible
+(the slider update goes to the server, which flips two visibility flags and sends them back;
+so this is the full round trip plus a render). Prints a summary and writes it as JSON.
+Chromium runs with --disable-gpu here (software WebGL), a pessimistic setting for the render.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+SCENE = """\
+objects:
+  - name: cube
+    mesh: cube.glb
+    prompt: a rubber cube
+    parts:
+      body: {{prompt: a rubber cube, material: elastic, E: 1.0e5, nu: 0.3, rho: 1000}}
+    position: [0.0, 0.0, 0.15]
+sim:
+  duration: {duration}
+  fps: 24
+  grid: {grid}
+  domain: [[-0.3, -0.3, 0.0], [0.3, 0.3, 0.6]]
+"""
+
+JS_LISTEN = """() => {
+  window.__kd = null;
+  document.addEventListener('keydown', () => { window.__kd = performance.now(); }, true);
+}"""
+
+JS_WAIT = """async ({name, timeout}) => {
+  const m = window.__viserMutable;
+  const t0 = window.__kd;
+  return await new Promise((resolve) => {
+    const tick = () => {
+      const o = m && m.nodeRefFromName ? m.nodeRefFromName[name] : null;
+      if (o && o.visible) {
+        requestAnimationFrame(() => resolve({t0: t0, t1: performance.now()}));
+        return;
+      }
+      if (performance.now() - t0 > timeout) { resolve(null); return; }
+      requestAnimationFrame(tick);
+    };
+    tick();
+  });
+}"""
+
+JS_HAS = """(name) => { const m = window.__viserMutable;
+  return !!(m && m.nodeRefFromName && m.nodeRefFromName[name]); }"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _scene(folder: Path, particles: int, frames: int) -> Path:
+    """A cube scene with grid chosen so the fill gives about `particles` particles."""
+    import trimesh
+
+    trimesh.creation.box(extents=(0.2, 0.2, 0.2)).export(folder / "cube.glb")
+    # particles ~ (0.2 / h)^3 inside plus ~20% on the surface, with h = dx / 2 = 0.6 / grid / 2
+    h = 0.2 / (0.8 * particles) ** (1 / 3)
+    grid = max(8, int(round(0.6 / (2 * h))))
+    p = folder / "bench.yaml"
+    p.write_text(SCENE.format(duration=(frames - 1) / 24.0, grid=grid))
+    return p
+
+
+def synthetic_rollout(x0: np.ndarray, fields, frames: int, fps: float = 24.0) -> SimpleNamespace:
+    """Positions x0 + a travelling wobble (a few mm), fields constant: shaped like RolloutResult."""
+    t = np.arange(frames) / fps
+    phase = x0[:, 0] * 40.0
+    pos = np.empty((frames, len(x0), 3), np.float32)
+    for i, ti in enumerate(t):
+        pos[i] = x0
+        pos[i, :, 2] += 0.004 * np.sin(2 * np.pi * 2 * ti + phase)
+    rep = lambda a: np.broadcast_to(a, (frames, len(a))).copy()
+    return SimpleNamespace(
+        times=t, positions=pos, material=rep(fields.material), E=rep(fields.E), nu=rep(fields.nu),
+        rho=rep(fields.rho), stats={}, diverged=None,
+    )
+
+
+def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_ms: float = 10_000) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    from app.viewer.app import make_app
+    from app.viewer.studio import Studio
+
+    tmp = Path(tempfile.mkdtemp(prefix="physchoreo-bench-"))
+    app = None
+    try:
+        scene = _scene(tmp, particles, frames)
+        t0 = time.perf_counter()
+        studio = Studio(scene)
+        prep_s = time.perf_counter() - t0
+        port = _free_port()
+        app = make_app(studio, port=port)
+        studio.result = synthetic_rollout(studio.particles.x, studio.fields, frames)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(f"http://127.0.0.1:{port}")
+            page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
+            page.wait_for_function(JS_HAS, arg="/particles", timeout=60_000)
+            page.add_style_tag(content="[class*='Notification'] { display: none !important; }")
+            t0 = time.perf_counter()
+            app._upload_frames()
+            last = f"/frames/f{frames - 1:04d}"
+            page.wait_for_function(JS_HAS, arg=last, timeout=300_000, polling=100)
+            upload_s = time.perf_counter() - t0
+            page.get_by_role("tab", name="Simulate").click()
+            thumb = page.locator("label").filter(has_text="Frame").first.locator(
+                "xpath=ancestor::div[contains(@class, 'Flex-root')][1]"
+            ).locator("[role=slider]")
+            thumb.focus()
+            page.evaluate(JS_LISTEN)
+            app.frame_switches.clear()
+            lat, missed = [], 0
+            k = int(app.frame_shown)
+            for _ in range(min(switches, frames - 1)):
+                k += 1
+                page.keyboard.press("ArrowRight")
+                r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
+                if r is None or r["t0"] is None:
+                    missed += 1
+                    continue
+                lat.append(r["t1"] - r["t0"])
+            # animation frame rate with one 30k-point cloud visible (what a render costs here)
+            fps_js = page.evaluate(
+                """async () => { let n = 0; const t0 = performance.now();
+                   await new Promise(r => { const f = () => { n++; if (performance.now() - t0 < 2000) requestAnimationFrame(f); else r(); }; requestAnimationFrame(f); });
+                   return n / ((performance.now() - t0) / 1000); }"""
+            )
+            version = browser.version
+            browser.close()
+        lat_a = np.array(lat) if lat else np.array([np.nan])
+        srv = np.array(app.frame_switches) * 1000 if app.frame_switches else np.array([np.nan])
+        return {
+            "particles": int(studio.particles.n),
+            "frames": frames,
+            "switches": len(lat),
+            "missed": missed,
+            "switch_ms": {
+                "median": float(np.median(lat_a)),
+                "p90": float(np.percentile(lat_a, 90)),
+                "max": float(np.max(lat_a)),
+                "mean": float(np.mean(lat_a)),
+            },
+            "server_switch_ms_median": float(np.median(srv)),
+            "upload_s": upload_s,
+            "upload_mb": float(frames * studio.particles.n * 15 / 1e6),
+            "render_fps": float(fps_js),
+            "prepare_s": prep_s,
+            "browser": f"chromium {version} headless, --disable-gpu (software WebGL)",
+            "threshold_ms": 50.0,
+            "under_threshold": bool(np.median(lat_a) < 50.0),
+        }
+    finally:
+        if app is not None:
+            app.close()
+            app.server.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m app.viewer.bench_scrub", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--particles", type=int, default=30_000)
+    ap.add_argument("--frames", type=int, default=121)
+    ap.add_argument("--switches", type=int, default=60)
+    ap.add_argument("--out", default="test-artifacts/bench_scrub.json")
+    a = ap.parse_args(argv)
+    if not Path(CHROMIUM).exists():
+        print(f"{CHROMIUM} is missing", file=sys.stderr)
+        return 1
+    res = run(a.particles, a.frames, a.switches)
+    from app.io import write_json_atomic
+
+    write_json_atomic(a.out, res)
+    s = res["switch_ms"]
+    print(
+        f"scrub: {res['particles']} particles x {res['frames']} frames; frame switch (keydown -> next rendered frame) "
+        f"median {s['median']:.1f} ms, p90 {s['p90']:.1f} ms, max {s['max']:.1f} ms over {res['switches']} switches "
+        f"({res['missed']} missed); server side {res['server_switch_ms_median']:.2f} ms; upload of all frames "
+        f"{res['upload_s']:.1f} s ({res['upload_mb']:.0f} MB); render {res['render_fps']:.0f} fps; {res['browser']}"
+    )
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

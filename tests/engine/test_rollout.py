@@ -1,0 +1,139 @@
+"""The rollout loop: frames, recorded fields, CFL-bounded steps, checkpoints and resume, and a
+divergence that stops the rollout without raising."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from engine.control import Control, StaticController
+from engine.materials import wave_speed_sq
+from engine.mpm import MPMSimulation
+from engine.mpm.boxes import make_scene
+from engine.rollout import rollout
+from engine.scene import SimConfig
+from engine.simulation import make_simulation
+
+
+def _small(E=1e9, material="elastic", **cfg):
+    boxes = [dict(name="b", lo=(0.4, 0.4, 0.3), hi=(0.6, 0.6, 0.5), material=material, E=E, nu=0.3, rho=1000)]
+    sim_cfg = SimConfig(**{"grid": 16, "domain": ((0, 0, 0), (1, 1, 1)), **cfg})
+    p, f, sc = make_scene(boxes, 1 / 32, sim_cfg)
+    return p, f, sc
+
+
+class Recording:
+    """Wraps a controller; records every (t, dt) of control() and commit()."""
+
+    def __init__(self, inner, poison_after=None, poison="E"):
+        self.inner = inner
+        self.calls = []
+        self.commits = []
+        self.poison_after = poison_after
+        self.poison = poison
+
+    def begin_step(self, t, sim):
+        self.inner.begin_step(t, sim)
+
+    def control(self, t, dt):
+        c = self.inner.control(t, dt)
+        self.calls.append((t, dt))
+        if self.poison_after is not None and t > self.poison_after:
+            if self.poison == "E":
+                c = dataclasses.replace(c, E=np.full_like(c.E, np.nan))
+            else:
+                imp = np.zeros_like(c.impulse)
+                imp[0] = np.inf
+                c = dataclasses.replace(c, impulse=imp)
+        return c
+
+    def commit(self, t, dt):
+        self.commits.append((t, dt))
+
+    def get_state(self):
+        return {"n": len(self.commits)}
+
+    def set_state(self, s):
+        pass
+
+
+def test_frames_fields_and_stats():
+    p, f, sc = _small(E=1e9)
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    ctl = Recording(StaticController(p, f, sc))
+    seen = []
+    r = rollout(sim, ctl, 0.2, 20, progress=lambda i, n: seen.append((i, n)))
+    assert r.diverged is None
+    assert r.positions.shape == (5, p.n, 3) and r.positions.dtype == np.float32
+    np.testing.assert_allclose(r.times, np.arange(5) / 20)
+    assert seen[-1] == (4, 5) and len(seen) == 5
+    s = r.stats
+    assert set(s) >= {"steps", "dt_min", "dt_max", "scale_min", "wall_s", "compile_s"}
+    # the bound: c_max^2 / c^2 with c^2 = (lam + 2 mu) / rho
+    s_exact = 30.0**2 / float(wave_speed_sq(1e9, 0.3, 1000))
+    assert s["scale_min"] == pytest.approx(s_exact, rel=1e-4)
+    np.testing.assert_allclose(r.E, np.float32(1e9 * s_exact), rtol=1e-4)
+    assert r.material.shape == (5, p.n) and r.material.dtype == np.int8
+    # every step respected the CFL dt of its control (c = c_max after the bound)
+    dx = 1 / 16
+    assert s["dt_max"] <= 0.4 * dx / 30.0 * (1 + 1e-6)
+    assert s["steps"] == len(ctl.commits)
+    # the steps tile the frames exactly
+    assert sum(dt for _, dt in ctl.commits) == pytest.approx(0.2, rel=1e-9)
+
+
+@pytest.mark.parametrize("poison", ["E", "impulse"])
+def test_divergence_stops_without_raising(poison):
+    p, f, sc = _small(E=1e5)
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    ctl = Recording(StaticController(p, f, sc), poison_after=0.12, poison=poison)
+    r = rollout(sim, ctl, 0.3, 20)
+    assert r.diverged is not None
+    assert set(r.diverged) == {"step", "time", "frame", "reason"}
+    assert r.diverged["frame"] == 3
+    assert len(r.times) == 3 and r.positions.shape[0] == 3  # frames 0..2 kept
+    assert np.all(np.isfinite(r.positions))
+    assert r.last_good_state[0] == 2
+    if poison == "E":
+        assert "control" in r.diverged["reason"]
+    else:
+        assert "non-finite" in r.diverged["reason"]
+
+
+def test_checkpoints_and_resume():
+    p, f, sc = _small(E=1e5, material="plastic")
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    ctl = StaticController(p, f, sc)
+    full = rollout(sim, ctl, 0.4, 10, checkpoint_every_frame=True)
+    assert [c[0] for c in full.checkpoints] == list(range(5))
+    frame, state, cstate = full.checkpoints[2]
+    again = rollout(sim, ctl, 0.4, 10, start_state=(frame, state, cstate))
+    assert again.start_frame == 2
+    np.testing.assert_allclose(again.times, full.times[2:])
+    assert np.abs(again.positions - full.positions[2:]).max() < 1e-4
+
+
+def test_make_simulation_picks_solver():
+    p, f, sc = _small(E=1e5)
+    sim = make_simulation(p, f, sc, arch="cpu")
+    assert type(sim).__name__ == "MPMSimulation"
+    assert sim.built["mpm_grid"] is not None and sim.built["materials"] == ["elastic"]
+    pr, fr, scr = _small(E=1e9, material="rigid")
+    rs = make_simulation(pr, fr, scr, arch="cpu")
+    assert type(rs).__name__ == "RigidSimulation"
+    # a timeline that may turn the rigid object elastic needs the MPM grid
+    rm = make_simulation(pr, fr, scr, materials_used=["elastic"], arch="cpu")
+    assert type(rm).__name__ == "MPMSimulation"
+    assert rm.built["materials"] == ["elastic", "rigid"]
+
+
+def test_control_is_numpy_only():
+    import subprocess
+    import sys
+
+    code = "import sys, engine.control, engine.rollout, engine.simulation, engine.mpm; print('taichi' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=".")
+    assert out.stdout.strip() == "False"
+    assert Control  # the dataclass is importable without taichi
