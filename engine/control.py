@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from .materials import (
+    E_SAFE_MIN,
     NU_SAFE_MAX,
     NU_SAFE_MIN,
     RHO_SAFE_MIN,
-    E_SAFE_MIN,
     RIGID,
     bound_scale,
 )

@@ -166,7 +166,12 @@ def rollout(
             t = t + dt if remaining - dt > 1e-12 * max(1.0, t_next) else t_next
             prev_dt = dt
             if not sim.finite():
-                diverged = {"step": step, "time": t, "frame": f, "reason": "non-finite particle state (NaN/inf)"}
+                diverged = {
+                    "step": step,
+                    "time": t,
+                    "frame": f,
+                    "reason": "non-finite particle state (NaN/inf)",
+                }
                 break
         if diverged is not None:
             break

@@ -33,7 +33,7 @@ def init_taichi(arch: str = "auto") -> str:
     call returns the backend of the first call whatever it asks for (Taichi cannot be restarted
     without losing every field). float32 is the default float type; kernels are cached on disk.
     """
-    global _BACKEND
+    global _BACKEND  # noqa: PLW0603  (one Taichi runtime per process)
     if _BACKEND is not None:
         return _BACKEND
     if arch not in ("auto", "cpu", "cuda"):

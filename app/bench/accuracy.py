@@ -13,7 +13,10 @@ around a base setting):
   v0^2 / (2 mu g). Error: relative error of the centre-of-mass travel.
 - ``dam_break``: a water column of width a and height 2a against a wall; front position
   Z = x / a against T = t sqrt(2 g / a) from Martin & Moyce (1952) (REFERENCES.md, read as
-  (T, Z) pairs). Error: mean relative error of Z over the measured points.
+  (T, Z) pairs). Error: mean relative error of Z over the measured points. This one compares
+  with an experiment, not a closed form: refined grids give a front slightly ahead of Martin &
+  Moyce (as inviscid simulations generally are; the experiment's gate opening delays the
+  front), so its error does not fall to zero with resolution. Each row keeps the Z values.
 
 wall_s is the rollout's own time (kernel compilation excluded: it is reported once per layout
 as compile_s). The c_max sweep is the price of the wave-speed bound: its rows give the error and
@@ -99,12 +102,13 @@ def bar_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     tip = x[:, 0] > BAR_L - 0.1 * BAR_L
     u = r.positions[:, tip, 0].mean(axis=1) - r.positions[0, tip, 0].mean()
     T = _crossing_period(r.times, u)
+    r.detail = {"period_s": T, "period_exact_s": BAR_T}
     return abs(T / BAR_T - 1.0), r
 
 
 # ---------------------------------------------------------------- block: free fall, sliding
-BLK, BLK_E, BLK_RHO, MU, V0 = 0.08, 2.0e5, 1000.0, 0.5, 1.0
-FALL_T, FALL_Z0 = 0.2, 0.22
+BLK, BLK_E, BLK_RHO, MU, V0 = 0.08, 2.0e5, 1000.0, 0.5, 0.7
+FALL_T, FALL_Z0 = 0.15, 0.22
 SLIDE_D = V0 * V0 / (2 * MU * G)
 SLIDE_T = 1.4 * V0 / (MU * G)
 BLK_C = math.sqrt(BLK_E * (1 - 0.3) / ((1 + 0.3) * (1 - 0.6)) / BLK_RHO)
@@ -135,12 +139,14 @@ def fall_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     r = run(b, FALL_T, 20.0, controller=_static(b, c_max), x0=x0, v0=np.zeros_like(x0), cfl=cfl)
     drop = float(x0[:, 2].mean() - r.positions[-1][:, 2].mean())
     exact = 0.5 * G * r.times[-1] ** 2
+    r.detail = {"drop_m": drop, "drop_exact_m": exact}
     return abs(drop / exact - 1.0), r
 
 
 def slide_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     r = run(b, SLIDE_T, 24.0, controller=_static(b, c_max), cfl=cfl)
     d = float(r.positions[-1][:, 0].mean() - r.positions[0][:, 0].mean())
+    r.detail = {"distance_m": d, "distance_exact_m": SLIDE_D}
     return abs(d / SLIDE_D - 1.0), r
 
 
@@ -164,7 +170,9 @@ def dam_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     r = run(b, t_end * 1.02, 60.0, controller=_static(b, c_max), cfl=cfl)
     front = r.positions[:, :, 0].max(axis=1) / DAM_A
     T = r.times * scale
-    errs = [abs(np.interp(Tm, T, front) / Zm - 1.0) for Tm, Zm in MARTIN_MOYCE if Tm <= T[-1] + 1e-9]
+    pts = [(Tm, Zm, float(np.interp(Tm, T, front))) for Tm, Zm in MARTIN_MOYCE if Tm <= T[-1] + 1e-9]
+    errs = [abs(z / Zm - 1.0) for _, Zm, z in pts]
+    r.detail = {"T_Z_martin_moyce_Z_sim": pts}
     return float(np.mean(errs)) if errs else math.nan, r
 
 
@@ -176,22 +184,22 @@ def _static(b: Built, c_max):
 
 CASES: dict[str, tuple[CaseDef, Any, Any]] = {
     "axial_bar": (
-        CaseDef("axial_bar", (24, 48, 96), (16,), (None, 30.0, 15.0, 7.5), (None, 15.0), BAR_C),
+        CaseDef("axial_bar", (16, 32, 64), (16,), (None, 30.0, 15.0, 7.5), (None, 15.0), BAR_C),
         _bar_layout,
         bar_error,
     ),
     "free_fall": (
-        CaseDef("free_fall", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
+        CaseDef("free_fall", (12, 24, 36), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
         _block_layout,
         fall_error,
     ),
     "sliding_block": (
-        CaseDef("sliding_block", (12, 24, 48), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
+        CaseDef("sliding_block", (12, 24, 36), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
         _block_layout,
         slide_error,
     ),
     "dam_break": (
-        CaseDef("dam_break", (28, 56, 112), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
+        CaseDef("dam_break", (28, 56, 84), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
         _dam_layout,
         dam_error,
     ),
@@ -270,6 +278,7 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
                 "dt_max": r.dt_max,
                 "scale_min": r.scale_min,
                 "diverged": r.diverged,
+                "detail": getattr(r, "detail", None),
             }
             results[key] = row
             rows.append({**row, "sweep": sweep})
@@ -320,6 +329,7 @@ def bound_price(rows: list[dict]) -> list[dict]:
                 "speedup": ref["wall_s"] / r["wall_s"] if r["wall_s"] > 0 else None,
                 "steps": r["steps"],
                 "steps_unbounded": ref["steps"],
+                "steps_saved": 1.0 - r["steps"] / ref["steps"] if ref["steps"] else None,
             }
         )
     return out
@@ -339,12 +349,14 @@ def table(report: dict) -> str:
     if report["bound_price"]:
         lines.append("")
         lines.append("price of the wave-speed bound (against c_max = none, same grid and CFL):")
-        lines.append(f"{'case':14s} {'c_max':>6s} {'error':>10s} {'unbounded':>10s} {'speedup':>8s}")
+        lines.append(
+            f"{'case':14s} {'c_max':>6s} {'error':>10s} {'unbounded':>10s} {'speedup':>8s} {'steps':>13s}"
+        )
         for p in report["bound_price"]:
             sp = "-" if p["speedup"] is None else f"{p['speedup']:.2f}x"
             lines.append(
                 f"{p['case']:14s} {p['c_max']:6g} {_pct(p['error']):>10s} "
-                f"{_pct(p['error_unbounded']):>10s} {sp:>8s}"
+                f"{_pct(p['error_unbounded']):>10s} {sp:>8s} {p['steps']:>6d}/{p['steps_unbounded']:<6d}"
             )
     return "\n".join(lines)
 

@@ -28,8 +28,10 @@ QUICK_GRID = 32
 DT = 1e-4
 E, NU, RHO = 1e5, 0.3, 1000.0
 #: Particle-steps timed per size (steps = this / N, at least 10).
-WORK = 6e6
+WORK = 4e6
 QUICK_WORK = 2e5
+#: Interleaved timing rounds per solver.
+ROUNDS = 4
 
 
 def _vm(key: str) -> int:
@@ -114,11 +116,7 @@ def measure(n: int, grid: int, work: float) -> dict:
     assert sim.max_dt(c) >= DT, "the fixed dt must satisfy the solver's CFL condition"
     for _ in range(3):
         sim.step(c, DT)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        sim.step(c, DT)
-    ours_s = time.perf_counter() - t0
-    x_ours = sim.positions()
+    sim.positions()
     hwm_ours = _vm("VmHWM")
     rss_ours = _vm("VmRSS")
     field_bytes, grid_bytes = _field_bytes(sim, n)
@@ -138,14 +136,28 @@ def measure(n: int, grid: int, work: float) -> dict:
     ref_compile_s = time.perf_counter() - t0
     import taichi as ti
 
-    ti.sync()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        ref.step(DT)
-    ti.sync()
-    ref_s = time.perf_counter() - t0
+    # Interleaved rounds (ours, reference, ours, ...) so that a change of machine load hits both;
+    # the best round of each gives the throughput.
+    per_round = max(3, steps // ROUNDS)
+    steps = per_round * ROUNDS
+    t_ours: list[float] = []
+    t_ref: list[float] = []
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for _ in range(per_round):
+            sim.step(c, DT)
+        sim.positions()
+        t_ours.append(time.perf_counter() - t0)
+        ti.sync()
+        t0 = time.perf_counter()
+        for _ in range(per_round):
+            ref.step(DT)
+        ti.sync()
+        t_ref.append(time.perf_counter() - t0)
+    ours_s, ref_s = min(t_ours), min(t_ref)
+    x_ours = sim.positions()
     x_ref = ref.positions()
-    # same motion: both started from rest; after 3 + steps steps the blocks should agree closely
+    # same motion: both started from rest and took the same steps; the blocks should agree closely
     diff = float(np.max(np.abs(x_ours - x_ref)))
     b.close()
     return {
@@ -154,11 +166,13 @@ def measure(n: int, grid: int, work: float) -> dict:
         "dx": sim.dx,
         "dt": DT,
         "steps": steps,
-        "ours_s": ours_s,
-        "reference_s": ref_s,
-        "ours_throughput": n * steps / ours_s,
-        "reference_throughput": n * steps / ref_s,
-        "ratio_vs_reference": (n * steps / ours_s) / (n * steps / ref_s),
+        "rounds": ROUNDS,
+        "ours_round_s": t_ours,
+        "reference_round_s": t_ref,
+        "ours_throughput": n * per_round / ours_s,
+        "reference_throughput": n * per_round / ref_s,
+        "ratio_vs_reference": ref_s / ours_s,
+        "ratio_median_rounds": float(np.median(t_ref) / np.median(t_ours)),
         "ours_compile_s": b.compile_s,
         "ours_build_s": build_s,
         "reference_compile_s": ref_compile_s,

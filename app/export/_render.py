@@ -41,10 +41,13 @@ def tracking_colors(x0: np.ndarray, lo: np.ndarray | None = None, hi: np.ndarray
     """(N, 3) uint8 colours from initial positions x0 (N, 3) normalised to the box [lo, hi]
     (default: the bounding box of x0). A flat axis maps to mid-grey."""
     x0 = np.asarray(x0, dtype=np.float64)
-    lo = x0.min(axis=0) if lo is None else np.asarray(lo, dtype=np.float64)
-    hi = x0.max(axis=0) if hi is None else np.asarray(hi, dtype=np.float64)
+    finite = np.all(np.isfinite(x0), axis=1)
+    ref = x0[finite] if finite.any() else np.zeros((1, 3))
+    lo = ref.min(axis=0) if lo is None else np.asarray(lo, dtype=np.float64)
+    hi = ref.max(axis=0) if hi is None else np.asarray(hi, dtype=np.float64)
     span = hi - lo
     t = np.where(span > 1e-12, (x0 - lo) / np.where(span > 1e-12, span, 1.0), 0.5)
+    t = np.nan_to_num(t, nan=0.5, posinf=1.0, neginf=0.0)
     return np.clip(np.rint(255.0 * t), 0, 255).astype(np.uint8)
 
 

@@ -30,6 +30,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seg-steps", type=int, default=None, help="segmentation-prior pre-training steps")
     p.add_argument("--batch", type=int, default=None)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default 2)")
+    p.add_argument("--init-seg", type=Path, default=None,
+                   help="reuse the frozen segmentation prior of this checkpoint instead of pre-training one")
     p.add_argument("--device", default="cpu", help="accepted for symmetry; training runs on the CPU here")
 
 
@@ -66,7 +68,13 @@ def run_train(args) -> int:
         fh.write(line + "\n")
 
     log(f"train config={args.config} out={out}")
-    hist = train(tc, out, log=log)
+    seg = None
+    if getattr(args, "init_seg", None):
+        from app.predictor.train import load_checkpoint
+
+        seg = load_checkpoint(args.init_seg)[1]
+        log(f"segmentation prior taken from {args.init_seg}")
+    hist = train(tc, out, log=log, seg=seg)
     write_json(out.with_name(out.stem + "_config.json"), {
         "checkpoint": out.name, "size_bytes": out.stat().st_size, **hist["config"],
         "best_epoch": hist["best_epoch"], "best_val_loss": hist["best_val_loss"],

@@ -165,6 +165,7 @@ ABLATIONS = {
     "no dual stage": {"model": {"dual_stage": False}},
     "no assignment": {"model": {"use_assignment": False}},
     "no seg prior": {"model": {"use_seg_prior": False}},
+    "no retrieval feature (paper's model)": {"model": {"use_retrieval": False}},
     # Table 5 (one loss removed)
     "w/o L_assign": {"weights": {"assign": 0.0}},
     "w/o L_smooth": {"weights": {"smooth": 0.0}},

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from torch import nn
 
 N_MATERIALS = 6
+RET_DIM = 10  # retrieved (log10 E, nu, log10 rho) scaled, 6 material one-hot, max similarity
 
 
 @dataclass
@@ -37,6 +38,11 @@ class ModelConfig:
     use_assignment: bool = True
     use_seg_prior: bool = True
     use_text: bool = True  # False: the no-text baseline (a) of Table 4
+    # Retrieval feature (our addition, not in the paper): each prompt token is extended with the
+    # properties of the material names it is most similar to (soft nearest-name lookup in MiniLM space).
+    use_retrieval: bool = True
+    n_ret_keys: int = 0  # number of material names (set by training from materials_table)
+    ret_temp: float = 0.05
 
     @staticmethod
     def cpu() -> ModelConfig:
@@ -176,14 +182,18 @@ class PhysPredictor(nn.Module):
         super().__init__()
         self.cfg = cfg
         c = cfg
+        dt = c.text_dim + (RET_DIM if c.use_retrieval else 0)
+        if c.use_retrieval:
+            self.register_buffer("ret_keys", torch.zeros(max(c.n_ret_keys, 1), c.text_dim))
+            self.register_buffer("ret_vals", torch.zeros(max(c.n_ret_keys, 1), RET_DIM - 1))
         self.point_mlp = nn.Sequential(nn.Linear(3, 64), nn.GELU(), nn.Linear(64, c.point_dim), nn.GELU(),
                                        nn.Linear(c.point_dim, c.point_dim))
         dh = c.point_dim + (c.seg_dim if c.use_seg_prior else 0)
         self.phi = nn.Linear(dh, c.align_dim, bias=False)
-        self.psi = nn.Linear(c.text_dim, c.align_dim, bias=False)
-        self.W = nn.Linear(c.text_dim, dh, bias=False)
+        self.psi = nn.Linear(dt, c.align_dim, bias=False)
+        self.W = nn.Linear(dt, dh, bias=False)
         self.inp = nn.Sequential(nn.LayerNorm(dh), nn.Linear(dh, c.d_model))
-        self.txt = nn.Sequential(nn.LayerNorm(c.text_dim), nn.Linear(c.text_dim, c.d_model))
+        self.txt = nn.Sequential(nn.LayerNorm(dt), nn.Linear(dt, c.d_model))
         self.ca_global = _CrossAttn(c.d_model, c.heads, c.dropout)
         self.ca_part = _CrossAttn(c.d_model, c.heads, c.dropout)
         layer = nn.TransformerEncoderLayer(c.d_model, c.enc_heads, c.ff_mult * c.d_model, c.dropout,
@@ -192,6 +202,17 @@ class PhysPredictor(nn.Module):
         self.norm = nn.LayerNorm(c.d_model)
         self.cls_head = nn.Sequential(nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, N_MATERIALS))
         self.reg_head = nn.Sequential(nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, 3))
+
+    def set_retrieval(self, keys: torch.Tensor, vals: torch.Tensor) -> None:
+        """keys (n, text_dim) L2-normalized name embeddings; vals (n, RET_DIM - 1) their properties."""
+        self.ret_keys.copy_(keys)
+        self.ret_vals.copy_(vals)
+
+    def retrieve(self, T: torch.Tensor) -> torch.Tensor:
+        """(..., Dt) -> (..., Dt + RET_DIM): text plus soft-retrieved material properties and max similarity."""
+        sims = T @ self.ret_keys.t()
+        w = torch.softmax(sims / self.cfg.ret_temp, dim=-1)
+        return torch.cat([T, w @ self.ret_vals, sims.max(-1, keepdim=True).values], dim=-1)
 
     def region_bias(self, region: torch.Tensor, K: int) -> torch.Tensor:
         """(B,N) known prompt index or -1 -> (B,N,K) additive logit bias."""
@@ -205,6 +226,8 @@ class PhysPredictor(nn.Module):
         K = T.shape[1]
         fp = self.point_mlp(points)
         H = torch.cat([seg, fp], dim=-1) if c.use_seg_prior else fp
+        if c.use_retrieval:
+            T, t0 = self.retrieve(T), self.retrieve(t0)
         if not c.use_text:
             T = torch.zeros_like(T)
             t0 = torch.zeros_like(t0)
@@ -232,6 +255,24 @@ class PhysPredictor(nn.Module):
                 h = self.ca_part(h, toks, key_padding_mask=pad2, bias=bias2)
         z = self.norm(self.encoder(h))
         return {"logits": self.cls_head(z), "reg": self.reg_head(z), "assign_logits": S, "assignment": A}
+
+
+def retrieval_table(encoder) -> tuple[torch.Tensor, torch.Tensor]:
+    """Embeddings of every material name/synonym and their scaled typical properties + tag one-hot."""
+    import math
+
+    from app.predictor.materials_table import TABLE, lookup_names
+
+    names = lookup_names()
+    keys = torch.from_numpy(encoder.encode([n for n, _ in names]))
+    vals = []
+    for _, i in names:
+        m = TABLE[i]
+        E, nu, rho = m.center()
+        oh = [0.0] * N_MATERIALS
+        oh[m.tag_id] = 1.0
+        vals.append([(math.log10(E) - 8.0) / 2.5, (nu - 0.33) / 0.08, (math.log10(rho) - 3.0) / 0.5, *oh])
+    return keys, torch.tensor(vals, dtype=torch.float32)
 
 
 @dataclass

@@ -10,7 +10,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,7 @@ from app.predictor.model import (
     SegPriorEncoder,
     knn_indices,
     proto_contrast_loss,
+    retrieval_table,
 )
 
 
@@ -240,7 +241,13 @@ def train(tc: TrainConfig, out_path: Path, dataset: Dataset | None = None, log=p
         seg = pretrain_seg(data, seg_cfg, tc.seg_steps, tc.seg_batch, tc.seed, log)
     if mc.use_seg_prior and data.seg is None:
         data.attach_seg(seg, log)
-    model = PhysPredictor(mc)
+    if mc.use_retrieval:
+        keys, vals = retrieval_table(default_text_encoder())
+        mc = replace(mc, n_ret_keys=len(keys))
+        model = PhysPredictor(mc)
+        model.set_retrieval(keys, vals)
+    else:
+        model = PhysPredictor(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     steps_per_epoch = max(1, tc.samples_per_epoch // tc.batch)
     total_steps = steps_per_epoch * tc.max_epochs
@@ -329,7 +336,9 @@ def save_checkpoint(path: Path, model, seg, norm: Normalizer, center, hist) -> N
 def load_checkpoint(path: Path):
     """(model, seg, normalizer, checkpoint dict), models in eval mode, float32."""
     ck = torch.load(Path(path), map_location="cpu", weights_only=False)
-    mc = ModelConfig(**ck["model_config"])
+    cfg = dict(ck["model_config"])
+    cfg.setdefault("use_retrieval", False)  # checkpoints from before the retrieval feature
+    mc = ModelConfig(**cfg)
     model = PhysPredictor(mc)
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()})
     model.eval()

@@ -73,8 +73,10 @@ class ViewerApp:
             sv.initial_camera.look_at = tuple(center)
         sv.initial_camera.up = (0.0, 0.0, 1.0)
         sv.scene.set_up_direction("+z")
+        # no shadow maps: each render is cheaper (software WebGL renders them on the CPU)
+        sv.scene.configure_default_lights(True, cast_shadow=False)
         extent = float(max(np.max(hi - lo), 0.1))
-        sv.scene.add_grid("/ground", width=4 * extent, height=4 * extent, cell_size=extent / 10, section_size=extent / 2, position=(center[0], center[1], 0.0))
+        sv.scene.add_grid("/ground", width=4 * extent, height=4 * extent, cell_size=extent / 10, section_size=extent / 2, shadow_opacity=0.0, position=(center[0], center[1], 0.0))
         from .colors import palette
 
         self.mesh_nodes = []
@@ -90,10 +92,12 @@ class ViewerApp:
                         color=tuple(int(c) for c in pal[k % len(pal)]),
                         opacity=0.25,
                         visible=False,
+                        cast_shadow=False,
+                        receive_shadow=False,
                     )
                 )
                 k += 1
-        self.point_size = float(ps.spacing) * 1.2
+        self.point_size = float(ps.spacing)
         self.rest_node = sv.scene.add_point_cloud(
             "/particles", ps.x, np.full((ps.n, 3), 200, np.uint8), point_size=self.point_size, precision="float32",
             point_shape="rounded",

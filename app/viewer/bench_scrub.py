@@ -62,16 +62,18 @@ JS_WAIT = """async ({name, timeout}) => {
   const m = window.__viserMutable;
   const t0 = window.__kd;
   return await new Promise((resolve) => {
-    const tick = () => {
+    const poll = () => {
       const o = m && m.nodeRefFromName ? m.nodeRefFromName[name] : null;
       if (o && o.visible) {
-        requestAnimationFrame(() => resolve({t0: t0, t1: performance.now()}));
+        const tf = performance.now();
+        // the second animation frame callback runs after the frame showing the new node was drawn
+        requestAnimationFrame(() => requestAnimationFrame(() => resolve({t0: t0, tf: tf, t1: performance.now()})));
         return;
       }
       if (performance.now() - t0 > timeout) { resolve(null); return; }
-      requestAnimationFrame(tick);
+      setTimeout(poll, 1);
     };
-    tick();
+    poll();
   });
 }"""
 
@@ -90,8 +92,8 @@ def _scene(folder: Path, particles: int, frames: int) -> Path:
     import trimesh
 
     trimesh.creation.box(extents=(0.2, 0.2, 0.2)).export(folder / "cube.glb")
-    # particles ~ (0.2 / h)^3 inside plus ~20% on the surface, with h = dx / 2 = 0.6 / grid / 2
-    h = 0.2 / (0.8 * particles) ** (1 / 3)
+    # particles ~ (0.2 / h)^3 inside plus the surface samples, h = dx / 2 = 0.6 / grid / 2 (fitted once)
+    h = 0.2 / (0.96 * particles) ** (1 / 3)
     grid = max(8, int(round(0.6 / (2 * h))))
     p = folder / "bench.yaml"
     p.write_text(SCENE.format(duration=(frames - 1) / 24.0, grid=grid))
@@ -145,54 +147,72 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
             thumb = page.locator("label").filter(has_text="Frame").first.locator(
                 "xpath=ancestor::div[contains(@class, 'Flex-root')][1]"
             ).locator("[role=slider]")
-            thumb.focus()
-            page.evaluate(JS_LISTEN)
-            app.frame_switches.clear()
-            lat, missed = [], 0
-            k = int(app.frame_shown)
-            for _ in range(min(switches, frames - 1)):
-                k += 1
-                page.keyboard.press("ArrowRight")
-                r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
-                if r is None or r["t0"] is None:
-                    missed += 1
-                    continue
-                lat.append(r["t1"] - r["t0"])
-            # animation frame rate with one 30k-point cloud visible (what a render costs here)
-            fps_js = page.evaluate(
-                """async () => { let n = 0; const t0 = performance.now();
-                   await new Promise(r => { const f = () => { n++; if (performance.now() - t0 < 2000) requestAnimationFrame(f); else r(); }; requestAnimationFrame(f); });
-                   return n / ((performance.now() - t0) / 1000); }"""
-            )
+            client = next(iter(app.server.get_clients().values()))
+            views = {}
+            for view, zoom in (("default view", 1.0), ("zoomed out x4", 4.0)):
+                c = client.camera
+                if zoom != 1.0:
+                    la, pos = np.asarray(c.look_at), np.asarray(c.position)
+                    c.position = tuple(la + (pos - la) * zoom)
+                    page.wait_for_timeout(1500)
+                thumb.focus()
+                page.evaluate(JS_LISTEN)
+                app.frame_switches.clear()
+                lat, flag, missed = [], [], 0
+                k = int(app.frame_shown)
+                for _ in range(switches):
+                    key = "ArrowRight" if k < frames - 1 else "Home"
+                    k = k + 1 if k < frames - 1 else 0
+                    page.keyboard.press(key)
+                    r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
+                    if r is None or r["t0"] is None:
+                        missed += 1
+                        continue
+                    lat.append(r["t1"] - r["t0"])
+                    flag.append(r["tf"] - r["t0"])
+                # animation frame rate while nothing changes
+                fps_js = page.evaluate(
+                    """async () => { let n = 0; const t0 = performance.now();
+                       await new Promise(r => { const f = () => { n++; if (performance.now() - t0 < 2000) requestAnimationFrame(f); else r(); }; requestAnimationFrame(f); });
+                       return n / ((performance.now() - t0) / 1000); }"""
+                )
+                views[view] = _stats(lat, flag, missed, app.frame_switches, fps_js)
             version = browser.version
             browser.close()
-        lat_a = np.array(lat) if lat else np.array([np.nan])
-        srv = np.array(app.frame_switches) * 1000 if app.frame_switches else np.array([np.nan])
+        import os
+
         return {
             "particles": int(studio.particles.n),
             "frames": frames,
-            "switches": len(lat),
-            "missed": missed,
-            "switch_ms": {
-                "median": float(np.median(lat_a)),
-                "p90": float(np.percentile(lat_a, 90)),
-                "max": float(np.max(lat_a)),
-                "mean": float(np.mean(lat_a)),
-            },
-            "server_switch_ms_median": float(np.median(srv)),
+            "views": views,
             "upload_s": upload_s,
             "upload_mb": float(frames * studio.particles.n * 15 / 1e6),
-            "render_fps": float(fps_js),
             "prepare_s": prep_s,
             "browser": f"chromium {version} headless, --disable-gpu (software WebGL)",
+            "load_average": os.getloadavg(),
+            "cpus": os.cpu_count(),
             "threshold_ms": 50.0,
-            "under_threshold": bool(np.median(lat_a) < 50.0),
         }
     finally:
         if app is not None:
             app.close()
             app.server.stop()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _stats(lat, flag, missed, server_s, fps) -> dict:
+    def q(a):
+        a = np.asarray(a, float) if len(a) else np.array([np.nan])
+        return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(np.max(a))}
+
+    return {
+        "switches": len(lat),
+        "missed": missed,
+        "switch_ms": q(lat),  # keydown -> the frame with the new node drawn
+        "flag_ms": q(flag),  # keydown -> the new node's visible flag set in the page (message round trip)
+        "server_ms_median": float(np.median(np.asarray(server_s) * 1000)) if len(server_s) else float("nan"),
+        "idle_fps": float(fps),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -209,13 +229,14 @@ def main(argv: list[str] | None = None) -> int:
     from app.io import write_json_atomic
 
     write_json_atomic(a.out, res)
-    s = res["switch_ms"]
-    print(
-        f"scrub: {res['particles']} particles x {res['frames']} frames; frame switch (keydown -> next rendered frame) "
-        f"median {s['median']:.1f} ms, p90 {s['p90']:.1f} ms, max {s['max']:.1f} ms over {res['switches']} switches "
-        f"({res['missed']} missed); server side {res['server_switch_ms_median']:.2f} ms; upload of all frames "
-        f"{res['upload_s']:.1f} s ({res['upload_mb']:.0f} MB); render {res['render_fps']:.0f} fps; {res['browser']}"
-    )
+    print(f"scrub: {res['particles']} particles x {res['frames']} frames ({res['upload_mb']:.0f} MB uploaded in {res['upload_s']:.1f} s); {res['browser']}; load average {res['load_average'][0]:.1f} on {res['cpus']} cpus")
+    for view, v in res["views"].items():
+        s, f = v["switch_ms"], v["flag_ms"]
+        print(
+            f"  {view}: frame switch (keydown -> next drawn frame) median {s['median']:.0f} ms, p90 {s['p90']:.0f}, "
+            f"max {s['max']:.0f}; of which message round trip (keydown -> visible flag) median {f['median']:.0f} ms; "
+            f"server {v['server_ms_median']:.2f} ms; {v['switches']} switches, {v['missed']} missed; idle {v['idle_fps']:.0f} fps"
+        )
     print(f"wrote {a.out}")
     return 0
 

@@ -26,7 +26,10 @@ def make_scene(boxes, spacing, sim=None, **obj_kw):
     """boxes: list of dicts {name, lo, hi, material, E, nu, rho, velocity?, pinned?, friction?,
     extras...}. Returns (particles, fields, scene)."""
     xs, vols, objs, parts = [], [], [], []
-    fields = {k: [] for k in ("material", "E", "nu", "rho", "yield_stress", "friction_angle", "viscosity", "hardening")}
+    fields = {
+        k: []
+        for k in ("material", "E", "nu", "rho", "yield_stress", "friction_angle", "viscosity", "hardening")
+    }
     specs = []
     for i, b in enumerate(boxes):
         x, vol = box_points(b["lo"], b["hi"], spacing)

@@ -1,6 +1,5 @@
 """Small helpers shared by the material models (taichi functions, float32)."""
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
@@ -15,14 +14,22 @@ SIG_MIN = 0.01
 def log_strain(sig):
     """Hencky strain: (3,) vector of log principal stretches from the diagonal matrix sig."""
     return ti.Vector(
-        [ti.log(ti.max(sig[0, 0], SIG_MIN)), ti.log(ti.max(sig[1, 1], SIG_MIN)), ti.log(ti.max(sig[2, 2], SIG_MIN))]
+        [
+            ti.log(ti.max(sig[0, 0], SIG_MIN)),
+            ti.log(ti.max(sig[1, 1], SIG_MIN)),
+            ti.log(ti.max(sig[2, 2], SIG_MIN)),
+        ]
     )
 
 
 @ti.func
 def from_strain(U, eps, V):
     """F = U exp(eps) V^T for a (3,) strain vector."""
-    return U @ ti.Matrix([[ti.exp(eps[0]), 0.0, 0.0], [0.0, ti.exp(eps[1]), 0.0], [0.0, 0.0, ti.exp(eps[2])]]) @ V.transpose()
+    return (
+        U
+        @ ti.Matrix([[ti.exp(eps[0]), 0.0, 0.0], [0.0, ti.exp(eps[1]), 0.0], [0.0, 0.0, ti.exp(eps[2])]])
+        @ V.transpose()
+    )
 
 
 @ti.func

@@ -4,7 +4,6 @@ Kirchhoff stress tau = 2 mu (F - R) F^T + lambda J (J - 1) I, with R the rotatio
 decomposition F = R S and J = det F. Robust to inversion; no plasticity.
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")

@@ -6,7 +6,6 @@ kept <= 1, so a free surface splashes instead of sticking. Viscous Kirchhoff str
 J mu_v (C + C^T), C the APIC velocity gradient.
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")

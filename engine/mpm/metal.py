@@ -4,7 +4,6 @@ sigma_y(alpha) = sigma_y0 + h E alpha, alpha the accumulated plastic strain (kep
 h the dimensionless hardening (default 0.1, engine.materials.derived_defaults).
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")

@@ -5,7 +5,6 @@ Trial strain eps = log(sigma) (sigma clamped >= SIG_MIN); deviatoric part eps_ha
 (permanent). Low yield stress by default (engine.materials.derived_defaults: 1e-3 E).
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")

@@ -4,7 +4,6 @@ V = sum(m v) / sum(m), omega = I^-1 sum(m r x v), v_p = V + omega x r_p, C_p = [
 The kernels live in solver.py (they reduce over bodies); this module has the per-particle math.
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")

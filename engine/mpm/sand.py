@@ -7,7 +7,6 @@ strain's trace. In expansion (tr > 0) the grains separate: F -> U V^T and q = tr
 shear is projected onto the cone: dgamma = |eps_hat| + (3 lambda + 2 mu) / (2 mu) tr alpha.
 """
 
-
 import os
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")

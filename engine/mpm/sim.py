@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 
-from ..control import Control, ContactInfo, safe_values
+from ..control import ContactInfo, Control, safe_values
 from ..fields import Fields, ParticleSet
-from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, SAND, wave_speed_sq
+from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, wave_speed_sq
 from ..runtime import init_taichi
 from ..scene import Scene
 
@@ -100,8 +100,18 @@ class MPMSimulation:
         fric_p = friction[obj]
         uniform = float(fric_p[0]) if np.all(fric_p == fric_p[0]) else None
 
+        # CPU: constitutive update in parallel, scatter on one thread without atomics (faster
+        # there); GPU: one fused parallel P2G with atomics.
         self.solver = MPMSolver(
-            self.n, shape, origin, dx, mats, n_obj, bool(scene.sim.ground), uniform
+            self.n,
+            shape,
+            origin,
+            dx,
+            mats,
+            n_obj,
+            bool(scene.sim.ground),
+            uniform,
+            serial_scatter=self.backend == "cpu",
         )
         s = self.solver
         x = np.clip(x, np.asarray(s.x_min, np.float32), np.asarray(s.x_max, np.float32))
@@ -117,7 +127,9 @@ class MPMSimulation:
         # edits of E), hardening, Drucker–Prager alpha, viscosity.
         E0 = np.maximum(np.asarray(fields.E, np.float64), 1e-12)
         ys = np.asarray(fields.yield_stress, np.float64)
-        default_ys = np.where(fields.material == METAL, DEFAULT_YIELD_STRAIN["metal"], DEFAULT_YIELD_STRAIN["plastic"])
+        default_ys = np.where(
+            fields.material == METAL, DEFAULT_YIELD_STRAIN["metal"], DEFAULT_YIELD_STRAIN["plastic"]
+        )
         yield_strain = np.where(ys > 0, ys / E0, default_ys)
         extra = np.stack(
             [
@@ -161,9 +173,15 @@ class MPMSimulation:
         t0 = time.perf_counter()
         saved = self.get_state()
         warm = Control(
-            E=E, nu=nu, rho=rho, material=self._mat_last.copy(), gravity=np.zeros(3),
-            accel=np.zeros((self.n, 3), np.float32), impulse=np.zeros((self.n, 3), np.float32),
-            pinned=np.zeros(self.n, bool), scale=1.0,
+            E=E,
+            nu=nu,
+            rho=rho,
+            material=self._mat_last.copy(),
+            gravity=np.zeros(3),
+            accel=np.zeros((self.n, 3), np.float32),
+            impulse=np.zeros((self.n, 3), np.float32),
+            pinned=np.zeros(self.n, bool),
+            scale=1.0,
         )
         self.step(warm, 0.0)
         s.add_impulse()  # imp is zero
@@ -179,6 +197,7 @@ class MPMSimulation:
             "rigid_bodies": int(len(np.unique(obj[self._mat_last == RIGID]))),
             "backend": self.backend,
             "particles": self.n,
+            "p2g": "parallel stress + serial scatter" if self.backend == "cpu" else "fused parallel",
         }
 
     # ------------------------------------------------------------------ control upload
@@ -218,7 +237,9 @@ class MPMSimulation:
         if self._acc_raw is None or not np.array_equal(c.accel, self._acc_raw):
             self._acc_raw = np.array(c.accel, dtype=np.float32, copy=True).reshape(self.n, 3)
             self._has_accel = int(np.any(self._acc_raw))
-            self._acc_max = float(np.sqrt(np.max(np.sum(self._acc_raw**2, axis=1)))) if self._has_accel else 0.0
+            self._acc_max = (
+                float(np.sqrt(np.max(np.sum(self._acc_raw**2, axis=1)))) if self._has_accel else 0.0
+            )
             if self._has_accel:
                 s.acc.from_numpy(self._acc_raw)
 
@@ -276,7 +297,9 @@ class MPMSimulation:
         vmax = math.sqrt(max(self._v2, 0.0))
         dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + 1e-12)
         acc = float(np.linalg.norm(np.asarray(control.gravity, dtype=np.float64)))
-        acc += self._acc_max if same else float(np.sqrt(np.max(np.sum(np.asarray(control.accel) ** 2, axis=1))))
+        acc += (
+            self._acc_max if same else float(np.sqrt(np.max(np.sum(np.asarray(control.accel) ** 2, axis=1))))
+        )
         if acc > 0:
             dt = min(dt, math.sqrt(2.0 * self.cfl * self.dx / acc))
         return float(min(dt, self._visc_limit))
@@ -292,7 +315,9 @@ class MPMSimulation:
             s.add_impulse()
         g = np.asarray(control.gravity, dtype=np.float64).reshape(3)
         has_rigid = int(s.has_rigid and self._n_rigid > 0)
-        s.substep(dt, (float(g[0]), float(g[1]), float(g[2])), self._box, self._has_accel, self._has_pin, has_rigid)
+        s.substep(
+            dt, (float(g[0]), float(g[1]), float(g[2])), self._box, self._has_accel, self._has_pin, has_rigid
+        )
         self._read()
         self.steps += 1
 
@@ -363,7 +388,9 @@ class MPMSimulation:
         touch = s.touch.to_numpy()[:n_obj, :n_obj]
         touch = (touch + touch.T) > 0
         np.fill_diagonal(touch, False)
-        return ContactInfo(ground=ground, touching=[set(np.nonzero(touch[i])[0].tolist()) for i in range(n_obj)])
+        return ContactInfo(
+            ground=ground, touching=[set(np.nonzero(touch[i])[0].tolist()) for i in range(n_obj)]
+        )
 
     def close(self) -> None:
         """Drop the Taichi arrays (the simulation cannot be used afterwards)."""

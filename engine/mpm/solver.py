@@ -160,8 +160,17 @@ def add_impulse(v: nd, imp: nd, n: ti.i32):
 
 @ti.kernel
 def clear_grid(
-    grid: nd, gpin: nd, gmu: nd, l0: ti.i32, l1: ti.i32, l2: ti.i32, h0: ti.i32, h1: ti.i32, h2: ti.i32,
-    has_pin: ti.i32, cfg: ti.template(),
+    grid: nd,
+    gpin: nd,
+    gmu: nd,
+    l0: ti.i32,
+    l1: ti.i32,
+    l2: ti.i32,
+    h0: ti.i32,
+    h1: ti.i32,
+    h2: ti.i32,
+    has_pin: ti.i32,
+    cfg: ti.template(),
 ):
     for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
         grid[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
@@ -172,90 +181,228 @@ def clear_grid(
 
 
 # ---------------------------------------------------------------------- P2G
+@ti.func
+def _constitutive(
+    p,
+    v: ti.template(),
+    C: ti.template(),
+    F: ti.template(),
+    q: ti.template(),
+    vol0: ti.template(),
+    extra: ti.template(),
+    prm: ti.template(),
+    mat: ti.template(),
+    acc: ti.template(),
+    inv_dx,
+    dt,
+    has_accel,
+    cfg: ti.template(),
+):
+    """F <- (I + dt C) F, the material's return mapping and Kirchhoff stress tau; returns the
+    particle's MLS-APIC affine matrix m C - dt V0 4/dx^2 tau, its momentum m v and mass m."""
+    pr = prm[p]
+    E = pr[0]
+    nu = pr[1]
+    vol = vol0[p]
+    mass = pr[2] * vol
+    Cp = C[p]
+    m = 0
+    if ti.static(not (cfg & CFG_SINGLE)):
+        m = mat[p]
+    I3 = ti.Matrix.identity(ti.f32, 3)
+    tau = ti.Matrix.zero(ti.f32, 3, 3)
+    Fp = (I3 + dt * Cp) @ F[p]
+    mu = E / (2.0 * (1.0 + nu))
+    la = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    if ti.static(cfg & (1 << ELASTIC)):
+        if _is(m, ELASTIC, cfg):
+            tau = elastic.kirchhoff(Fp, mu, la)
+    if ti.static(cfg & (1 << PLASTIC)):
+        if _is(m, PLASTIC, cfg):
+            ex = extra[p]
+            Fp, tau, _dg = plastic.von_mises(Fp, mu, la, ex[0] * E)
+    if ti.static(cfg & (1 << METAL)):
+        if _is(m, METAL, cfg):
+            ex = extra[p]
+            qn = 0.0
+            Fp, tau, qn = metal.hardening_von_mises(Fp, mu, la, E, ex[0] * E, ex[1], q[p])
+            q[p] = qn
+    if ti.static(cfg & (1 << SAND)):
+        if _is(m, SAND, cfg):
+            qn = 0.0
+            Fp, tau, qn = sand.drucker_prager(Fp, mu, la, extra[p][2], q[p])
+            q[p] = qn
+    if ti.static(cfg & (1 << FLUID)):
+        if _is(m, FLUID, cfg):
+            Fp, tau = fluid.weakly_compressible(Fp, Cp, E, nu, extra[p][3])
+    if ti.static(cfg & (1 << RIGID)):
+        if _is(m, RIGID, cfg):
+            Fp = I3
+    F[p] = Fp
+    affine = (-dt * vol * 4.0 * inv_dx * inv_dx) * tau + mass * Cp
+    vp = v[p]
+    if has_accel:
+        vp += dt * acc[p]
+    return affine, mass * vp, mass
+
+
+@ti.func
+def _scatter(
+    p,
+    xp,
+    affine,
+    mv,
+    mass,
+    fric: ti.template(),
+    pin: ti.template(),
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    origin,
+    dx,
+    inv_dx,
+    ground_g,
+    has_pin,
+    cfg: ti.template(),
+):
+    """P2G scatter, MLS form (Hu et al. 2018, eq. 29): node i gets w_ip (m v + A (x_i - x_p), m)."""
+    Xp = (xp - origin) * inv_dx
+    base = ti.cast(Xp - 0.5, ti.i32)
+    fx = Xp - ti.cast(base, ti.f32)
+    w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
+    for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
+        offset = ti.Vector([i, j, k])
+        dpos = (ti.cast(offset, ti.f32) - fx) * dx
+        weight = w[i][0] * w[j][1] * w[k][2]
+        mom = weight * (mv + affine @ dpos)
+        grid[base + offset] += ti.Vector([mom[0], mom[1], mom[2], weight * mass])
+    if ti.static((cfg & CFG_PP_FRICTION) and (cfg & CFG_GROUND)):
+        if Xp[2] - ground_g < FRICTION_BAND:
+            mf = mass * fric[p]
+            for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
+                gmu[base + ti.Vector([i, j, k])] += w[i][0] * w[j][1] * w[k][2] * mf
+    if has_pin:
+        if pin[p]:
+            for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
+                gpin[base + ti.Vector([i, j, k])] = 1
+
+
 @ti.kernel
 def p2g(
-    x: nd, v: nd, C: nd, F: nd, q: nd, vol0: nd, extra: nd, fric: nd, prm: nd, mat: nd, pin: nd, acc: nd,
-    grid: nd, gpin: nd, gmu: nd, geo: nd,
-    n: ti.i32, dt: ti.f32, has_accel: ti.i32, has_pin: ti.i32, cfg: ti.template(),
+    x: nd,
+    v: nd,
+    C: nd,
+    F: nd,
+    q: nd,
+    vol0: nd,
+    extra: nd,
+    fric: nd,
+    prm: nd,
+    mat: nd,
+    pin: nd,
+    acc: nd,
+    grid: nd,
+    gpin: nd,
+    gmu: nd,
+    geo: nd,
+    n: ti.i32,
+    dt: ti.f32,
+    has_accel: ti.i32,
+    has_pin: ti.i32,
+    cfg: ti.template(),
 ):
+    """Fused P2G (one parallel loop, atomic scatter): the GPU path."""
     origin = _origin(geo)
     dx = geo[GEO_DX]
     inv_dx = geo[GEO_INV_DX]
     ground_g = geo[GEO_GROUND]
-    I3 = ti.Matrix.identity(ti.f32, 3)
     for p in range(n):
-        Xp = (x[p] - origin) * inv_dx
-        base = ti.cast(Xp - 0.5, ti.i32)
-        fx = Xp - ti.cast(base, ti.f32)
-        w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
-        pr = prm[p]
-        E = pr[0]
-        nu = pr[1]
-        vol = vol0[p]
-        mass = pr[2] * vol
-        Cp = C[p]
-        m = 0
-        if ti.static(not (cfg & CFG_SINGLE)):
-            m = mat[p]
-        # --- constitutive update: F <- (I + dt C) F, return mapping, Kirchhoff stress tau
-        tau = ti.Matrix.zero(ti.f32, 3, 3)
-        Fp = (I3 + dt * Cp) @ F[p]
-        mu = E / (2.0 * (1.0 + nu))
-        la = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
-        if ti.static(cfg & (1 << ELASTIC)):
-            if _is(m, ELASTIC, cfg):
-                tau = elastic.kirchhoff(Fp, mu, la)
-        if ti.static(cfg & (1 << PLASTIC)):
-            if _is(m, PLASTIC, cfg):
-                ex = extra[p]
-                Fp, tau, _dg = plastic.von_mises(Fp, mu, la, ex[0] * E)
-        if ti.static(cfg & (1 << METAL)):
-            if _is(m, METAL, cfg):
-                ex = extra[p]
-                qn = 0.0
-                Fp, tau, qn = metal.hardening_von_mises(Fp, mu, la, E, ex[0] * E, ex[1], q[p])
-                q[p] = qn
-        if ti.static(cfg & (1 << SAND)):
-            if _is(m, SAND, cfg):
-                qn = 0.0
-                Fp, tau, qn = sand.drucker_prager(Fp, mu, la, extra[p][2], q[p])
-                q[p] = qn
-        if ti.static(cfg & (1 << FLUID)):
-            if _is(m, FLUID, cfg):
-                Fp, tau = fluid.weakly_compressible(Fp, Cp, E, nu, extra[p][3])
-        if ti.static(cfg & (1 << RIGID)):
-            if _is(m, RIGID, cfg):
-                Fp = I3
-        F[p] = Fp
-        # --- P2G: APIC momentum + stress, MLS form (Hu et al. 2018, eq. 29)
-        affine = (-dt * vol * 4.0 * inv_dx * inv_dx) * tau + mass * Cp
-        vp = v[p]
-        if has_accel:
-            vp += dt * acc[p]
-        mv = mass * vp
-        for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-            offset = ti.Vector([i, j, k])
-            dpos = (ti.cast(offset, ti.f32) - fx) * dx
-            weight = w[i][0] * w[j][1] * w[k][2]
-            mom = weight * (mv + affine @ dpos)
-            grid[base + offset] += ti.Vector([mom[0], mom[1], mom[2], weight * mass])
-        if ti.static((cfg & CFG_PP_FRICTION) and (cfg & CFG_GROUND)):
-            if Xp[2] - ground_g < FRICTION_BAND:
-                mf = mass * fric[p]
-                for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-                    gmu[base + ti.Vector([i, j, k])] += w[i][0] * w[j][1] * w[k][2] * mf
-        if has_pin:
-            if pin[p]:
-                for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-                    gpin[base + ti.Vector([i, j, k])] = 1
+        affine, mv, mass = _constitutive(
+            p, v, C, F, q, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
+        )
+        _scatter(
+            p, x[p], affine, mv, mass, fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g, has_pin, cfg
+        )
+
+
+@ti.kernel
+def p2g_stress(
+    v: nd,
+    C: nd,
+    F: nd,
+    q: nd,
+    vol0: nd,
+    extra: nd,
+    prm: nd,
+    mat: nd,
+    acc: nd,
+    A: nd,
+    P4: nd,
+    geo: nd,
+    n: ti.i32,
+    dt: ti.f32,
+    has_accel: ti.i32,
+    cfg: ti.template(),
+):
+    """CPU path, part 1 (parallel): constitutive update; A = affine, P4 = (m v, m)."""
+    inv_dx = geo[GEO_INV_DX]
+    for p in range(n):
+        affine, mv, mass = _constitutive(
+            p, v, C, F, q, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
+        )
+        A[p] = affine
+        P4[p] = ti.Vector([mv[0], mv[1], mv[2], mass])
+
+
+@ti.kernel
+def p2g_scatter(
+    x: nd,
+    A: nd,
+    P4: nd,
+    fric: nd,
+    pin: nd,
+    grid: nd,
+    gpin: nd,
+    gmu: nd,
+    geo: nd,
+    n: ti.i32,
+    has_pin: ti.i32,
+    cfg: ti.template(),
+):
+    """CPU path, part 2 (one thread, plain adds): on a CPU the atomic adds of a parallel
+    scatter cost far more than the scatter itself (measured about 10x on 2 cores)."""
+    origin = _origin(geo)
+    dx = geo[GEO_DX]
+    inv_dx = geo[GEO_INV_DX]
+    ground_g = geo[GEO_GROUND]
+    ti.loop_config(serialize=True)
+    for p in range(n):
+        pv = P4[p]
+        mv = ti.Vector([pv[0], pv[1], pv[2]])
+        _scatter(
+            p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g, has_pin, cfg
+        )
 
 
 # ---------------------------------------------------------------------- grid update
 @ti.kernel
 def grid_update(
-    grid: nd, gpin: nd, gmu: nd, geo: nd,
-    l0: ti.i32, l1: ti.i32, l2: ti.i32, h0: ti.i32, h1: ti.i32, h2: ti.i32,
-    dt: ti.f32, gx: ti.f32, gy: ti.f32, gz: ti.f32, has_pin: ti.i32, cfg: ti.template(),
+    grid: nd,
+    gpin: nd,
+    gmu: nd,
+    geo: nd,
+    l0: ti.i32,
+    l1: ti.i32,
+    l2: ti.i32,
+    h0: ti.i32,
+    h1: ti.i32,
+    h2: ti.i32,
+    dt: ti.f32,
+    gx: ti.f32,
+    gy: ti.f32,
+    gz: ti.f32,
+    has_pin: ti.i32,
+    cfg: ti.template(),
 ):
     g = ti.Vector([gx, gy, gz])
     ground_g = geo[GEO_GROUND]
@@ -294,8 +441,18 @@ def grid_update(
 # ---------------------------------------------------------------------- G2P
 @ti.kernel
 def g2p(
-    x: nd, v: nd, C: nd, mat: nd, pin: nd, grid: nd, geo: nd,
-    n: ti.i32, dt: ti.f32, has_pin: ti.i32, has_rigid: ti.i32, cfg: ti.template(),
+    x: nd,
+    v: nd,
+    C: nd,
+    mat: nd,
+    pin: nd,
+    grid: nd,
+    geo: nd,
+    n: ti.i32,
+    dt: ti.f32,
+    has_pin: ti.i32,
+    has_rigid: ti.i32,
+    cfg: ti.template(),
 ):
     origin = _origin(geo)
     inv_dx = geo[GEO_INV_DX]
@@ -337,9 +494,25 @@ def g2p(
 # ---------------------------------------------------------------------- rigid bodies
 @ti.kernel
 def rigid_sums(
-    x: nd, v: nd, prm: nd, vol0: nd, mat: nd, body: nd, pin: nd,
-    b_m: nd, b_mx: nd, b_mv: nd, b_L: nd, b_I: nd, b_pin: nd, b_c: nd, b_V: nd, b_W: nd,
-    n: ti.i32, nb: ti.i32, has_pin: ti.i32,
+    x: nd,
+    v: nd,
+    prm: nd,
+    vol0: nd,
+    mat: nd,
+    body: nd,
+    pin: nd,
+    b_m: nd,
+    b_mx: nd,
+    b_mv: nd,
+    b_L: nd,
+    b_I: nd,
+    b_pin: nd,
+    b_c: nd,
+    b_V: nd,
+    b_W: nd,
+    n: ti.i32,
+    nb: ti.i32,
+    has_pin: ti.i32,
 ):
     """Per body: mass, centre of mass, momentum, angular momentum and inertia about the centre;
     V = P / M, omega = I^-1 L (zero for a body with a pinned particle); sums reset."""
@@ -381,8 +554,19 @@ def rigid_sums(
 
 @ti.kernel
 def rigid_apply(
-    x: nd, v: nd, C: nd, mat: nd, body: nd, pin: nd, b_c: nd, b_V: nd, b_W: nd,
-    geo: nd, n: ti.i32, dt: ti.f32, has_pin: ti.i32,
+    x: nd,
+    v: nd,
+    C: nd,
+    mat: nd,
+    body: nd,
+    pin: nd,
+    b_c: nd,
+    b_V: nd,
+    b_W: nd,
+    geo: nd,
+    n: ti.i32,
+    dt: ti.f32,
+    has_pin: ti.i32,
 ):
     """v_p = V + omega x r_p, C_p = [omega]x, x_p += dt v_p for every rigid particle."""
     origin = _origin(geo)
@@ -408,9 +592,22 @@ def rigid_apply(
 # ---------------------------------------------------------------------- contacts
 @ti.kernel
 def contacts(
-    x: nd, body: nd, cell_lo: nd, cell_hi: nd, touch: nd, b_ground: nd, geo: nd,
-    l0: ti.i32, l1: ti.i32, l2: ti.i32, h0: ti.i32, h1: ti.i32, h2: ti.i32,
-    n: ti.i32, nb: ti.i32, z_touch: ti.f32,
+    x: nd,
+    body: nd,
+    cell_lo: nd,
+    cell_hi: nd,
+    touch: nd,
+    b_ground: nd,
+    geo: nd,
+    l0: ti.i32,
+    l1: ti.i32,
+    l2: ti.i32,
+    h0: ti.i32,
+    h1: ti.i32,
+    h2: ti.i32,
+    n: ti.i32,
+    nb: ti.i32,
+    z_touch: ti.f32,
 ):
     """Objects sharing a cell neighbourhood (within about two cells) touch; an object with a
     particle below z_touch touches the ground."""
@@ -453,8 +650,11 @@ class MPMSolver:
     else that one coefficient.
     """
 
-    def __init__(self, n, shape, origin, dx, materials, n_bodies, ground, uniform_friction):
+    def __init__(
+        self, n, shape, origin, dx, materials, n_bodies, ground, uniform_friction, serial_scatter=False
+    ):
         self.n = int(n)
+        self.serial_scatter = bool(serial_scatter)
         self.shape = tuple(int(s) for s in shape)
         self.origin = [float(o) for o in origin]
         self.dx = float(dx)
@@ -498,6 +698,9 @@ class MPMSolver:
         self.mat = ti.ndarray(i32, N)
         self.pin = ti.ndarray(i32, N)
         self.acc, self.imp = V3(), V3()
+        if self.serial_scatter:
+            self.A = M3()
+            self.P4 = ti.Vector.ndarray(4, f32, N)
         # Grid
         self.grid = ti.Vector.ndarray(4, f32, self.shape)
         self.gpin = ti.ndarray(i32, self.shape)
@@ -512,7 +715,17 @@ class MPMSolver:
         self.b_c, self.b_V, self.b_W = (ti.Vector.ndarray(3, f32, nb) for _ in range(3))
         self.touch = ti.ndarray(i32, (nb, nb))
         self.b_ground = ti.ndarray(i32, nb)
-        for a in (self.grid, self.gpin, self.gmu, self.b_m, self.b_mx, self.b_mv, self.b_L, self.b_I, self.b_pin):
+        for a in (
+            self.grid,
+            self.gpin,
+            self.gmu,
+            self.b_m,
+            self.b_mx,
+            self.b_mv,
+            self.b_L,
+            self.b_I,
+            self.b_pin,
+        ):
             a.fill(0)
 
     # ------------------------------------------------------------------ calls
@@ -529,31 +742,134 @@ class MPMSolver:
         l0, l1, l2, h0, h1, h2 = box
         cfg = self.cfg
         clear_grid(self.grid, self.gpin, self.gmu, l0, l1, l2, h0, h1, h2, has_pin, cfg)
-        p2g(
-            self.x, self.v, self.C, self.F, self.q, self.vol0, self.extra, self.fric, self.prm, self.mat,
-            self.pin, self.acc, self.grid, self.gpin, self.gmu, self.geo,
-            self.n, dt, has_accel, has_pin, cfg,
-        )
+        if self.serial_scatter:
+            p2g_stress(
+                self.v,
+                self.C,
+                self.F,
+                self.q,
+                self.vol0,
+                self.extra,
+                self.prm,
+                self.mat,
+                self.acc,
+                self.A,
+                self.P4,
+                self.geo,
+                self.n,
+                dt,
+                has_accel,
+                cfg,
+            )
+            p2g_scatter(
+                self.x,
+                self.A,
+                self.P4,
+                self.fric,
+                self.pin,
+                self.grid,
+                self.gpin,
+                self.gmu,
+                self.geo,
+                self.n,
+                has_pin,
+                cfg,
+            )
+        else:
+            p2g(
+                self.x,
+                self.v,
+                self.C,
+                self.F,
+                self.q,
+                self.vol0,
+                self.extra,
+                self.fric,
+                self.prm,
+                self.mat,
+                self.pin,
+                self.acc,
+                self.grid,
+                self.gpin,
+                self.gmu,
+                self.geo,
+                self.n,
+                dt,
+                has_accel,
+                has_pin,
+                cfg,
+            )
         grid_update(
-            self.grid, self.gpin, self.gmu, self.geo, l0, l1, l2, h0, h1, h2,
-            dt, g[0], g[1], g[2], has_pin, cfg,
+            self.grid,
+            self.gpin,
+            self.gmu,
+            self.geo,
+            l0,
+            l1,
+            l2,
+            h0,
+            h1,
+            h2,
+            dt,
+            g[0],
+            g[1],
+            g[2],
+            has_pin,
+            cfg,
         )
         g2p(
-            self.x, self.v, self.C, self.mat, self.pin, self.grid, self.geo,
-            self.n, dt, has_pin, has_rigid, cfg,
+            self.x,
+            self.v,
+            self.C,
+            self.mat,
+            self.pin,
+            self.grid,
+            self.geo,
+            self.n,
+            dt,
+            has_pin,
+            has_rigid,
+            cfg,
         )
         if has_rigid:
             self.rigid(dt, has_pin)
 
     def rigid(self, dt, has_pin):
         rigid_sums(
-            self.x, self.v, self.prm, self.vol0, self.mat, self.body, self.pin,
-            self.b_m, self.b_mx, self.b_mv, self.b_L, self.b_I, self.b_pin, self.b_c, self.b_V, self.b_W,
-            self.n, self.n_bodies, has_pin,
+            self.x,
+            self.v,
+            self.prm,
+            self.vol0,
+            self.mat,
+            self.body,
+            self.pin,
+            self.b_m,
+            self.b_mx,
+            self.b_mv,
+            self.b_L,
+            self.b_I,
+            self.b_pin,
+            self.b_c,
+            self.b_V,
+            self.b_W,
+            self.n,
+            self.n_bodies,
+            has_pin,
         )
         rigid_apply(
-            self.x, self.v, self.C, self.mat, self.body, self.pin, self.b_c, self.b_V, self.b_W,
-            self.geo, self.n, dt, has_pin,
+            self.x,
+            self.v,
+            self.C,
+            self.mat,
+            self.body,
+            self.pin,
+            self.b_c,
+            self.b_V,
+            self.b_W,
+            self.geo,
+            self.n,
+            dt,
+            has_pin,
         )
 
     def contacts(self, box, z_touch):
@@ -562,8 +878,22 @@ class MPMSolver:
             self.cell_hi = ti.ndarray(ti.i32, self.shape)
         l0, l1, l2, h0, h1, h2 = box
         contacts(
-            self.x, self.body, self.cell_lo, self.cell_hi, self.touch, self.b_ground, self.geo,
-            l0, l1, l2, h0, h1, h2, self.n, self.n_bodies, z_touch,
+            self.x,
+            self.body,
+            self.cell_lo,
+            self.cell_hi,
+            self.touch,
+            self.b_ground,
+            self.geo,
+            l0,
+            l1,
+            l2,
+            h0,
+            h1,
+            h2,
+            self.n,
+            self.n_bodies,
+            z_touch,
         )
 
     def destroy(self):

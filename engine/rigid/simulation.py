@@ -13,7 +13,8 @@ Dynamics". One body per object. Per step of length dt:
    - positions: each penetrating contact c = n.(p_a - p_b) < 0, in turn (Gauss-Seidel), gets
      dlambda = -c / (w_a + w_b) with w = 1/m + (r x n)^T I^-1 (r x n) (rigid contact, alpha = 0);
      static friction then cancels the contact's tangential motion over the substep if the
-     tangential multiplier stays below mu * lambda_n;
+     tangential multiplier stays below mu * lambda_n (each contact group -- a body against a
+     plane or another body -- is pushed and held first at its centroid, then per contact);
    - recover v = (x - x_prev) / h, omega = 2 vec(q q_prev^-1) / h;
    - velocities, per contact that pushed: restitution dv = n (-v_n + max(-e v~_n, 0)) with
      v~_n the normal velocity before the substep and e = 0 when |v_n| <= 2 |g| h (our normal n
@@ -63,7 +64,7 @@ from ._quat import (
 )
 
 #: Default substeps per step (the paper prefers substeps over iterations).
-DEFAULT_SUBSTEPS = 16
+DEFAULT_SUBSTEPS = 10
 #: Largest step, s.
 DT_CAP = 1.0 / 240.0
 #: max_dt keeps every body point moving at most this many particle spacings per step.
@@ -133,6 +134,7 @@ class RigidSimulation:
         scene: Scene,
         *,
         substeps: int = DEFAULT_SUBSTEPS,
+        iterations: int = 1,
         domain: np.ndarray | None = None,
         walls: bool = True,
     ) -> None:
@@ -143,6 +145,7 @@ class RigidSimulation:
         if substeps < 1:
             raise ValueError("substeps must be >= 1")
         self.substeps = int(substeps)
+        self.iterations = max(1, int(iterations))  #: position passes per substep
         self.scene = scene
         self._n = particles.n
         self.spacing = float(particles.spacing)
@@ -551,9 +554,10 @@ class RigidSimulation:
         isb = cd.sb >= 0
         sb = np.where(isb, cd.sb, 0)
         Rs = R[sb]
-        pp = x[cd.pb] + np.einsum("kij,kj->ki", R[cd.pb], cd.rp)
-        ps = np.where(isb[:, None, None], x[sb][:, None, :] + np.einsum("kij,kpj->kpi", Rs, cd.rs), cd.rs)
-        ns = np.where(isb[:, None, None], np.einsum("kij,kpj->kpi", Rs, cd.ns), cd.ns)
+        pp = x[cd.pb] + np.matmul(R[cd.pb], cd.rp[:, :, None])[:, :, 0]
+        RsT = np.swapaxes(Rs, 1, 2)
+        ps = np.where(isb[:, None, None], x[sb][:, None, :] + np.matmul(cd.rs, RsT), cd.rs)
+        ns = np.where(isb[:, None, None], np.matmul(cd.ns, RsT), cd.ns)
         cp = np.einsum("kpi,kpi->kp", pp[:, None, :] - ps, ns)
         jb = np.argmax(cp, axis=1)
         rows = np.arange(cd.k)
@@ -647,7 +651,7 @@ class RigidSimulation:
             Iinv_w = np.einsum("bij,bjk,blk->bil", Rn, self.inertia_body_inv, Rn)
             Iinv_w[~np.asarray(dyn)] = 0.0
             II = Iinv_w.tolist()
-            lam = _solve_positions(contacts, X, Q, Xp, Qp, self._IM, II)
+            lam = _solve_positions(contacts, X, Q, Xp, Qp, self._IM, II, self.iterations)
 
         # ---- velocities from positions -----------------------------------------------------
         inv_h = 1.0 / h
@@ -784,46 +788,64 @@ def _push(a, b, ra, rb, n, X, Q, IM, II) -> float:
     return dl
 
 
-def _solve_positions(groups, X, Q, Xp, Qp, IM, II) -> list[list[float]]:
-    """One Gauss-Seidel pass over the contact groups; returns each contact's lambda_n (kg m).
+def _stick(a, b, ra, rb, n, budget, X, Q, Xp, Qp, IM, II) -> float:
+    """Static friction at arms ra, rb: undo the contact points' relative tangential motion over
+    the substep if that takes a tangential multiplier below `budget` (mu * lambda_n, less what
+    earlier iterations used); returns the multiplier applied (0: it slips)."""
+    pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
+    qa, qb, _, _ = _points(a, b, ra, rb, Xp, Qp)
+    dx = (pa[0] - qa[0]) - (pb[0] - qb[0])
+    dy = (pa[1] - qa[1]) - (pb[1] - qb[1])
+    dz = (pa[2] - qa[2]) - (pb[2] - qb[2])
+    dn = dx * n[0] + dy * n[1] + dz * n[2]
+    tx, ty, tz = dx - dn * n[0], dy - dn * n[1], dz - dn * n[2]
+    L = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if L <= 1e-12:
+        return 0.0
+    t = (tx / L, ty / L, tz / L)
+    wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
+    if wt <= 0.0:
+        return 0.0
+    dlt = L / wt
+    if dlt >= budget:
+        return 0.0
+    p = (-dlt * t[0], -dlt * t[1], -dlt * t[2])
+    _apply_pos(a, p, Ra, X, Q, IM, II)
+    if b >= 0:
+        _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
+    return dlt
+
+
+def _solve_positions(groups, X, Q, Xp, Qp, IM, II, iterations: int = 1) -> list[list[float]]:
+    """Gauss-Seidel passes over the contact groups; returns each contact's lambda_n (kg m).
 
     A group (one body against one plane or one other body) is first pushed once at its
     centroid (see `RigidSimulation._active`): a face landing flat moves as a whole, with no spin
-    from the order in which its corners are visited. Then each kept contact in turn (normal,
-    then static friction) takes what is left."""
-    lams: list[list[float]] = []
-    for cen, grp in groups:
-        m = len(grp)
-        lam = [0.0] * m
-        if cen is not None:
-            dl = _push(grp[0][0], grp[0][1], cen[0], cen[1], cen[2], X, Q, IM, II)
-            lam = [dl / m] * m  # shared out evenly, for friction and the contact record
-        for k, (a, b, ra, rb, n, mu, _e, _kind) in enumerate(grp):
-            lam[k] += _push(a, b, ra, rb, n, X, Q, IM, II)
-            if lam[k] <= 0.0:
+    from the order in which its corners are visited; then each kept contact in turn takes what
+    is left. Static friction likewise: first at the centroid with the whole group's budget
+    mu * sum(lambda_n) (per contact, each corner of a block on a slope has a quarter of the
+    load and none could hold the block alone: it would creep at g sin(theta) h), then per
+    contact for what is left (twisting)."""
+    lams = [[0.0] * len(grp) for _cen, grp in groups]
+    lts = [[0.0] * (len(grp) + 1) for _cen, grp in groups]  # tangential multipliers used
+    for _ in range(iterations):
+        for (cen, grp), lam, lt in zip(groups, lams, lts, strict=True):
+            m = len(grp)
+            a, b, mu = grp[0][0], grp[0][1], grp[0][5]
+            if cen is not None:
+                dl = _push(a, b, cen[0], cen[1], cen[2], X, Q, IM, II) / m
+                for k in range(m):
+                    lam[k] += dl  # shared out evenly, for friction and the contact record
+            for k, (_a, _b, ra, rb, n, *_rest) in enumerate(grp):
+                lam[k] += _push(a, b, ra, rb, n, X, Q, IM, II)
+            total = sum(lam)
+            if total <= 0.0:
                 continue
-            # static friction: undo the tangential motion of the contact over the substep
-            pa, pb, Ra, Rb = _points(a, b, ra, rb, X, Q)
-            qa, qb, _, _ = _points(a, b, ra, rb, Xp, Qp)
-            dx = (pa[0] - qa[0]) - (pb[0] - qb[0])
-            dy = (pa[1] - qa[1]) - (pb[1] - qb[1])
-            dz = (pa[2] - qa[2]) - (pb[2] - qb[2])
-            dn = dx * n[0] + dy * n[1] + dz * n[2]
-            tx, ty, tz = dx - dn * n[0], dy - dn * n[1], dz - dn * n[2]
-            L = math.sqrt(tx * tx + ty * ty + tz * tz)
-            if L <= 1e-12:
-                continue
-            t = (tx / L, ty / L, tz / L)
-            wt = _w(IM[a], II[a], Ra, t) + (_w(IM[b], II[b], Rb, t) if b >= 0 else 0.0)
-            if wt <= 0.0:
-                continue
-            dlt = L / wt
-            if dlt < mu * lam[k]:
-                p = (-dlt * t[0], -dlt * t[1], -dlt * t[2])
-                _apply_pos(a, p, Ra, X, Q, IM, II)
-                if b >= 0:
-                    _apply_pos(b, (-p[0], -p[1], -p[2]), Rb, X, Q, IM, II)
-        lams.append(lam)
+            if cen is not None:
+                lt[m] += _stick(a, b, cen[0], cen[1], cen[2], mu * total - lt[m], X, Q, Xp, Qp, IM, II)
+            for k, (_a, _b, ra, rb, n, *_rest) in enumerate(grp):
+                if lam[k] > 0.0:
+                    lt[k] += _stick(a, b, ra, rb, n, mu * lam[k] - lt[k], X, Q, Xp, Qp, IM, II)
     return lams
 
 
@@ -841,6 +863,28 @@ def _rel_velocity(a, b, Ra, Rb, V, W):
     return ux, uy, uz
 
 
+def _restitute(a, b, cen, e, Q, V, Wv, Vp, Wp, IM, II, v_rest: float) -> float:
+    """Normal velocity of a group at its centroid set to max(-e v~_n, 0) (v~_n: before the
+    substep; e = 0 when |v_n| <= v_rest); returns the impulse applied along n, kg m/s."""
+    ra, rb, n = cen
+    Ra, Rb = _arms(a, b, ra, rb, Q)
+    ux, uy, uz = _rel_velocity(a, b, Ra, Rb, V, Wv)
+    vn = ux * n[0] + uy * n[1] + uz * n[2]
+    px, py, pz = _rel_velocity(a, b, Ra, Rb, Vp, Wp)
+    vn_prev = px * n[0] + py * n[1] + pz * n[2]
+    ee = e if abs(vn) > v_rest else 0.0
+    dvn = -vn + max(-ee * vn_prev, 0.0)  # n points from b into a: approaching is vn < 0
+    wn = _w(IM[a], II[a], Ra, n) + (_w(IM[b], II[b], Rb, n) if b >= 0 else 0.0)
+    if wn <= 0.0 or dvn == 0.0:
+        return 0.0
+    pn = dvn / wn
+    p = (pn * n[0], pn * n[1], pn * n[2])
+    _apply_vel(a, p, Ra, V, Wv, IM, II)
+    if b >= 0:
+        _apply_vel(b, (-p[0], -p[1], -p[2]), Rb, V, Wv, IM, II)
+    return pn
+
+
 def _solve_velocities(groups, lams, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: float) -> None:
     """Restitution per group at its centroid (a flat face bounces without spin), then dynamic
     friction per contact, for the groups that pushed this substep."""
@@ -848,26 +892,12 @@ def _solve_velocities(groups, lams, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: 
         total = sum(lam)
         if total <= 0.0:
             continue
+        cen = cen0 if cen0 is not None else _centroid(grp, lam, total)
+        if cen is None:
+            continue
         a, b = grp[0][0], grp[0][1]
         mu, e = grp[0][5], grp[0][6]
-        pn = 0.0
-        cen = cen0 if cen0 is not None else _centroid(grp, lam, total)
-        if cen is not None:
-            ra, rb, n = cen
-            Ra, Rb = _arms(a, b, ra, rb, Q)
-            ux, uy, uz = _rel_velocity(a, b, Ra, Rb, V, Wv)
-            vn = ux * n[0] + uy * n[1] + uz * n[2]
-            px, py, pz = _rel_velocity(a, b, Ra, Rb, Vp, Wp)
-            vn_prev = px * n[0] + py * n[1] + pz * n[2]
-            ee = e if abs(vn) > v_rest else 0.0
-            dvn = -vn + max(-ee * vn_prev, 0.0)  # n points from b into a: approaching is vn < 0
-            wn = _w(IM[a], II[a], Ra, n) + (_w(IM[b], II[b], Rb, n) if b >= 0 else 0.0)
-            if wn > 0.0 and dvn != 0.0:
-                pn = dvn / wn
-                p = (pn * n[0], pn * n[1], pn * n[2])
-                _apply_vel(a, p, Ra, V, Wv, IM, II)
-                if b >= 0:
-                    _apply_vel(b, (-p[0], -p[1], -p[2]), Rb, V, Wv, IM, II)
+        pn = _restitute(a, b, cen, e, Q, V, Wv, Vp, Wp, IM, II, v_rest)
         # dynamic friction, bounded by mu times the contact's whole normal impulse of the substep
         # (positions: lambda_n / h; velocities: its share of pn, which carries part of the
         # support when friction tilts a sliding body)

@@ -93,11 +93,12 @@ def test_bound_price_rows():
 
 @pytest.mark.slow
 def test_accuracy_error_falls_with_run_time(tmp_path):
-    """Full sweep: along the grid sweep of every case the finest grid beats the coarsest."""
+    """Full sweep: along the grid sweep of every closed-form case the finest grid beats the
+    coarsest (the dam break compares with an experiment and is left out)."""
     from app.bench.accuracy import run_accuracy
 
-    rep = run_accuracy(quick=False, log=lambda s: None)
-    for case in {r["case"] for r in rep["rows"]}:
+    rep = run_accuracy(quick=False, cases=("axial_bar", "free_fall", "sliding_block"), log=lambda s: None)
+    for case in ("axial_bar", "free_fall", "sliding_block"):
         g = sorted(
             (r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["wall_s"]
         )

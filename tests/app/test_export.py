@@ -274,3 +274,16 @@ def test_render_speed_50k_121_frames(tmp_path):
     wall = time.perf_counter() - t0
     print(f"render {s['render']['render_s']:.1f} s encode {s['render']['encode_s']:.1f} s total {wall:.1f} s")
     assert wall < 120
+
+
+def test_non_finite_positions_are_skipped(tmp_path):
+    pos, t = make_rollout(tmp_path, n=300, frames=5)
+    pos = pos.copy()
+    pos[3:, :10] = np.nan  # a partly diverged rollout
+    with np.load(tmp_path / "trajectory.npz") as z:
+        data = {k: z[k] for k in z.files}
+    data["positions"] = pos
+    write_npz_atomic(tmp_path / "trajectory.npz", **data)
+    with pytest.warns(UserWarning, match="non-finite"):
+        s = export(tmp_path, video=tmp_path / "v.mp4", rrd=tmp_path / "r.rrd", frames=5, size=(64, 48))
+    assert s["video"]["frames"] == 5 and s["rrd"]["frames"] == 5

@@ -93,10 +93,14 @@ def test_momentum_conserved_in_collision():
     """Two elastic blocks collide with no gravity and no walls in reach: total momentum kept
     (relative error < 1%) while the struck block gains most of it."""
     boxes = [
-        dict(name="a", lo=(0.2, 0.4, 0.4), hi=(0.36, 0.56, 0.56), E=2e5, nu=0.3, rho=1000, velocity=(2.0, 0, 0)),
+        dict(
+            name="a", lo=(0.2, 0.4, 0.4), hi=(0.36, 0.56, 0.56), E=2e5, nu=0.3, rho=1000, velocity=(2.0, 0, 0)
+        ),
         dict(name="b", lo=(0.42, 0.38, 0.38), hi=(0.62, 0.58, 0.58), E=2e5, nu=0.3, rho=500),
     ]
-    p, f, sc, sim = _sim(boxes, 1 / 80, grid=40, domain=((0, 0, 0), (1, 1, 1)), gravity=(0, 0, 0), ground=False)
+    p, f, sc, sim = _sim(
+        boxes, 1 / 80, grid=40, domain=((0, 0, 0), (1, 1, 1)), gravity=(0, 0, 0), ground=False
+    )
     m = f.rho * p.volume
     p0 = (m[:, None] * sim.velocities()).sum(axis=0)
     r = rollout(sim, StaticController(p, f, sc), 0.15, 20)
@@ -142,7 +146,9 @@ def test_each_material_dropped_on_ground_stays_finite_and_inside():
     for i, m in enumerate(mats):
         E, nu, rho = props.get(m, (3e5, 0.35, 1200))
         x0 = 0.1 + 0.15 * i
-        boxes.append(dict(name=m, lo=(x0, 0.4, 0.2), hi=(x0 + 0.1, 0.5, 0.3), material=m, E=E, nu=nu, rho=rho))
+        boxes.append(
+            dict(name=m, lo=(x0, 0.4, 0.2), hi=(x0 + 0.1, 0.5, 0.3), material=m, E=E, nu=nu, rho=rho)
+        )
     p, f, sc, sim = _sim(boxes, 1 / 80, grid=40, domain=((0, 0, 0), (1, 1, 0.6)))
     assert sim.built["materials"] == mats
     r = rollout(sim, StaticController(p, f, sc), 0.4, 10)
@@ -181,7 +187,9 @@ def test_each_material_dropped_on_ground_stays_finite_and_inside():
 def test_extremes_finish_finite_and_inside(E, nu, rho, vel):
     """Extreme properties and a 50 m/s impact into a wall finish finite and inside the domain
     (default wave-speed bound c_max = 30 m/s)."""
-    boxes = [dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), E=E, nu=nu, rho=rho, velocity=(vel, 0, 0))]
+    boxes = [
+        dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), E=E, nu=nu, rho=rho, velocity=(vel, 0, 0))
+    ]
     p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 1)))
     r = rollout(sim, StaticController(p, f, sc), 0.15, 20)
     assert r.diverged is None, r.diverged
@@ -244,3 +252,29 @@ def test_pinned_and_material_switch():
     with pytest.raises(ValueError):
         c.material[0] = MATERIAL_ID["sand"]
         sim.step(c, dt)
+
+
+def test_fused_gpu_path_matches_cpu_split_path():
+    """The fused parallel P2G (the GPU path) and the CPU path (parallel stress, serial scatter)
+    give the same steps; checked on the CPU backend with both."""
+    boxes = [
+        dict(
+            name="a", lo=(0.3, 0.3, 0.3), hi=(0.45, 0.45, 0.45), material="plastic", E=3e5, nu=0.3, rho=1000
+        ),
+        dict(name="b", lo=(0.5, 0.3, 0.05), hi=(0.7, 0.5, 0.25), material="fluid", E=1e5, nu=0.3, rho=1000),
+    ]
+    p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 1)))
+    assert sim.solver.serial_scatter
+    c = StaticController(p, f, sc).control(0.0, 0.0)
+    dt = sim.max_dt(c)
+    s0 = sim.get_state()
+    for _ in range(40):
+        sim.step(c, dt)
+    x_split = sim.positions()
+    sim.set_state(s0)
+    sim.solver.serial_scatter = False
+    for _ in range(40):
+        sim.step(c, dt)
+    x_fused = sim.positions()
+    assert np.abs(x_split - x_fused).max() < 1e-5
+    assert np.abs(x_split - s0["x"]).max() > 1e-3

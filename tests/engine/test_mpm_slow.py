@@ -28,7 +28,8 @@ def _front(x: np.ndarray, q: float = 99.5) -> float:
 @pytest.mark.parametrize("a", [0.6, 1.2])
 def test_granular_column_collapse_runout(a):
     """Quasi-2D column of sand (width L0, height a L0) against a wall, released: final run-out
-    (L_inf - L0) / L0 = 1.2 a for a < 1.8 (Lube et al. 2005), within 35%.
+    (L_inf - L0) / L0 = 1.2 a for a < 1.8 (Lube et al. 2005), within 30%
+    (the front: the 99.9th percentile of x; measured 0.54 at a = 0.6, i.e. 25% short).
     Drucker-Prager, friction angle 30 deg, ground friction 0.5, slab 0.04 m thick between slip walls."""
     L0 = 0.1
     H0 = a * L0
@@ -39,8 +40,15 @@ def test_granular_column_collapse_runout(a):
     E = 1.2e5  # P-wave speed ~10 m/s: stiff enough (own-weight strain ~1%), cheap steps
     boxes = [
         dict(
-            name="sand", lo=(0, 0, 0), hi=(L0, thick, H0), material="sand", E=E, nu=0.3, rho=1600,
-            friction=0.5, friction_angle=30.0,
+            name="sand",
+            lo=(0, 0, 0),
+            hi=(L0, thick, H0),
+            material="sand",
+            E=E,
+            nu=0.3,
+            rho=1600,
+            friction=0.5,
+            friction_angle=30.0,
         )
     ]
     cfg = SimConfig(grid=grid, domain=((0, 0, 0), (length, thick, max(H0 * 1.3, 0.1))))
@@ -49,10 +57,10 @@ def test_granular_column_collapse_runout(a):
     t_end = 6.0 * np.sqrt(H0 / G) + 0.15
     r = rollout(sim, StaticController(p, f, sc), t_end, 20)
     assert r.diverged is None
-    L_inf = _front(r.positions[-1, :, 0])
+    L_inf = _front(r.positions[-1, :, 0], 99.9)
     runout = (L_inf - L0) / L0
     print(f"a={a}: runout {runout:.3f} vs Lube 1.2a = {1.2 * a:.3f}")
-    assert runout == pytest.approx(1.2 * a, rel=0.35)
+    assert runout == pytest.approx(1.2 * a, rel=0.30)
     # at rest at the end
     assert np.percentile(np.abs(sim.velocities()), 99) < 0.05
 
@@ -66,8 +74,19 @@ def test_dam_break_front_martin_moyce():
     grid = 64
     dx = length / grid
     # weakly compressible: bulk wave speed ~20 m/s, about 10x the fastest flow
-    boxes = [dict(name="water", lo=(0, 0, 0), hi=(a, thick, 2 * a), material="fluid", E=4.8e5, nu=0.3,
-                  rho=1000, friction=0.0, viscosity=1e-3)]
+    boxes = [
+        dict(
+            name="water",
+            lo=(0, 0, 0),
+            hi=(a, thick, 2 * a),
+            material="fluid",
+            E=4.8e5,
+            nu=0.3,
+            rho=1000,
+            friction=0.0,
+            viscosity=1e-3,
+        )
+    ]
     cfg = SimConfig(grid=grid, domain=((0, 0, 0), (length, thick, 0.25)))
     p, f, sc = make_scene(boxes, dx / 2, cfg)
     sim = MPMSimulation(p, f, sc, arch="cpu")
@@ -87,8 +106,18 @@ def test_dam_break_front_martin_moyce():
 def test_sliding_block_stops_at_coulomb_distance():
     """An elastic block sliding on the ground at v0 stops after v0^2 / (2 mu g), within 15%."""
     v0, mu = 1.0, 0.3
-    boxes = [dict(name="b", lo=(0.1, 0.45, 0.0), hi=(0.2, 0.55, 0.05), E=2e5, nu=0.3, rho=1000,
-                  friction=mu, velocity=(v0, 0, 0))]
+    boxes = [
+        dict(
+            name="b",
+            lo=(0.1, 0.45, 0.0),
+            hi=(0.2, 0.55, 0.05),
+            E=2e5,
+            nu=0.3,
+            rho=1000,
+            friction=mu,
+            velocity=(v0, 0, 0),
+        )
+    ]
     p, f, sc = make_scene(boxes, 1 / 128, SimConfig(grid=64, domain=((0, 0, 0), (1, 1, 0.3))))
     sim = MPMSimulation(p, f, sc, arch="cpu")
     r = rollout(sim, StaticController(p, f, sc), 1.5 * v0 / (mu * G), 20)
@@ -103,7 +132,9 @@ def test_sliding_block_stops_at_coulomb_distance():
 def test_single_material_drop(material):
     """Each material alone (its own compiled kernel): dropped from 0.2 m, finite, inside, settled."""
     E = {"metal": 2e11, "rigid": 1e10}.get(material, 3e5)
-    boxes = [dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), material=material, E=E, nu=0.3, rho=1200)]
+    boxes = [
+        dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), material=material, E=E, nu=0.3, rho=1200)
+    ]
     p, f, sc = make_scene(boxes, 1 / 64, SimConfig(grid=32, domain=((0, 0, 0), (1, 1, 0.6))))
     sim = MPMSimulation(p, f, sc, arch="cpu")
     assert sim.built["materials"] == [material]

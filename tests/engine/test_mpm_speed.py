@@ -7,8 +7,6 @@ The minimal kernel: 3D MLS-MPM, quadratic B-splines, APIC, fixed-corotated elast
 into P2G, gravity and box walls on a dense grid, no control, no reductions.
 """
 
-
-
 import os
 import time
 

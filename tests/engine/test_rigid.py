@@ -263,6 +263,44 @@ def test_head_on_boxes_restitution_without_spin(e):
     assert spin < 1e-2
 
 
+def _ramp_world(mu, h, theta_deg=30.0):
+    """A pinned plate tilted by theta about y (rising towards +x) with a block resting on it."""
+    th = np.radians(theta_deg)
+    R = np.array([[np.cos(th), 0, -np.sin(th)], [0, 1, 0], [np.sin(th), 0, np.cos(th)]])
+    x, s, n = box_points((1.6, 0.4, 0.1), (0, 0, 0), h)
+    ramp = (x @ R.T + [0, 0, 0.6], s, n @ R.T)
+    up = R @ np.array([0, 0, 1.0])
+    bx, bs, bn = box_points((0.1, 0.1, 0.1), (0, 0, 0), h)
+    block = (bx @ R.T + np.array([0, 0, 0.6]) + 0.1 * up, bs, bn @ R.T)
+    sim, control, p = make_world(
+        [("ramp", ramp, {"pinned": True, "friction": mu}), ("block", block, {"friction": mu})],
+        h,
+        domain=((-3, -3, 0), (3, 3, 3)),
+    )
+    return sim, control, R @ np.array([-1.0, 0, 0]), th
+
+
+def test_block_slides_down_a_ramp_at_g_sin_minus_mu_cos():
+    mu, T = 0.2, 0.4
+    sim, control, down, th = _ramp_world(mu, 0.025)
+    x0 = sim.body_x[1].copy()
+    run(sim, control, T)
+    d = float((sim.body_x[1] - x0) @ down)
+    exact = 0.5 * G * (np.sin(th) - mu * np.cos(th)) * T**2
+    print(f"ramp 30 deg, mu {mu}: slid {d:.4f} m in {T} s, closed form {exact:.4f} m, ratio {d / exact:.3f}")
+    assert d == pytest.approx(exact, rel=0.05)
+    assert sim.contacts().touches(0, 1)
+
+
+def test_block_holds_on_a_ramp_when_mu_exceeds_tan_theta():
+    sim, control, down, th = _ramp_world(0.8, 0.025)  # tan 30 deg = 0.577
+    x0 = sim.body_x[1].copy()
+    run(sim, control, 1.0)
+    d = float(np.abs(sim.body_x[1] - x0).max())
+    print(f"ramp 30 deg, mu 0.8: block moved {d * 1000:.4f} mm in 1 s")
+    assert d < 2e-4
+
+
 @pytest.mark.parametrize(
     "footprints, h, duration",
     [
@@ -307,6 +345,33 @@ def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
     assert sim.finite()
     assert lowest[0] > -0.5 * h
     assert np.linalg.norm(sim.body_v[0]) < 0.3 * 51.0  # no energy gained: rebound at most e * |v|
+
+
+@pytest.mark.parametrize("pinned", [True, False])
+def test_50_m_per_s_into_a_thin_plate_does_not_tunnel(pinned):
+    h = 0.025
+    plate = box_points((0.05, 0.6, 0.6), (0.5, 0, 0.5), h)  # two particle layers thick
+    box = box_points((0.1, 0.1, 0.1), (0.0, 0.0, 0.5), h)
+    sim, control, p = make_world(
+        [("plate", plate, {"pinned": pinned, "restitution": 0.3}), ("box", box, {"velocity": (50.0, 0, 0)})],
+        h,
+        gravity=(0, 0, 0),
+        ground=False,
+        domain=((-3, -3, -3), (3, 3, 3)),
+    )
+    P0 = (sim.mass[:, None] * sim.body_v).sum(axis=0)
+    front = []
+    run(sim, control, 0.05, record=lambda t, s: front.append(float(s.positions()[p.object == 1, 0].max())))
+    print(
+        f"50 m/s into a plate (pinned {pinned}): box front reached x = {max(front):.5f} (plate face 0.475), "
+        f"velocities {sim.body_v[:, 0]}"
+    )
+    assert sim.finite()
+    assert max(front) < 0.475 + 0.5 * h
+    e = 0.5 * (0.3 + 0.0)  # the pair's restitution: the average of the two objects'
+    assert sim.body_v[0, 0] - sim.body_v[1, 0] == pytest.approx(e * 50.0, rel=0.02)
+    if not pinned:
+        assert np.allclose((sim.mass[:, None] * sim.body_v).sum(axis=0), P0, rtol=1e-9, atol=1e-9)
 
 
 def test_50_m_per_s_into_a_wall_stays_inside_domain():

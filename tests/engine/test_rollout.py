@@ -133,7 +133,10 @@ def test_control_is_numpy_only():
     import subprocess
     import sys
 
-    code = "import sys, engine.control, engine.rollout, engine.simulation, engine.mpm; print('taichi' in sys.modules)"
+    code = (
+        "import sys, engine.control, engine.rollout, engine.simulation, engine.mpm; "
+        "print('taichi' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=".")
     assert out.stdout.strip() == "False"
     assert Control  # the dataclass is importable without taichi
