@@ -26,7 +26,7 @@ __all__ = [
 ]
 
 
-def _write_with(path: str | os.PathLike, writer: Callable[[IO[bytes]], None]) -> Path:
+def _write_with(path: str | os.PathLike, writer: Callable[[IO[bytes]], Any]) -> Path:
     """Run ``writer(fileobj)`` on a temp file beside ``path``, then move it into place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -94,7 +94,7 @@ def write_npz_atomic(path: str | os.PathLike, compressed: bool = False, **arrays
     """Write ``arrays`` to an ``.npz`` file atomically (``np.savez``; ``compressed=True`` for
     ``np.savez_compressed``). Lists of strings are stored as unicode arrays. The file name is
     used as given (numpy's automatic ``.npz`` suffix is not applied)."""
-    save = np.savez_compressed if compressed else np.savez
+    save: Callable[..., None] = np.savez_compressed if compressed else np.savez
     prepared = {k: np.asarray(v) for k, v in arrays.items()}
 
     return _write_with(path, lambda f: save(f, **prepared))

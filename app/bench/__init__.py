@@ -12,6 +12,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 BENCHES = ("accuracy", "stability", "speed")
 
@@ -35,20 +36,17 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print) -> di
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    if name == "accuracy":
-        from . import accuracy as mod
+    import importlib
 
+    if name not in BENCHES:
+        raise ValueError(f"unknown benchmark {name!r}; one of {', '.join(BENCHES)}")
+    mod: Any = importlib.import_module(f"app.bench.{name}")
+    if name == "accuracy":
         report = mod.run_accuracy(quick=quick, log=log)
     elif name == "stability":
-        from . import stability as mod
-
         report = mod.run_stability(quick=quick, log=log)
-    elif name == "speed":
-        from . import speed as mod
-
-        report = mod.run_speed(quick=quick, out=out, log=log)
     else:
-        raise ValueError(f"unknown benchmark {name!r}; one of {', '.join(BENCHES)}")
+        report = mod.run_speed(quick=quick, out=out, log=log)
     report["command"] = f"physchoreo bench {name} --out {out}" + (" --quick" if quick else "")
     report["wall_s"] = time.perf_counter() - t0
     report["date"] = time.strftime("%Y-%m-%d %H:%M:%S")

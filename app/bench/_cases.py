@@ -145,6 +145,7 @@ class CaseResult:
     finite: bool
     domain: tuple[np.ndarray, np.ndarray]
     particles: int
+    detail: dict | None = None  #: what the case measured (period, distance, ...)
 
 
 def build(boxes: list[Box], sim_cfg: SimConfig, spacing: float, materials_used=None) -> Built:

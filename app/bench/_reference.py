@@ -46,12 +46,14 @@ class ReferenceMPM:
         self.mu = float(E / (2 * (1 + nu)))
         self.la = float(E * nu / ((1 + nu) * (1 - 2 * nu)))
         self.g = [float(v) for v in gravity]
+        self.x_lo = [self.origin[d] + BOUND * self.dx for d in range(3)]
+        self.x_hi = [self.origin[d] + (self.shape[d] - 1 - BOUND) * self.dx for d in range(3)]
         self.x = ti.Vector.field(3, ti.f32, shape=n)
         self.v = ti.Vector.field(3, ti.f32, shape=n)
         self.C = ti.Matrix.field(3, 3, ti.f32, shape=n)
         self.F = ti.Matrix.field(3, 3, ti.f32, shape=n)
-        self.grid_v = ti.Vector.field(3, ti.f32, shape=self.shape)
-        self.grid_m = ti.field(ti.f32, shape=self.shape)
+        # momentum (then velocity) xyz and mass w of a node together: one cache line per node
+        self.grid = ti.Vector.field(4, ti.f32, shape=self.shape)
         self.x.from_numpy(np.ascontiguousarray(x0, dtype=np.float32))
         self.v.fill(0.0)
         self.C.fill(0.0)
@@ -59,15 +61,14 @@ class ReferenceMPM:
 
     @ti.kernel
     def clear(self):
-        for I in ti.grouped(self.grid_m):
-            self.grid_v[I] = ti.Vector.zero(ti.f32, 3)
-            self.grid_m[I] = 0.0
+        for I in ti.grouped(self.grid):
+            self.grid[I] = ti.Vector.zero(ti.f32, 4)
 
     @ti.kernel
     def p2g(self, dt: ti.f32):
         inv_dx = self.inv_dx
         origin = ti.Vector(self.origin)
-        for p in self.x:
+        for p in range(self.n):
             Xp = (self.x[p] - origin) * inv_dx
             base = ti.cast(Xp - 0.5, ti.i32)
             fx = Xp - ti.cast(base, ti.f32)
@@ -81,32 +82,34 @@ class ReferenceMPM:
                 self.la * J * (J - 1.0)
             )
             affine = (-dt * self.vol * 4.0 * inv_dx * inv_dx) * tau + self.mass * self.C[p]
+            mv = self.mass * self.v[p]
             for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
                 offset = ti.Vector([i, j, k])
                 dpos = (ti.cast(offset, ti.f32) - fx) * self.dx
                 weight = w[i][0] * w[j][1] * w[k][2]
-                self.grid_v[base + offset] += weight * (self.mass * self.v[p] + affine @ dpos)
-                self.grid_m[base + offset] += weight * self.mass
+                mom = weight * (mv + affine @ dpos)
+                self.grid[base + offset] += ti.Vector([mom[0], mom[1], mom[2], weight * self.mass])
 
     @ti.kernel
     def grid_op(self, dt: ti.f32):
         g = ti.Vector(self.g)
-        for I in ti.grouped(self.grid_m):
-            m = self.grid_m[I]
+        for I in ti.grouped(self.grid):
+            node = self.grid[I]
+            m = node[3]
             if m > 0:
-                v = self.grid_v[I] / m + dt * g
+                v = ti.Vector([node[0], node[1], node[2]]) / m + dt * g
                 for d in ti.static(range(3)):
                     if I[d] < BOUND and v[d] < 0:
                         v[d] = 0.0
                     if I[d] > ti.static(self.shape[d] - 1 - BOUND) and v[d] > 0:
                         v[d] = 0.0
-                self.grid_v[I] = v
+                self.grid[I] = ti.Vector([v[0], v[1], v[2], m])
 
     @ti.kernel
     def g2p(self, dt: ti.f32):
         inv_dx = self.inv_dx
         origin = ti.Vector(self.origin)
-        for p in self.x:
+        for p in range(self.n):
             Xp = (self.x[p] - origin) * inv_dx
             base = ti.cast(Xp - 0.5, ti.i32)
             fx = Xp - ti.cast(base, ti.f32)
@@ -116,12 +119,14 @@ class ReferenceMPM:
             for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
                 dpos = ti.Vector([i, j, k]).cast(ti.f32) - fx
                 weight = w[i][0] * w[j][1] * w[k][2]
-                gv = self.grid_v[base + ti.Vector([i, j, k])]
+                node = self.grid[base + ti.Vector([i, j, k])]
+                gv = ti.Vector([node[0], node[1], node[2]])
                 new_v += weight * gv
                 new_C += 4.0 * inv_dx * weight * gv.outer_product(dpos)
             self.v[p] = new_v
             self.C[p] = new_C
-            self.x[p] += dt * new_v
+            # keep the stencil on the grid (the walls stop motion first; this is only a guard)
+            self.x[p] = ti.min(ti.max(self.x[p] + dt * new_v, ti.Vector(self.x_lo)), ti.Vector(self.x_hi))
 
     def step(self, dt: float) -> None:
         self.clear()

@@ -4,9 +4,9 @@ process; peak memory per particle; end-to-end time of the bundled demo.
 
 Each particle count runs in a fresh worker process (``python -m app.bench.speed N``) so that its
 peak resident memory (VmHWM) belongs to that size alone. In a worker: an elastic block of N
-particles (2 per cell along each axis) in a 1 m box with a 64^3-cell grid falls under gravity;
-both solvers are built and warmed up (kernels compiled), then timed over the same number of
-steps with the same fixed dt.
+particles (2 per cell along each axis, cells of 1/64 m) in a box that fits it with 4 empty
+cells on each side falls under gravity; both solvers are built and warmed up (kernels
+compiled), then timed in interleaved rounds over the same steps with the same fixed dt.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ E, NU, RHO = 1e5, 0.3, 1000.0
 #: Particle-steps timed per size (steps = this / N, at least 10).
 WORK = 4e6
 QUICK_WORK = 2e5
+#: Empty cells around the block on each side.
+MARGIN = 4
 #: Interleaved timing rounds per solver.
 ROUNDS = 4
 
@@ -81,15 +83,21 @@ def _field_bytes(sim, n: int) -> tuple[float | None, int | None]:
 
 
 def block_layout(n: int, grid: int):
-    """Boxes, SimConfig and spacing of an elastic block of about n particles (2 per cell/axis)."""
+    """Boxes, SimConfig and spacing of an elastic block of about n particles (2 per cell along
+    each axis, cell size 1/grid m) in a domain that fits it with MARGIN cells on every side, so
+    that neither solver spends its time on empty grid nodes (the block barely moves in the
+    timed steps)."""
     from ._cases import Box, sim_config
 
     dx = 1.0 / grid
     spacing = dx / 2
-    side = round(n ** (1 / 3)) * spacing
-    lo = (0.5 - side / 2, 0.5 - side / 2, 0.1)
-    hi = (0.5 + side / 2, 0.5 + side / 2, 0.1 + side)
-    cfg = sim_config(grid=grid, domain=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), ground=True, c_max=None)
+    k = round(n ** (1 / 3))
+    side = k * spacing
+    cells = math.ceil(side / dx) + 2 * MARGIN
+    size = cells * dx
+    lo = (MARGIN * dx,) * 3
+    hi = (MARGIN * dx + side,) * 3
+    cfg = sim_config(grid=cells, domain=((0.0, 0.0, 0.0), (size, size, size)), ground=True, c_max=None)
     return [Box("block", lo, hi, "elastic", E, NU, RHO)], cfg, spacing
 
 
@@ -326,7 +334,7 @@ def plot(report: dict, path) -> None:
     ax.set_xscale("log")
     ax.set_xlabel("particles")
     ax.set_ylabel("particle-substeps per second")
-    ax.set_title(f"Throughput, {report['grid']}^3 grid, dt {report['dt']:g} s", fontsize=10)
+    ax.set_title(f"Throughput, cells of 1/{report['grid']} m, dt {report['dt']:g} s", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()

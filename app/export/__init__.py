@@ -4,11 +4,11 @@ Public surface: `export(...)`, the CLI glue `add_export_args(parser)` / `run_exp
 the readers used by tests and tools (`probe_video`, `read_rrd_summary`, `load_trajectory`).
 """
 
-from .cli import add_export_args, run_export
 from ._export import check_video_settings, depth_video_path, export, part_palette
 from ._rrd import read_rrd_column, read_rrd_summary
 from ._trajectory import Trajectory, load_trajectory
 from ._video import probe_video, read_video
+from .cli import add_export_args, run_export
 
 __all__ = [
     "Trajectory",

@@ -186,7 +186,7 @@ def render_videos(
                 t1 = time.perf_counter()
                 if wt is not None:
                     wt.write(rgb)
-                if wd is not None:
+                if wd is not None and gray is not None:
                     wd.write(gray)
                 t2 = time.perf_counter()
                 t_render += t1 - t0

@@ -42,7 +42,7 @@ def _header(n: int, comments: list[str]) -> bytes:
     lines = ["ply", "format binary_little_endian 1.0"]
     lines += [f"comment {c}" for c in comments]
     lines.append(f"element vertex {n}")
-    for name in _VERTEX_DTYPE.names:
+    for name in _VERTEX_DTYPE.names or ():
         lines.append(f"property {_PLY_TYPES[_VERTEX_DTYPE[name].str.lstrip('|')]} {name}")
     lines.append("end_header")
     return ("\n".join(lines) + "\n").encode("ascii")

@@ -39,7 +39,9 @@ def _load(checkpoint) -> tuple:
         return _MODELS[key]
 
 
-def _propagate(src_x: np.ndarray, src_part: np.ndarray, dst_x: np.ndarray, dst_part: np.ndarray) -> np.ndarray:
+def _propagate(
+    src_x: np.ndarray, src_part: np.ndarray, dst_x: np.ndarray, dst_part: np.ndarray
+) -> np.ndarray:
     """Index of the nearest source point for each destination point, same known part when possible."""
     out = cKDTree(src_x).query(dst_x, k=1)[1].astype(np.int64)
     for k in np.unique(dst_part[dst_part >= 0]):
@@ -50,9 +52,14 @@ def _propagate(src_x: np.ndarray, src_part: np.ndarray, dst_x: np.ndarray, dst_p
     return out
 
 
-def predict_object(points: np.ndarray, part_index: np.ndarray, part_prompts: list[str],
-                   global_prompt: str | None = None, checkpoint: str | Path | None = None,
-                   seed: int = 0) -> dict:
+def predict_object(
+    points: np.ndarray,
+    part_index: np.ndarray,
+    part_prompts: list[str],
+    global_prompt: str | None = None,
+    checkpoint: str | Path | None = None,
+    seed: int = 0,
+) -> dict:
     """Per-point physics of one object.
 
     points: (N, 3) float32, any frame and scale (normalized internally).
@@ -68,7 +75,9 @@ def predict_object(points: np.ndarray, part_index: np.ndarray, part_prompts: lis
     if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
         raise ValueError(f"points must be (N, 3) with N > 0, got {x.shape}")
     N = len(x)
-    pi = np.full(N, -1, np.int64) if part_index is None else np.asarray(part_index, dtype=np.int64).reshape(-1)
+    pi = (
+        np.full(N, -1, np.int64) if part_index is None else np.asarray(part_index, dtype=np.int64).reshape(-1)
+    )
     if len(pi) != N:
         raise ValueError(f"part_index has {len(pi)} entries for {N} points")
     prompts = [str(p) for p in (part_prompts or [])]
@@ -122,11 +131,16 @@ def describe(result: dict, part_index: np.ndarray | None = None) -> list[dict]:
     rows = []
     for k in np.unique(pi):
         m = pi == k
-        rows.append({
-            "part": int(k),
-            "material": MATERIALS[int(np.bincount(result["material"][m].astype(np.int64), minlength=6).argmax())],
-            "E": float(np.median(result["E"][m])), "nu": float(np.median(result["nu"][m])),
-            "rho": float(np.median(result["rho"][m])),
-            "log10E": float(math.log10(float(np.median(result["E"][m])))),
-        })
+        rows.append(
+            {
+                "part": int(k),
+                "material": MATERIALS[
+                    int(np.bincount(result["material"][m].astype(np.int64), minlength=6).argmax())
+                ],
+                "E": float(np.median(result["E"][m])),
+                "nu": float(np.median(result["nu"][m])),
+                "rho": float(np.median(result["rho"][m])),
+                "log10E": float(math.log10(float(np.median(result["E"][m])))),
+            }
+        )
     return rows

@@ -20,9 +20,15 @@ def _env() -> None:
 
 
 def add_train_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", choices=("cpu", "paper"), default="cpu",
-                   help="model size: cpu (trains here in ~25 min) or paper (512-d, 6 layers, 8 heads; for a GPU)")
-    p.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT, help="checkpoint path (default: the shipped one)")
+    p.add_argument(
+        "--config",
+        choices=("cpu", "paper"),
+        default="cpu",
+        help="model size: cpu (trains here in ~25 min) or paper (512-d, 6 layers, 8 heads; for a GPU)",
+    )
+    p.add_argument(
+        "--out", type=Path, default=DEFAULT_CHECKPOINT, help="checkpoint path (default: the shipped one)"
+    )
     p.add_argument("--seed", type=int, default=0, help="dataset and training seed")
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget of the predictor stage")
     p.add_argument("--max-epochs", type=int, default=None)
@@ -30,8 +36,12 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seg-steps", type=int, default=None, help="segmentation-prior pre-training steps")
     p.add_argument("--batch", type=int, default=None)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default 2)")
-    p.add_argument("--init-seg", type=Path, default=None,
-                   help="reuse the frozen segmentation prior of this checkpoint instead of pre-training one")
+    p.add_argument(
+        "--init-seg",
+        type=Path,
+        default=None,
+        help="reuse the frozen segmentation prior of this checkpoint instead of pre-training one",
+    )
     p.add_argument("--device", default="cpu", help="accepted for symmetry; training runs on the CPU here")
 
 
@@ -75,14 +85,23 @@ def run_train(args) -> int:
         seg = load_checkpoint(args.init_seg)[1]
         log(f"segmentation prior taken from {args.init_seg}")
     hist = train(tc, out, log=log, seg=seg)
-    write_json(out.with_name(out.stem + "_config.json"), {
-        "checkpoint": out.name, "size_bytes": out.stat().st_size, **hist["config"],
-        "best_epoch": hist["best_epoch"], "best_val_loss": hist["best_val_loss"],
-        "stop_reason": hist["stop_reason"], "wall_s": hist["wall_s"],
-        "epochs": hist["epochs"],
-    })
-    log(f"done: best epoch {hist['best_epoch']} ({hist['stop_reason']}), {hist['wall_s']:.0f}s, "
-        f"{out.stat().st_size / 1e6:.2f} MB")
+    write_json(
+        out.with_name(out.stem + "_config.json"),
+        {
+            "checkpoint": out.name,
+            "size_bytes": out.stat().st_size,
+            **hist["config"],
+            "best_epoch": hist["best_epoch"],
+            "best_val_loss": hist["best_val_loss"],
+            "stop_reason": hist["stop_reason"],
+            "wall_s": hist["wall_s"],
+            "epochs": hist["epochs"],
+        },
+    )
+    log(
+        f"done: best epoch {hist['best_epoch']} ({hist['stop_reason']}), {hist['wall_s']:.0f}s, "
+        f"{out.stat().st_size / 1e6:.2f} MB"
+    )
     fh.close()
     return 0
 
@@ -91,8 +110,11 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT)
     p.add_argument("--out", type=Path, default=ASSETS, help="folder for predictor_metrics.json / .md")
     p.add_argument("--max-samples", type=int, default=400, help="samples per split evaluated")
-    p.add_argument("--ablations", action="store_true",
-                   help="also train and score the Table 4-5 ablations on a reduced budget")
+    p.add_argument(
+        "--ablations",
+        action="store_true",
+        help="also train and score the Table 4-5 ablations on a reduced budget",
+    )
     p.add_argument("--ablation-minutes", type=float, default=3.0, help="training budget per ablation")
     p.add_argument("--seed", type=int, default=0)
 
@@ -102,10 +124,19 @@ def run_eval(args) -> int:
     from app.predictor.evaluate import run_evaluation
 
     if not Path(args.checkpoint).exists():
-        print(f"error: checkpoint {args.checkpoint} not found (train one with `physchoreo train`)", file=sys.stderr)
+        print(
+            f"error: checkpoint {args.checkpoint} not found (train one with `physchoreo train`)",
+            file=sys.stderr,
+        )
         return 2
-    run_evaluation(Path(args.checkpoint), Path(args.out), max_samples=args.max_samples,
-                   ablations=args.ablations, ablation_minutes=args.ablation_minutes, seed=args.seed)
+    run_evaluation(
+        Path(args.checkpoint),
+        Path(args.out),
+        max_samples=args.max_samples,
+        ablations=args.ablations,
+        ablation_minutes=args.ablation_minutes,
+        seed=args.seed,
+    )
     return 0
 
 

@@ -52,7 +52,11 @@ class MiniLMEncoder:
 
     def _save_disk(self) -> None:
         strings = list(self._mem)
-        emb = np.stack([self._mem[s] for s in strings]).astype(np.float32) if strings else np.zeros((0, self.dim))
+        emb = (
+            np.stack([self._mem[s] for s in strings]).astype(np.float32)
+            if strings
+            else np.zeros((0, self.dim))
+        )
         tmp = self._path.with_name(self._path.name + f".{os.getpid()}.tmp.npz")
         np.savez(tmp, strings=np.array(strings), emb=emb)
         os.replace(tmp, self._path)
@@ -70,8 +74,13 @@ class MiniLMEncoder:
         self._load_disk()
         missing = sorted({t for t in texts if t not in self._mem})
         if missing:
-            emb = self._encoder().encode(missing, batch_size=256, normalize_embeddings=True,
-                                         show_progress_bar=False, convert_to_numpy=True)
+            emb = self._encoder().encode(
+                missing,
+                batch_size=256,
+                normalize_embeddings=True,
+                show_progress_bar=False,
+                convert_to_numpy=True,
+            )
             for s, e in zip(missing, emb, strict=True):
                 self._mem[s] = np.asarray(e, dtype=np.float32)
             self._save_disk()
@@ -80,14 +89,14 @@ class MiniLMEncoder:
         return np.stack([self._mem[t] for t in texts]).astype(np.float32)
 
 
-_DEFAULT: MiniLMEncoder | None = None
+_DEFAULT: dict[str, MiniLMEncoder] = {}
 
 
 def default_text_encoder() -> MiniLMEncoder:
-    global _DEFAULT
-    if _DEFAULT is None:
-        _DEFAULT = MiniLMEncoder()
-    return _DEFAULT
+    """The process-wide MiniLM encoder (loaded on first encode of an uncached string)."""
+    if "minilm" not in _DEFAULT:
+        _DEFAULT["minilm"] = MiniLMEncoder()
+    return _DEFAULT["minilm"]
 
 
 def strings_digest(strings: list[str]) -> str:

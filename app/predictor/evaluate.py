@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from app.predictor.dataset import CATEGORIES, SPLITS, load_or_generate
+from app.predictor.dataset import CATEGORIES, SPLITS, cache_dir, load_or_generate
 from app.predictor.encoders import default_text_encoder
 from app.predictor.losses import LossWeights
 from app.predictor.materials_table import TABLE, lookup_names
@@ -36,24 +36,36 @@ def _metric(pred_tag, pred_val, gt_tag, gt_val) -> np.ndarray:
 
 def _summ(rows: list[np.ndarray]) -> dict:
     m = np.concatenate(rows).mean(0)
-    return {"acc": float(m[0]), "logE": float(m[1]), "nu": float(m[2]), "logrho": float(m[3]),
-            "total": float(m[1] + m[2] + m[3]), "n": int(sum(len(r) for r in rows))}
+    return {
+        "acc": float(m[0]),
+        "logE": float(m[1]),
+        "nu": float(m[2]),
+        "logrho": float(m[3]),
+        "total": float(m[1] + m[2] + m[3]),
+        "n": int(sum(len(r) for r in rows)),
+    }
 
 
 def split_indices(ds, max_samples: int) -> dict[str, np.ndarray]:
     out = {s: ds.indices(s)[:max_samples] for s in ("test", "heldout_cat", "heldout_phrase")}
-    cf = np.concatenate([ds.indices(s)[ds.counterfactual[ds.indices(s)]] for s in ("test", "heldout_cat", "heldout_phrase")])
+    cf = np.concatenate(
+        [ds.indices(s)[ds.counterfactual[ds.indices(s)]] for s in ("test", "heldout_cat", "heldout_phrase")]
+    )
     out["counterfactual"] = cf
     return out
 
 
 @torch.no_grad()
-def eval_model(model, seg, norm, data: Data, idx: np.ndarray, region: str, prompts: str, seed: int = 7) -> dict:
+def eval_model(
+    model, seg, norm, data: Data, idx: np.ndarray, region: str, prompts: str, seed: int = 7
+) -> dict:
     model.eval()
     rng = np.random.default_rng(seed)
     rows = []
     for s in range(0, len(idx), 64):
-        b = make_batch(data, idx[s:s + 64], model.cfg.n_points, rng, None, mode={"region": region, "prompts": prompts})
+        b = make_batch(
+            data, idx[s : s + 64], model.cfg.n_points, rng, None, mode={"region": region, "prompts": prompts}
+        )
         out = run_model(model, seg, b, norm)
         pt = out["logits"].argmax(-1).numpy()
         pv = norm.decode(out["reg"]).numpy()
@@ -129,11 +141,17 @@ def eval_baselines(ds, data: Data, idx: np.ndarray, prior: PriorBaseline, lookup
 
 
 def _fmt_row(name: str, m: dict) -> str:
-    return f"| {name} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | {m['logrho']:.3f} | {m['total']:.3f} | {m['n']} |"
+    cells = f"{m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | {m['logrho']:.3f} | {m['total']:.3f}"
+    return f"| {name} | {cells} | {m['n']} |"
 
 
 def markdown(res: dict) -> str:
-    lines = ["# Predictor evaluation", "", f"checkpoint: `{res['checkpoint']}`; command: `{res['command']}`", ""]
+    lines = [
+        "# Predictor evaluation",
+        "",
+        f"checkpoint: `{res['checkpoint']}`; command: `{res['command']}`",
+        "",
+    ]
     head = "| method | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ | samples |"
     sep = "| --- | --- | --- | --- | --- | --- | --- |"
     for split in EVAL_SPLITS:
@@ -144,15 +162,21 @@ def markdown(res: dict) -> str:
     lines += ["Paper (Table 1, their data): Mat.Acc 0.789, log E 0.661, nu 0.061, log rho 0.249.", ""]
     if "ablations" in res:
         a = res["ablations"]
-        lines += [f"## Ablations (reduced budget: {a['minutes']} min of training each, same data and seed; "
-                  "no region given: the assignment alone decides)", "",
-                  "| variant | split | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ | best epoch |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            f"## Ablations (reduced budget: {a['minutes']} min of training each, same data and seed; "
+            "no region given: the assignment alone decides)",
+            "",
+            "| variant | split | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ "
+            "| best epoch |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for name, r in a["runs"].items():
             for split in ("test", "heldout_cat"):
                 m = r[split]
-                lines.append(f"| {name} | {split} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | "
-                             f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} |")
+                lines.append(
+                    f"| {name} | {split} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | "
+                    f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} |"
+                )
         lines.append("")
     return "\n".join(lines)
 
@@ -173,29 +197,56 @@ ABLATIONS = {
 }
 
 
-def run_ablations(ds, data: Data, seg, base_cfg: ModelConfig, minutes: float, idx: dict, seed: int, log=print,
-                  tmp_dir: Path | None = None) -> dict:
-    tmp_dir = tmp_dir or Path(".cache/predictor/ablations")
+def run_ablations(
+    ds,
+    data: Data,
+    seg,
+    base_cfg: ModelConfig,
+    minutes: float,
+    idx: dict,
+    seed: int,
+    log=print,
+    tmp_dir: Path | None = None,
+    eval_samples: int = 200,
+) -> dict:
+    tmp_dir = tmp_dir or cache_dir() / "ablations"
     tmp_dir.mkdir(parents=True, exist_ok=True)
     runs = {}
     for name, ch in ABLATIONS.items():
         mc = replace(base_cfg, **ch.get("model", {}))
         w = replace(LossWeights(), **ch.get("weights", {}))
-        tc = TrainConfig(seed=seed, model=mc, weights=w, max_minutes=minutes, max_epochs=100, patience=10)
+        tc = TrainConfig(
+            seed=seed,
+            model=mc,
+            weights=w,
+            max_minutes=minutes,
+            max_epochs=100,
+            patience=10,
+            samples_per_epoch=320,
+            val_samples=128,
+        )
         path = tmp_dir / ("abl_" + "".join(c if c.isalnum() else "_" for c in name) + ".pt")
         t0 = time.time()
         hist = train(tc, path, dataset=ds, data=data, seg=seg, log=lambda m, n=name: log(f"[{n}] {m}"))
         model, _, norm, _ = load_checkpoint(path)
         r = {"best_epoch": hist["best_epoch"], "stop_reason": hist["stop_reason"], "wall_s": time.time() - t0}
         for split in ("test", "heldout_cat"):
-            r[split] = eval_model(model, seg, norm, data, idx[split], region="none", prompts="part")
+            i = idx[split][:eval_samples]
+            r[split] = eval_model(model, seg, norm, data, i, region="none", prompts="part")
         log(f"ablation {name}: test {r['test']} heldout_cat {r['heldout_cat']}")
         runs[name] = r
     return {"minutes": minutes, "runs": runs}
 
 
-def run_evaluation(checkpoint: Path, out_dir: Path, max_samples: int = 400, ablations: bool = False,
-                   ablation_minutes: float = 3.0, seed: int = 0, log=print) -> dict:
+def run_evaluation(
+    checkpoint: Path,
+    out_dir: Path,
+    max_samples: int = 400,
+    ablations: bool = False,
+    ablation_minutes: float = 3.0,
+    seed: int = 0,
+    log=print,
+) -> dict:
     torch.set_num_threads(2)
     t0 = time.time()
     model, seg, norm, ck = load_checkpoint(checkpoint)
@@ -208,15 +259,22 @@ def run_evaluation(checkpoint: Path, out_dir: Path, max_samples: int = 400, abla
             need = np.concatenate([need, ds.indices("train"), ds.indices("val")])
         data.attach_seg(seg, log, indices=need)
     prior, lookup = PriorBaseline(ds), TextLookupBaseline()
-    res = {"checkpoint": str(checkpoint), "command": f"physchoreo eval --max-samples {max_samples}"
-           + (f" --ablations --ablation-minutes {ablation_minutes}" if ablations else ""),
-           "paper": PAPER, "splits": {}, "splits_sizes": {s: int(len(ds.indices(s))) for s in SPLITS}}
+    res = {
+        "checkpoint": str(checkpoint),
+        "command": f"physchoreo eval --max-samples {max_samples}"
+        + (f" --ablations --ablation-minutes {ablation_minutes}" if ablations else ""),
+        "paper": PAPER,
+        "splits": {},
+        "splits_sizes": {s: int(len(ds.indices(s))) for s in SPLITS},
+    }
     for split in EVAL_SPLITS:
         i = idx[split]
         r = {
             "ours, parts known (named mesh parts)": eval_model(model, seg, norm, data, i, "full", "part"),
             "ours, parts unknown (assignment alone)": eval_model(model, seg, norm, data, i, "none", "part"),
-            "global prompt alone (ours, no part prompts)": eval_model(model, seg, norm, data, i, "none", "global"),
+            "global prompt alone (ours, no part prompts)": eval_model(
+                model, seg, norm, data, i, "none", "global"
+            ),
         }
         r.update({"category+part prior (no text)": None, "text lookup (nearest material name)": None})
         b = eval_baselines(ds, data, i, prior, lookup)
@@ -224,14 +282,18 @@ def run_evaluation(checkpoint: Path, out_dir: Path, max_samples: int = 400, abla
         r["text lookup (nearest material name)"] = b["lookup"]
         res["splits"][split] = r
         log(f"{split}: " + json.dumps({k: {kk: round(vv, 4) for kk, vv in v.items()} for k, v in r.items()}))
+    res["wall_s"] = time.time() - t0
+    _write(res, Path(out_dir))
     if ablations:
         res["ablations"] = run_ablations(ds, data, seg, model.cfg, ablation_minutes, idx, seed, log)
-    res["wall_s"] = time.time() - t0
-    out_dir = Path(out_dir)
-    write_json(out_dir / "predictor_metrics.json", res)
-    md = markdown(res)
-    tmp = out_dir / "predictor_metrics.md.tmp"
-    tmp.write_text(md)
-    tmp.replace(out_dir / "predictor_metrics.md")
-    print(md)
+        res["wall_s"] = time.time() - t0
+        _write(res, Path(out_dir))
+    print(markdown(res))
     return res
+
+
+def _write(res: dict, out_dir: Path) -> None:
+    write_json(out_dir / "predictor_metrics.json", res)
+    tmp = out_dir / "predictor_metrics.md.tmp"
+    tmp.write_text(markdown(res))
+    tmp.replace(out_dir / "predictor_metrics.md")

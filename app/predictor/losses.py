@@ -102,7 +102,9 @@ def contrast_loss(pred_reg, part, target_phys, norm: Normalizer, center, margin=
     tc_E = torch.gather(tE, 1, cand.reshape(B, -1)).reshape(B, n, 16)
     tc_n = torch.gather(tn, 1, cand.reshape(B, -1)).reshape(B, n, 16)
     is_pos = pc == pa.unsqueeze(-1)
-    is_neg = (pc != pa.unsqueeze(-1)) & (((tc_E - ta_E.unsqueeze(-1)).abs() > 0.05) | ((tc_n - ta_n.unsqueeze(-1)).abs() > 0.01))
+    is_neg = (pc != pa.unsqueeze(-1)) & (
+        ((tc_E - ta_E.unsqueeze(-1)).abs() > 0.05) | ((tc_n - ta_n.unsqueeze(-1)).abs() > 0.01)
+    )
     pi = torch.argmax(is_pos.to(torch.int8), -1)
     ni = torch.argmax(is_neg.to(torch.int8), -1)
     ok = is_pos.any(-1) & is_neg.any(-1)
@@ -138,7 +140,9 @@ def total_loss(out, batch, w: LossWeights, norm: Normalizer, center, use_assign=
         terms["smooth"] = sm
         loss = loss + w.smooth * sm
     if w.con > 0:
-        cl = contrast_loss(out["reg"], batch["part"], batch["target_phys"], norm, center, w.margin, w.n_triplets, gen)
+        cl = contrast_loss(
+            out["reg"], batch["part"], batch["target_phys"], norm, center, w.margin, w.n_triplets, gen
+        )
         terms["con"] = cl
         loss = loss + w.con * cl
     if w.assign > 0 and use_assign:

@@ -50,7 +50,9 @@ class ModelConfig:
 
     @staticmethod
     def paper() -> ModelConfig:
-        return ModelConfig(d_model=512, layers=6, heads=8, enc_heads=8, ff_mult=4, dropout=0.1, n_points=1024, align_dim=128)
+        return ModelConfig(
+            d_model=512, layers=6, heads=8, enc_heads=8, ff_mult=4, dropout=0.1, n_points=1024, align_dim=128
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -133,7 +135,9 @@ def same_part_rate(feat: torch.Tensor, labels: torch.Tensor, k: int = 10) -> flo
     return float(same.float().mean())
 
 
-def supcon_loss(feat: torch.Tensor, labels: torch.Tensor, temp: float = 0.1, n_anchor: int = 128) -> torch.Tensor:
+def supcon_loss(
+    feat: torch.Tensor, labels: torch.Tensor, temp: float = 0.1, n_anchor: int = 128
+) -> torch.Tensor:
     """Supervised contrastive loss within each shape: same-part points attract. feat (B,N,C), labels (B,N)."""
     B, N, _ = feat.shape
     sel = torch.stack([torch.randperm(N, device=feat.device)[:n_anchor] for _ in range(B)])
@@ -162,10 +166,13 @@ class _CrossAttn(nn.Module):
         if bias is not None:  # (B, N, K) additive, repeated per head
             mask = bias.repeat_interleave(self.mha.num_heads, dim=0)
             if key_padding_mask is not None:
-                mask = mask.masked_fill(key_padding_mask.repeat_interleave(self.mha.num_heads, 0).unsqueeze(1),
-                                        float("-inf"))
+                mask = mask.masked_fill(
+                    key_padding_mask.repeat_interleave(self.mha.num_heads, 0).unsqueeze(1), float("-inf")
+                )
                 key_padding_mask = None
-        out, _ = self.mha(q, tokens, tokens, key_padding_mask=key_padding_mask, attn_mask=mask, need_weights=False)
+        out, _ = self.mha(
+            q, tokens, tokens, key_padding_mask=key_padding_mask, attn_mask=mask, need_weights=False
+        )
         return h + out
 
 
@@ -186,8 +193,13 @@ class PhysPredictor(nn.Module):
         if c.use_retrieval:
             self.register_buffer("ret_keys", torch.zeros(max(c.n_ret_keys, 1), c.text_dim))
             self.register_buffer("ret_vals", torch.zeros(max(c.n_ret_keys, 1), RET_DIM - 1))
-        self.point_mlp = nn.Sequential(nn.Linear(3, 64), nn.GELU(), nn.Linear(64, c.point_dim), nn.GELU(),
-                                       nn.Linear(c.point_dim, c.point_dim))
+        self.point_mlp = nn.Sequential(
+            nn.Linear(3, 64),
+            nn.GELU(),
+            nn.Linear(64, c.point_dim),
+            nn.GELU(),
+            nn.Linear(c.point_dim, c.point_dim),
+        )
         dh = c.point_dim + (c.seg_dim if c.use_seg_prior else 0)
         self.phi = nn.Linear(dh, c.align_dim, bias=False)
         self.psi = nn.Linear(dt, c.align_dim, bias=False)
@@ -196,11 +208,20 @@ class PhysPredictor(nn.Module):
         self.txt = nn.Sequential(nn.LayerNorm(dt), nn.Linear(dt, c.d_model))
         self.ca_global = _CrossAttn(c.d_model, c.heads, c.dropout)
         self.ca_part = _CrossAttn(c.d_model, c.heads, c.dropout)
-        layer = nn.TransformerEncoderLayer(c.d_model, c.enc_heads, c.ff_mult * c.d_model, c.dropout,
-                                           activation="gelu", batch_first=True, norm_first=True)
+        layer = nn.TransformerEncoderLayer(
+            c.d_model,
+            c.enc_heads,
+            c.ff_mult * c.d_model,
+            c.dropout,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
+        )
         self.encoder = nn.TransformerEncoder(layer, c.layers, enable_nested_tensor=False)
         self.norm = nn.LayerNorm(c.d_model)
-        self.cls_head = nn.Sequential(nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, N_MATERIALS))
+        self.cls_head = nn.Sequential(
+            nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, N_MATERIALS)
+        )
         self.reg_head = nn.Sequential(nn.Linear(c.d_model, c.d_model), nn.GELU(), nn.Linear(c.d_model, 3))
 
     def set_retrieval(self, keys: torch.Tensor, vals: torch.Tensor) -> None:
@@ -209,7 +230,7 @@ class PhysPredictor(nn.Module):
         self.ret_vals.copy_(vals)
 
     def retrieve(self, T: torch.Tensor) -> torch.Tensor:
-        """(..., Dt) -> (..., Dt + RET_DIM): text plus soft-retrieved material properties and max similarity."""
+        """(..., Dt) -> (..., Dt + RET_DIM): text, soft-retrieved material properties, max similarity."""
         sims = T @ self.ret_keys.t()
         w = torch.softmax(sims / self.cfg.ret_temp, dim=-1)
         return torch.cat([T, w @ self.ret_vals, sims.max(-1, keepdim=True).values], dim=-1)

@@ -76,7 +76,7 @@ class Data:
         self.n_parts = torch.from_numpy(ds.n_parts.astype(np.int64))
         chunks = []
         for s in range(0, S, 512):
-            chunks.append(knn_indices(self.points[s:s + 512], knn + 1)[..., 1:].to(torch.int16))
+            chunks.append(knn_indices(self.points[s : s + 512], knn + 1)[..., 1:].to(torch.int16))
         self.knn = torch.cat(chunks)
         self.seg: torch.Tensor | None = None
 
@@ -89,13 +89,15 @@ class Data:
             self.seg = torch.zeros(S, n, seg.cfg.out_dim, dtype=torch.float16)
         idx = np.arange(S) if indices is None else np.unique(np.asarray(indices))
         for s in range(0, len(idx), 128):
-            it = torch.as_tensor(idx[s:s + 128])
+            it = torch.as_tensor(idx[s : s + 128])
             self.seg[it] = seg(self.points[it]).half()
         log(f"segmentation features for {len(idx)} samples in {time.time() - t0:.0f}s")
 
 
-def stratified_subset(part: np.ndarray, n: int, rng: np.random.Generator, min_per_part: int = 8) -> np.ndarray:
-    """n indices into part (P,): at least min_per_part of every part (when it has them), the rest at random."""
+def stratified_subset(
+    part: np.ndarray, n: int, rng: np.random.Generator, min_per_part: int = 8
+) -> np.ndarray:
+    """n indices into part (P,): at least min_per_part of every part (when it has them), rest at random."""
     P = len(part)
     if n >= P:
         return rng.permutation(P)[:n]
@@ -121,8 +123,15 @@ def train_normalizer(ds: Dataset) -> tuple[Normalizer, list[float]]:
     return norm, [float(lmu.mean()), float(lK.mean())]
 
 
-def make_batch(data: Data, idx, n_points: int, rng: np.random.Generator, tc: TrainConfig | None,
-               mode: dict | None = None, augment: bool = True) -> dict:
+def make_batch(
+    data: Data,
+    idx,
+    n_points: int,
+    rng: np.random.Generator,
+    tc: TrainConfig | None,
+    mode: dict | None = None,
+    augment: bool = True,
+) -> dict:
     """Batch tensors for samples ``idx``.
 
     mode (evaluation): {"region": "full"|"partial"|"none", "prompts": "part"|"global"}; None draws
@@ -148,7 +157,11 @@ def make_batch(data: Data, idx, n_points: int, rng: np.random.Generator, tc: Tra
         if mode is None:
             gl = rng.random() < tc.p_global_only
             r = rng.random()
-            reg = "full" if r < tc.p_region_full else ("partial" if r < tc.p_region_full + tc.p_region_partial else "none")
+            reg = (
+                "full"
+                if r < tc.p_region_full
+                else ("partial" if r < tc.p_region_full + tc.p_region_partial else "none")
+            )
         else:
             gl = mode.get("prompts", "part") == "global"
             reg = mode.get("region", "full")
@@ -164,9 +177,18 @@ def make_batch(data: Data, idx, n_points: int, rng: np.random.Generator, tc: Tra
     if tc is not None and tc.text_noise > 0 and mode is None and augment:
         T = torch.nn.functional.normalize(T + tc.text_noise * torch.randn(T.shape, generator=None), dim=-1)
         t0 = torch.nn.functional.normalize(t0 + tc.text_noise * torch.randn(t0.shape), dim=-1)
-    out = {"points": pts, "labels": labels, "part": part, "target_phys": target_phys, "T": T,
-           "prompt_mask": mask, "t0": t0, "region": region, "assign_valid": assign_valid,
-           "knn": data.knn[idx_t].long()}
+    out = {
+        "points": pts,
+        "labels": labels,
+        "part": part,
+        "target_phys": target_phys,
+        "T": T,
+        "prompt_mask": mask,
+        "t0": t0,
+        "region": region,
+        "assign_valid": assign_valid,
+        "knn": data.knn[idx_t].long(),
+    }
     if data.seg is not None:
         out["seg"] = data.seg[idx_t].float()
     return out
@@ -182,7 +204,7 @@ def run_model(model: PhysPredictor, seg: SegPriorEncoder | None, batch: dict, no
 
 # --------------------------------------------------------------------------------------------
 def pretrain_seg(data: Data, cfg: SegConfig, steps: int, batch: int, seed: int, log=print) -> SegPriorEncoder:
-    """Contrastive (point-to-part-prototype) pre-training of the segmentation prior on the train split's part labels."""
+    """Contrastive (point-to-part-prototype) pre-training of the segmentation prior on part labels."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed + 17)
     seg = SegPriorEncoder(cfg)
@@ -211,7 +233,7 @@ def evaluate_loss(model, seg, data, idx, tc: TrainConfig, norm, center, seed=123
     rng = np.random.default_rng(seed)
     tot, n, acc, errs = 0.0, 0, 0.0, np.zeros(3)
     for s in range(0, len(idx), 64):
-        b_idx = idx[s:s + 64]
+        b_idx = idx[s : s + 64]
         batch = make_batch(data, b_idx, model.cfg.n_points, rng, tc, augment=False)
         batch["target"] = norm.encode(batch["target_phys"])
         out = run_model(model, seg, batch, norm)
@@ -226,8 +248,14 @@ def evaluate_loss(model, seg, data, idx, tc: TrainConfig, norm, center, seed=123
     return {"loss": tot / n, "acc": acc / n, "logE": errs[0] / n, "nu": errs[1] / n, "logrho": errs[2] / n}
 
 
-def train(tc: TrainConfig, out_path: Path, dataset: Dataset | None = None, log=print, seg: SegPriorEncoder | None = None,
-          data: Data | None = None) -> dict:
+def train(
+    tc: TrainConfig,
+    out_path: Path,
+    dataset: Dataset | None = None,
+    log=print,
+    seg: SegPriorEncoder | None = None,
+    data: Data | None = None,
+) -> dict:
     """Train and save the best checkpoint to out_path. Returns the history dict."""
     torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
@@ -262,19 +290,27 @@ def train(tc: TrainConfig, out_path: Path, dataset: Dataset | None = None, log=p
     tr = ds.indices("train")
     val = ds.indices("val")[: tc.val_samples]
     best, best_epoch, bad = float("inf"), -1, 0
-    hist = {"epochs": [], "config": {"train": {k: v for k, v in asdict(tc).items() if k not in ("model", "weights")},
-                                     "model": mc.to_dict(), "weights": tc.weights.to_dict()}}
+    hist = {
+        "epochs": [],
+        "config": {
+            "train": {k: v for k, v in asdict(tc).items() if k not in ("model", "weights")},
+            "model": mc.to_dict(),
+            "weights": tc.weights.to_dict(),
+        },
+    }
     stop_reason = "max_epochs"
     for epoch in range(tc.max_epochs):
         model.train()
         perm = rng.permutation(tr)[: steps_per_epoch * tc.batch]
         agg: dict[str, float] = {}
         for s in range(steps_per_epoch):
-            b_idx = perm[s * tc.batch:(s + 1) * tc.batch]
+            b_idx = perm[s * tc.batch : (s + 1) * tc.batch]
             batch = make_batch(data, b_idx, mc.n_points, rng, tc)
             batch["target"] = norm.encode(batch["target_phys"])
             out = run_model(model, seg, batch, norm)
-            loss, terms = total_loss(out, batch, tc.weights, norm, center, use_assign=mc.use_assignment and mc.use_text)
+            loss, terms = total_loss(
+                out, batch, tc.weights, norm, center, use_assign=mc.use_assignment and mc.use_text
+            )
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -287,9 +323,12 @@ def train(tc: TrainConfig, out_path: Path, dataset: Dataset | None = None, log=p
         rec = {"epoch": epoch + 1, "train": agg, "val": vm, "wall_s": el, "lr": sched.get_last_lr()[0]}
         hist["epochs"].append(rec)
         improved = vm["loss"] < best - tc.min_delta
-        log(f"epoch {epoch + 1} {el:.0f}s train " + " ".join(f"{k}={v:.4f}" for k, v in agg.items())
+        log(
+            f"epoch {epoch + 1} {el:.0f}s train "
+            + " ".join(f"{k}={v:.4f}" for k, v in agg.items())
             + f" | val loss={vm['loss']:.4f} acc={vm['acc']:.3f} logE={vm['logE']:.3f} nu={vm['nu']:.4f} "
-            f"logrho={vm['logrho']:.3f}" + (" *" if improved else ""))
+            f"logrho={vm['logrho']:.3f}" + (" *" if improved else "")
+        )
         if improved:
             best, best_epoch, bad = vm["loss"], epoch + 1, 0
             save_checkpoint(out_path, model, seg, norm, center, hist)

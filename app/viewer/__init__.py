@@ -9,7 +9,9 @@ run without a browser: :mod:`.studio`, :mod:`.files`, :mod:`.selection`, :mod:`.
 from __future__ import annotations
 
 
-def run_viewer(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
+def run_viewer(
+    scene_path: str, timeline: str | None = None, host: str = "127.0.0.1", port: int = 8080
+) -> int:
     """Open the authoring app on `scene_path`; prints the URL and serves until Ctrl-C. Returns 0."""
     from .app import serve
 

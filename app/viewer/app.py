@@ -76,7 +76,15 @@ class ViewerApp:
         # no shadow maps: each render is cheaper (software WebGL renders them on the CPU)
         sv.scene.configure_default_lights(True, cast_shadow=False)
         extent = float(max(np.max(hi - lo), 0.1))
-        sv.scene.add_grid("/ground", width=4 * extent, height=4 * extent, cell_size=extent / 10, section_size=extent / 2, shadow_opacity=0.0, position=(center[0], center[1], 0.0))
+        sv.scene.add_grid(
+            "/ground",
+            width=4 * extent,
+            height=4 * extent,
+            cell_size=extent / 10,
+            section_size=extent / 2,
+            shadow_opacity=0.0,
+            position=(center[0], center[1], 0.0),
+        )
         from .colors import palette
 
         self.mesh_nodes = []
@@ -99,11 +107,19 @@ class ViewerApp:
                 k += 1
         self.point_size = float(ps.spacing)
         self.rest_node = sv.scene.add_point_cloud(
-            "/particles", ps.x, np.full((ps.n, 3), 200, np.uint8), point_size=self.point_size, precision="float32",
+            "/particles",
+            ps.x,
+            np.full((ps.n, 3), 200, np.uint8),
+            point_size=self.point_size,
+            precision="float32",
             point_shape="rounded",
         )
         self.sel_node = sv.scene.add_point_cloud(
-            "/selection", np.zeros((1, 3), np.float32), (255, 40, 40), point_size=self.point_size * 1.3, visible=False
+            "/selection",
+            np.zeros((1, 3), np.float32),
+            (255, 40, 40),
+            point_size=self.point_size * 1.3,
+            visible=False,
         )
 
     # ------------------------------------------------------------------ GUI
@@ -186,7 +202,9 @@ class ViewerApp:
 
         with gui.add_folder("Paint"):
             self.paint_cb = gui.add_checkbox("Paint mode", False, hint="drag: rectangle select; click: brush")
-            self.paint_action = gui.add_dropdown("Brush action", ("add", "remove", "replace"), initial_value="add")
+            self.paint_action = gui.add_dropdown(
+                "Brush action", ("add", "remove", "replace"), initial_value="add"
+            )
             self.brush = gui.add_slider("Brush radius", 0.005, 0.25, 0.005, 0.04)
             self.visible_only = gui.add_checkbox("Visible points only", True)
             self.sel_md = gui.add_markdown("Selected: 0")
@@ -232,7 +250,10 @@ class ViewerApp:
             try:
                 t0 = time.perf_counter()
                 done = st.predict()
-                self._say(f"predicted {', '.join(done) or 'nothing (no change)'} in {time.perf_counter() - t0:.1f} s")
+                self._say(
+                    f"predicted {', '.join(done) or 'nothing (no change)'} "
+                    f"in {time.perf_counter() - t0:.1f} s"
+                )
                 self.predict_md.content = f"Predictor: {st.predictor_name}"
             finally:
                 self.predict_btn.disabled = False
@@ -245,7 +266,9 @@ class ViewerApp:
         lines = []
         for n in st.part_names:
             tag = " (painted)" if n in st.painted else ""
-            lines.append(f"- `{n}`{tag}: {counts[n]} particles — {st.part_prompts.get(n) or '(object prompt)'}")
+            lines.append(
+                f"- `{n}`{tag}: {counts[n]} particles — {st.part_prompts.get(n) or '(object prompt)'}"
+            )
         if stale:
             lines.append(f"\n**Changed since the last prediction:** {', '.join(stale)}")
         return "\n".join(lines)
@@ -279,7 +302,9 @@ class ViewerApp:
         @self._guard
         def _(ev) -> None:
             cam = CameraView.from_client(ev.client.camera)
-            n = self.studio.select_rect(cam, ev.screen_min, ev.screen_max, self.paint_action.value, self.visible_only.value)
+            n = self.studio.select_rect(
+                cam, ev.screen_min, ev.screen_max, self.paint_action.value, self.visible_only.value
+            )
             self._show_selection()
             self._say(f"rectangle: {n} selected")
 
@@ -301,7 +326,11 @@ class ViewerApp:
             self.sel_node.visible = False
             return
         self.sel_node = self.server.scene.add_point_cloud(
-            "/selection", st.particles.x[sel], (255, 40, 40), point_size=self.point_size * 1.3, precision="float32"
+            "/selection",
+            st.particles.x[sel],
+            (255, 40, 40),
+            point_size=self.point_size * 1.3,
+            precision="float32",
         )
 
     # --- Fields
@@ -346,7 +375,11 @@ class ViewerApp:
                 {"label": "s(t)", "stroke": "#d8572f", "scale": "s", "width": 2},
             ),
             scales={"x": {"time": False}, "E": {"distr": 3}, "s": {"range": [0.0, 1.05]}},
-            axes=({}, {"scale": "E", "label": "E [Pa]"}, {"scale": "s", "side": 1, "label": "s", "grid": {"show": False}}),
+            axes=(
+                {},
+                {"scale": "E", "label": "E [Pa]"},
+                {"scale": "s", "side": 1, "label": "s", "grid": {"show": False}},
+            ),
             title="schedule of the target: E(t) (log) and the bound's s(t)",
             aspect=2.0,
         )
@@ -363,10 +396,13 @@ class ViewerApp:
         self.kf_mat = gui.add_dropdown("Material", ("(none)", *MATERIALS), initial_value="(none)")
         self.kf_vec = gui.add_text("Vector x, y, z", "")
         self.kf_tend = gui.add_text("t end [s]", "")
-        self.kf_contact = gui.add_dropdown("Contact", ("ground", *st.particles.object_names), initial_value="ground")
+        self.kf_contact = gui.add_dropdown(
+            "Contact", ("ground", *st.particles.object_names), initial_value="ground"
+        )
         add = gui.add_button("Add at current time", color="green")
         upd = gui.add_button("Update selected")
         dele = gui.add_button("Delete selected", color="red")
+
         @self.kf_kind.on_update
         def _(_e) -> None:
             self.kf_help.content = KIND_HELP[self.kf_kind.value]
@@ -458,7 +494,9 @@ class ViewerApp:
         opts = [NEW_KEYFRAME] + [f"#{i} {describe(k)}" for i, k in enumerate(st.keyframes)]
         self.kf_dd.options = opts
         self.kf_dd.value = opts[select + 1] if select is not None and select + 1 < len(opts) else NEW_KEYFRAME
-        self.kf_list_md.content = "\n".join(f"{i}. {describe(k)}" for i, k in enumerate(st.keyframes)) or "(no keyframes)"
+        self.kf_list_md.content = (
+            "\n".join(f"{i}. {describe(k)}" for i, k in enumerate(st.keyframes)) or "(no keyframes)"
+        )
         self.status.content = self._status_text()
         self.refresh_plot()
 
@@ -533,7 +571,10 @@ class ViewerApp:
 
     def _tick(self) -> None:
         while not self._stop.wait(0.25):
-            for job, bar, md in ((self.studio.sim_job, self.sim_bar, self.sim_md), (self.studio.export_job, self.exp_bar, self.exp_md)):
+            for job, bar, md in (
+                (self.studio.sim_job, self.sim_bar, self.sim_md),
+                (self.studio.export_job, self.exp_bar, self.exp_md),
+            ):
                 if job.running:
                     bar.value = 100.0 * job.progress
                     md.content = f"running: {job.message}"
@@ -569,8 +610,13 @@ class ViewerApp:
             for i in range(nf):
                 nodes.append(
                     sv.scene.add_point_cloud(
-                        f"/frames/f{i:04d}", res.positions[i], cols[i], point_size=self.point_size,
-                        precision="float32", point_shape="rounded", visible=i == keep,
+                        f"/frames/f{i:04d}",
+                        res.positions[i],
+                        cols[i],
+                        point_size=self.point_size,
+                        precision="float32",
+                        point_shape="rounded",
+                        visible=i == keep,
                     )
                 )
             self.frame_nodes = nodes
@@ -621,7 +667,9 @@ class ViewerApp:
     # --- Export
     def _build_export(self, gui) -> None:
         st = self.studio
-        self.exp_folder = gui.add_text("Folder", str(st.out_dir.relative_to(st.folder)), hint="inside the scene's folder")
+        self.exp_folder = gui.add_text(
+            "Folder", str(st.out_dir.relative_to(st.folder)), hint="inside the scene's folder"
+        )
         self.exp_video = gui.add_checkbox("Video (tracking + depth)", True)
         self.exp_rrd = gui.add_checkbox("Rerun .rrd", True)
         self.exp_ply = gui.add_checkbox("PLY sequence", True)
@@ -642,8 +690,13 @@ class ViewerApp:
         def _(_e) -> None:
             w, h = (int(v) for v in self.exp_size.value.lower().split("x"))
             st.export(
-                self.exp_folder.value, video=self.exp_video.value, rrd=self.exp_rrd.value, ply=self.exp_ply.value,
-                frames=int(self.exp_frames.value), fps=float(self.exp_fps.value), size=(w, h),
+                self.exp_folder.value,
+                video=self.exp_video.value,
+                rrd=self.exp_rrd.value,
+                ply=self.exp_ply.value,
+                frames=int(self.exp_frames.value),
+                fps=float(self.exp_fps.value),
+                size=(w, h),
             )
             self.exp_md.content = "running…"
 
@@ -674,10 +727,10 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
     print(f"loading {scene_path} …", flush=True)
     studio = Studio(scene_path, timeline)
     app = make_app(studio, host=host, port=port)
-    shown = "127.0.0.1" if host in ("127.0.0.1", "localhost") else host
-    print(f"PhysChoreo Studio: http://{shown}:{app.server.get_port()}  (Ctrl-C to stop)", flush=True)
-    print(f"  scene {studio.scene_path}; timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
     try:
+        shown = "127.0.0.1" if host in ("127.0.0.1", "localhost") else host
+        print(f"PhysChoreo Studio: http://{shown}:{app.server.get_port()}  (Ctrl-C to stop)", flush=True)
+        print(f"  scene {studio.scene_path}; timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

@@ -16,7 +16,6 @@ Chromium runs with --disable-gpu here (software WebGL), a pessimistic setting fo
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import socket
 import sys
@@ -67,7 +66,8 @@ JS_WAIT = """async ({name, timeout}) => {
       if (o && o.visible) {
         const tf = performance.now();
         // the second animation frame callback runs after the frame showing the new node was drawn
-        requestAnimationFrame(() => requestAnimationFrame(() => resolve({t0: t0, tf: tf, t1: performance.now()})));
+        const done = () => resolve({t0: t0, tf: tf, t1: performance.now()});
+        requestAnimationFrame(() => requestAnimationFrame(done));
         return;
       }
       if (performance.now() - t0 > timeout) { resolve(null); return; }
@@ -75,6 +75,19 @@ JS_WAIT = """async ({name, timeout}) => {
     };
     poll();
   });
+}"""
+
+JS_RENDER_MS = """async () => {
+  // viser renders on demand; requestRender() opens a 250 ms window of back-to-back renders:
+  // the renders done in it give the time of one render of the scene
+  const info = window.__viserTestpoints.rendererInfo;
+  const m = window.__viserMutable;
+  await new Promise(r => setTimeout(r, 1200));
+  const f0 = info.render.frame, t0 = performance.now();
+  m.requestRender();
+  await new Promise(r => setTimeout(r, 300));
+  const n = info.render.frame - f0, dt = performance.now() - t0;
+  return n > 0 ? dt / n : null;
 }"""
 
 JS_HAS = """(name) => { const m = window.__viserMutable;
@@ -110,8 +123,14 @@ def synthetic_rollout(x0: np.ndarray, fields, frames: int, fps: float = 24.0) ->
         pos[i, :, 2] += 0.004 * np.sin(2 * np.pi * 2 * ti + phase)
     rep = lambda a: np.broadcast_to(a, (frames, len(a))).copy()
     return SimpleNamespace(
-        times=t, positions=pos, material=rep(fields.material), E=rep(fields.E), nu=rep(fields.nu),
-        rho=rep(fields.rho), stats={}, diverged=None,
+        times=t,
+        positions=pos,
+        material=rep(fields.material),
+        E=rep(fields.E),
+        nu=rep(fields.nu),
+        rho=rep(fields.rho),
+        stats={},
+        diverged=None,
     )
 
 
@@ -144,9 +163,12 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
             page.wait_for_function(JS_HAS, arg=last, timeout=300_000, polling=100)
             upload_s = time.perf_counter() - t0
             page.get_by_role("tab", name="Simulate").click()
-            thumb = page.locator("label").filter(has_text="Frame").first.locator(
-                "xpath=ancestor::div[contains(@class, 'Flex-root')][1]"
-            ).locator("[role=slider]")
+            thumb = (
+                page.locator("label")
+                .filter(has_text="Frame")
+                .first.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]")
+                .locator("[role=slider]")
+            )
             client = next(iter(app.server.get_clients().values()))
             views = {}
             for view, zoom in (("default view", 1.0), ("zoomed out x4", 4.0)):
@@ -157,26 +179,29 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
                     page.wait_for_timeout(1500)
                 thumb.focus()
                 page.evaluate(JS_LISTEN)
-                app.frame_switches.clear()
-                lat, flag, missed = [], [], 0
+                res_view = {}
                 k = int(app.frame_shown)
-                for _ in range(switches):
-                    key = "ArrowRight" if k < frames - 1 else "Home"
-                    k = k + 1 if k < frames - 1 else 0
-                    page.keyboard.press(key)
-                    r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
-                    if r is None or r["t0"] is None:
-                        missed += 1
-                        continue
-                    lat.append(r["t1"] - r["t0"])
-                    flag.append(r["tf"] - r["t0"])
-                # animation frame rate while nothing changes
-                fps_js = page.evaluate(
-                    """async () => { let n = 0; const t0 = performance.now();
-                       await new Promise(r => { const f = () => { n++; if (performance.now() - t0 < 2000) requestAnimationFrame(f); else r(); }; requestAnimationFrame(f); });
-                       return n / ((performance.now() - t0) / 1000); }"""
-                )
-                views[view] = _stats(lat, flag, missed, app.frame_switches, fps_js)
+                for mode, n_sw, gap_ms in (
+                    ("back-to-back", switches, 0),
+                    ("isolated", max(5, switches // 3), 700),
+                ):
+                    app.frame_switches.clear()
+                    lat, flag, missed = [], [], 0
+                    for _ in range(n_sw):
+                        if gap_ms:
+                            page.wait_for_timeout(gap_ms)  # let the previous switch's renders finish
+                        key = "ArrowRight" if k < frames - 1 else "Home"
+                        k = k + 1 if k < frames - 1 else 0
+                        page.keyboard.press(key)
+                        r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
+                        if r is None or r["t0"] is None:
+                            missed += 1
+                            continue
+                        lat.append(r["t1"] - r["t0"])
+                        flag.append(r["tf"] - r["t0"])
+                    res_view[mode] = _stats(lat, flag, missed, app.frame_switches)
+                res_view["render_ms"] = page.evaluate(JS_RENDER_MS)
+                views[view] = res_view
             version = browser.version
             browser.close()
         import os
@@ -200,7 +225,7 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _stats(lat, flag, missed, server_s, fps) -> dict:
+def _stats(lat, flag, missed, server_s) -> dict:
     def q(a):
         a = np.asarray(a, float) if len(a) else np.array([np.nan])
         return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(np.max(a))}
@@ -211,12 +236,13 @@ def _stats(lat, flag, missed, server_s, fps) -> dict:
         "switch_ms": q(lat),  # keydown -> the frame with the new node drawn
         "flag_ms": q(flag),  # keydown -> the new node's visible flag set in the page (message round trip)
         "server_ms_median": float(np.median(np.asarray(server_s) * 1000)) if len(server_s) else float("nan"),
-        "idle_fps": float(fps),
     }
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m app.viewer.bench_scrub", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m app.viewer.bench_scrub", description=__doc__.split("\n\n")[0]
+    )
     ap.add_argument("--particles", type=int, default=30_000)
     ap.add_argument("--frames", type=int, default=121)
     ap.add_argument("--switches", type=int, default=60)
@@ -229,14 +255,22 @@ def main(argv: list[str] | None = None) -> int:
     from app.io import write_json_atomic
 
     write_json_atomic(a.out, res)
-    print(f"scrub: {res['particles']} particles x {res['frames']} frames ({res['upload_mb']:.0f} MB uploaded in {res['upload_s']:.1f} s); {res['browser']}; load average {res['load_average'][0]:.1f} on {res['cpus']} cpus")
-    for view, v in res["views"].items():
-        s, f = v["switch_ms"], v["flag_ms"]
-        print(
-            f"  {view}: frame switch (keydown -> next drawn frame) median {s['median']:.0f} ms, p90 {s['p90']:.0f}, "
-            f"max {s['max']:.0f}; of which message round trip (keydown -> visible flag) median {f['median']:.0f} ms; "
-            f"server {v['server_ms_median']:.2f} ms; {v['switches']} switches, {v['missed']} missed; idle {v['idle_fps']:.0f} fps"
-        )
+    print(
+        f"scrub: {res['particles']} particles x {res['frames']} frames ({res['upload_mb']:.0f} MB uploaded "
+        f"in {res['upload_s']:.1f} s); {res['browser']}; load average {res['load_average'][0]:.1f} "
+        f"on {res['cpus']} cpus"
+    )
+    for view, vv in res["views"].items():
+        print(f"  {view}: one render of the scene ~{vv['render_ms'] or float('nan'):.0f} ms")
+        for mode in ("back-to-back", "isolated"):
+            v = vv[mode]
+            s, f = v["switch_ms"], v["flag_ms"]
+            print(
+                f"    {mode}: frame switch (keydown -> next drawn frame) median {s['median']:.0f} ms, "
+                f"p90 {s['p90']:.0f}, "
+                f"max {s['max']:.0f}; keydown -> visible flag median {f['median']:.0f} ms; "
+                f"server {v['server_ms_median']:.2f} ms; {v['switches']} switches, {v['missed']} missed"
+            )
     print(f"wrote {a.out}")
     return 0
 

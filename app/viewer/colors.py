@@ -60,7 +60,7 @@ class Legend:
     """What the legend shows: categories with colours, or a continuous range."""
 
     title: str
-    entries: list[tuple[str, tuple[int, int, int]]] = field(default_factory=list)
+    entries: list[tuple[str, tuple[int, ...]]] = field(default_factory=list)
     lo: float | None = None
     hi: float | None = None
     log: bool = False
@@ -77,10 +77,13 @@ class Legend:
         if self.entries:
             items = "".join(
                 f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
-                f'<span style="width:12px;height:12px;border-radius:2px;background:rgb{tuple(c)}"></span>{_esc(lbl)}</div>'
+                f'<span style="width:12px;height:12px;border-radius:2px;background:rgb{tuple(c)}"></span>'
+                f"{_esc(lbl)}</div>"
                 for lbl, c in self.entries
             )
-            return f'<div style="padding:2px 8px"><b style="font-size:12px">{_esc(self.title)}</b>{items}</div>'
+            return (
+                f'<div style="padding:2px 8px"><b style="font-size:12px">{_esc(self.title)}</b>{items}</div>'
+            )
         grad = ",".join(f"rgb({int(r)},{int(g)},{int(b)})" for r, g, b in _STOPS)
         ticks = "".join(f"<span>{_fmt(v)}</span>" for v in self.ticks())
         scale = "log scale" if self.log else "linear"
@@ -150,7 +153,9 @@ def colorize(
         raise ValueError(f"colour mode must be one of {', '.join(COLOR_MODES)}")
     if mode == "part":
         pal = palette(len(part_names))
-        return pal[np.asarray(part)], Legend("part", [(n, tuple(int(c) for c in pal[i])) for i, n in enumerate(part_names)])
+        return pal[np.asarray(part)], Legend(
+            "part", [(n, tuple(int(c) for c in pal[i])) for i, n in enumerate(part_names)]
+        )
     if mode == "material":
         used = sorted(set(np.unique(material).tolist()))
         return MATERIAL_COLORS[np.asarray(material, np.int64)], Legend(
@@ -158,7 +163,9 @@ def colorize(
         )
     if mode == "assignment":
         if assignment is None or assignment.size == 0 or not prompts:
-            c, leg = colorize("part", part=part, part_names=part_names, material=material, E=E, nu=nu, rho=rho)
+            c, leg = colorize(
+                "part", part=part, part_names=part_names, material=material, E=E, nu=nu, rho=rho
+            )
             leg.title = "prompt assignment (not predicted yet: parts shown)"
             return c, leg
         k = np.argmax(assignment, axis=1)
@@ -166,7 +173,8 @@ def colorize(
         pal = palette(len(prompts))
         c = pal[k].astype(np.float64) * (0.35 + 0.65 * np.clip(conf, 0, 1))[:, None]
         return c.round().astype(np.uint8), Legend(
-            "prompt assignment (dark: unsure)", [(p, tuple(int(x) for x in pal[i])) for i, p in enumerate(prompts)]
+            "prompt assignment (dark: unsure)",
+            [(p, tuple(int(x) for x in pal[i])) for i, p in enumerate(prompts)],
         )
     vals = {"E": E, "nu": nu, "rho": rho}[mode]
     log = mode in LOG_MODES
@@ -202,6 +210,7 @@ def summary_markdown(rows: list[dict]) -> str:
     lines = ["| part | n | material | E [Pa] | nu | rho [kg/m³] |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
-            f"| {r['part']} | {r['particles']} | {r['material']} | {_fmt(r['E'])} | {_fmt(r['nu'])} | {_fmt(r['rho'])} |"
+            f"| {r['part']} | {r['particles']} | {r['material']} | {_fmt(r['E'])} | {_fmt(r['nu'])} "
+            f"| {_fmt(r['rho'])} |"
         )
     return "\n".join(lines)

@@ -160,7 +160,11 @@ def save_scene_prompts(
     changed = False
     for obj in data.get("objects", []):
         name = obj.get("name")
-        if name in object_prompts and object_prompts[name] is not None and obj.get("prompt") != object_prompts[name]:
+        if (
+            name in object_prompts
+            and object_prompts[name] is not None
+            and obj.get("prompt") != object_prompts[name]
+        ):
             obj["prompt"] = object_prompts[name]
             changed = True
         for full, prompt in part_prompts.items():
@@ -199,7 +203,9 @@ def _plain(o: Any) -> Any:
 def save_timeline_data(path: str | os.PathLike, keyframes: list[dict]) -> Path:
     """Write a timeline file (atomically) from YAML-ready keyframe mappings."""
     text = "# PhysChoreo timeline (written by `physchoreo view`)\n"
-    text += yaml.safe_dump({"keyframes": _plain(keyframes)}, sort_keys=False, default_flow_style=None, width=110)
+    text += yaml.safe_dump(
+        {"keyframes": _plain(keyframes)}, sort_keys=False, default_flow_style=None, width=110
+    )
     return write_text_atomic(path, text)
 
 

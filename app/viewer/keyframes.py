@@ -178,7 +178,12 @@ def keyframe_time(kf: dict) -> float | None:
 
 def sort_keyframes(kfs: list[dict]) -> list[dict]:
     """Time order (event keyframes last, in their order)."""
-    return sorted(kfs, key=lambda k: (math.inf if keyframe_time(k) is None else keyframe_time(k)))
+
+    def key(k: dict) -> float:
+        t = keyframe_time(k)
+        return math.inf if t is None else t
+
+    return sorted(kfs, key=key)
 
 
 def _g(v: float) -> str:

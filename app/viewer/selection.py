@@ -18,17 +18,24 @@ import numpy as np
 class CameraView:
     """What selection needs of a client camera."""
 
-    wxyz: tuple[float, float, float, float]
-    position: tuple[float, float, float]
+    wxyz: tuple[float, ...]  #: (w, x, y, z)
+    position: tuple[float, ...]  #: (x, y, z), m
     fov: float  #: vertical, radians
     aspect: float  #: width / height
 
     @classmethod
     def from_client(cls, camera) -> CameraView:
-        return cls(tuple(map(float, camera.wxyz)), tuple(map(float, camera.position)), float(camera.fov), float(camera.aspect))
+        return cls(
+            tuple(map(float, camera.wxyz)),
+            tuple(map(float, camera.position)),
+            float(camera.fov),
+            float(camera.aspect),
+        )
 
     @classmethod
-    def look_at(cls, position, target, up=(0.0, 0.0, 1.0), fov: float = 0.8, aspect: float = 1.0) -> CameraView:
+    def look_at(
+        cls, position, target, up=(0.0, 0.0, 1.0), fov: float = 0.8, aspect: float = 1.0
+    ) -> CameraView:
         """A camera at `position` looking at `target` with `up` roughly up on screen."""
         pos = np.asarray(position, float)
         fwd = np.asarray(target, float) - pos
@@ -41,7 +48,8 @@ class CameraView:
 
 
 def wxyz_to_rotation(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    qa = np.asarray(q, float)
+    w, x, y, z = qa / np.linalg.norm(qa)
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -56,7 +64,7 @@ def rotation_to_wxyz(R: np.ndarray) -> np.ndarray:
     tr = np.trace(R)
     if tr > 0:
         s = 2.0 * np.sqrt(tr + 1.0)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+        q: list[float] = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
     else:
         i = int(np.argmax(np.diag(R)))
         j, k = (i + 1) % 3, (i + 2) % 3
@@ -66,8 +74,8 @@ def rotation_to_wxyz(R: np.ndarray) -> np.ndarray:
         q[1 + i] = 0.25 * s
         q[1 + j] = (R[j, i] + R[i, j]) / s
         q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.array(q)
-    return q / np.linalg.norm(q)
+    qa = np.array(q)
+    return qa / np.linalg.norm(qa)
 
 
 def project(points: np.ndarray, cam: CameraView) -> tuple[np.ndarray, np.ndarray]:
@@ -128,7 +136,12 @@ def rect_select(
 
 
 def brush_select(
-    points: np.ndarray, cam: CameraView, center, radius: float, visible_only: bool = True, spacing: float = 0.01
+    points: np.ndarray,
+    cam: CameraView,
+    center,
+    radius: float,
+    visible_only: bool = True,
+    spacing: float = 0.01,
 ) -> np.ndarray:
     """Indices of the points within `radius` (fraction of the screen height) of `center`."""
     uv, z = project(points, cam)

@@ -65,7 +65,9 @@ def _problem(msg: str, field_: str = "") -> InputError:
     return InputError([Problem("viewer", None, field_, msg)])
 
 
-def keyword_predict(x: np.ndarray, part_index: np.ndarray, prompts: list[str], global_prompt: str | None, **_: Any) -> dict:
+def keyword_predict(
+    x: np.ndarray, part_index: np.ndarray, prompts: list[str], global_prompt: str | None, **_: Any
+) -> dict:
     """Stand-in for app.predictor.api.predict_object when the trained predictor is missing: the
     first material name of the handbook table found in each part's prompt (else the global
     prompt), at the middle of its ranges (geometric for E and rho); no match: elastic defaults.
@@ -80,13 +82,16 @@ def keyword_predict(x: np.ndarray, part_index: np.ndarray, prompts: list[str], g
         for phrase, i in names:
             if re.search(r"\b" + re.escape(phrase.lower()) + r"\b", t):
                 m = TABLE[i]
-                return MATERIAL_ID[m.tag], float(np.sqrt(m.E[0] * m.E[1])), 0.5 * (m.nu[0] + m.nu[1]), float(
-                    np.sqrt(m.rho[0] * m.rho[1])
+                return (
+                    MATERIAL_ID[m.tag],
+                    float(np.sqrt(m.E[0] * m.E[1])),
+                    0.5 * (m.nu[0] + m.nu[1]),
+                    float(np.sqrt(m.rho[0] * m.rho[1])),
                 )
         return None
 
     n = len(x)
-    out = {k: np.zeros(n, np.float32) for k in ("E", "nu", "rho")}
+    out: dict[str, np.ndarray] = {k: np.zeros(n, np.float32) for k in ("E", "nu", "rho")}
     out["material"] = np.zeros(n, np.int8)
     for k, p in enumerate(prompts):
         v = one(p) or one(global_prompt)
@@ -152,9 +157,15 @@ class Studio:
         self.folder = self.scene_path.parent
         self.base_scene: Scene = load_scene(self.scene_path)
         # The command line may name a timeline anywhere (the user typed it); the browser may not.
-        self.timeline_path = Path(timeline_path).resolve() if timeline_path else files.default_timeline_path(self.scene_path)
+        self.timeline_path = (
+            Path(timeline_path).resolve() if timeline_path else files.default_timeline_path(self.scene_path)
+        )
         self.paint_path = files.paint_path(self.scene_path)
-        self.out_dir = files.safe_path(self.folder, out_dir, "output folder") if out_dir else files.default_output_dir(self.scene_path)
+        self.out_dir = (
+            files.safe_path(self.folder, out_dir, "output folder")
+            if out_dir
+            else files.default_output_dir(self.scene_path)
+        )
         self.autosave = autosave
         self.arch = arch or self.base_scene.sim.arch
         if predictor is None:
@@ -168,7 +179,9 @@ class Studio:
         self.part_prompts: dict[str, str] = {}
         from engine.assemble import part_specs
 
-        for name, spec in zip(self.particles.part_names, part_specs(self.base_scene, self.particles), strict=True):
+        for name, spec in zip(
+            self.particles.part_names, part_specs(self.base_scene, self.particles), strict=True
+        ):
             self.part_prompts[name] = spec.prompt or ""
         self.selection = np.zeros(0, np.int64)
         self.messages: list[str] = []
@@ -180,7 +193,7 @@ class Studio:
         # fields: predictions per object, keyed by what they were computed from
         self._pred: dict[str, dict] = {}
         self._pred_sig: dict[str, str] = {}
-        self.fields: Fields | None = None
+        self.fields: Fields = None  # type: ignore[assignment]  # set by predict() just below
         self.predicted_objects: list[str] = []
         self.version = 0  # bumps on every change of particles' labels or fields
         self.predict()
@@ -193,6 +206,8 @@ class Studio:
         self.sim_job = Job("simulate")
         self.export_job = Job("export")
         self.exports: dict[str, Path] = {}
+        #: called (from the job's thread) when a background job ends; the GUI sets it
+        self.on_job_end: Callable[[Job], None] | None = None
 
     @property
     def predictor_name(self) -> str:
@@ -210,10 +225,19 @@ class Studio:
             for pname in names:
                 full = f"{o.name}/{pname}"
                 spec = o.part(pname)
-                if spec is None and len(o.parts) == 1 and len(self.mesh_part_names_of(o.name)) == 1 and full not in self.painted:
+                if (
+                    spec is None
+                    and len(o.parts) == 1
+                    and len(self.mesh_part_names_of(o.name)) == 1
+                    and full not in self.painted
+                ):
                     spec = o.parts[0]
                 prompt = self.part_prompts.get(full) or None
-                spec = PartSpec(name=pname, prompt=prompt) if spec is None else dataclasses.replace(spec, name=pname, prompt=prompt)
+                spec = (
+                    PartSpec(name=pname, prompt=prompt)
+                    if spec is None
+                    else dataclasses.replace(spec, name=pname, prompt=prompt)
+                )
                 parts.append(spec)
             objs.append(dataclasses.replace(o, parts=tuple(parts), prompt=self.object_prompts.get(o.name)))
         return dataclasses.replace(self.base_scene, objects=tuple(objs))
@@ -276,7 +300,9 @@ class Studio:
         sp = self.particles.spacing
         return self.select(rect_select(self.particles.x, cam, lo, hi, visible_only, sp), mode)
 
-    def select_brush(self, cam: CameraView, center, radius: float, mode: str = "add", visible_only: bool = True) -> int:
+    def select_brush(
+        self, cam: CameraView, center, radius: float, mode: str = "add", visible_only: bool = True
+    ) -> int:
         sp = self.particles.spacing
         return self.select(brush_select(self.particles.x, cam, center, radius, visible_only, sp), mode)
 
@@ -293,7 +319,9 @@ class Studio:
         with self.lock:
             sel = self.selection
             if sel.size == 0:
-                raise _problem("nothing selected: drag a rectangle or click with the brush first", "selection")
+                raise _problem(
+                    "nothing selected: drag a rectangle or click with the brush first", "selection"
+                )
             ps = self.particles
             oi = int(np.bincount(ps.object[sel]).argmax())
             obj = ps.object_names[oi]
@@ -375,10 +403,10 @@ class Studio:
         with self.lock:
             if obj not in self.object_prompts:
                 raise _problem(f"unknown object {obj!r}", "object")
-            prompt = (prompt or "").strip() or None
-            if self.object_prompts[obj] == prompt:
+            text = (prompt or "").strip() or None
+            if self.object_prompts[obj] == text:
                 return
-            self.object_prompts[obj] = prompt
+            self.object_prompts[obj] = text
             if self.autosave:
                 self.save_scene()
 
@@ -415,14 +443,23 @@ class Studio:
         h = hashlib.sha1()
         h.update(np.ascontiguousarray(ps.part[sel]).tobytes())
         obj = scene.object(name)
-        h.update(repr((obj.prompt if obj else None, [(p.name, p.prompt, p.material, p.E, p.nu, p.rho) for p in (obj.parts if obj else ())])).encode())
+        h.update(
+            repr(
+                (
+                    obj.prompt if obj else None,
+                    [(p.name, p.prompt, p.material, p.E, p.nu, p.rho) for p in (obj.parts if obj else ())],
+                )
+            ).encode()
+        )
         return h.hexdigest()
 
     def stale_objects(self) -> list[str]:
         """Objects whose parts or prompts changed since their last prediction."""
         scene = self.scene
         return [
-            n for oi, n in enumerate(self.particles.object_names) if self._pred_sig.get(n) != self._object_signature(oi, scene)
+            n
+            for oi, n in enumerate(self.particles.object_names)
+            if self._pred_sig.get(n) != self._object_signature(oi, scene)
         ]
 
     def predict(self, force: bool = False) -> list[str]:
@@ -447,7 +484,9 @@ class Studio:
                 need = any(not specs[k].explicit for k in obj_parts)
                 if need:
                     obj = scene.object(oname)
-                    res = self._predict_object(ps.x[sel], part_index, prompts[oname], obj.prompt if obj else None)
+                    res = self._predict_object(
+                        ps.x[sel], part_index, prompts[oname], obj.prompt if obj else None
+                    )
                     res = {k: np.asarray(v) for k, v in res.items() if k != "prompts"}
                 else:  # every part explicit: nothing to predict, one-hot assignment
                     A = np.zeros((sel.size, len(obj_parts)), np.float32)
@@ -470,7 +509,7 @@ class Studio:
 
     def _predicted_arrays(self) -> dict[str, np.ndarray]:
         ps = self.particles
-        out = {
+        out: dict[str, np.ndarray] = {
             "material": np.zeros(ps.n, np.int8),
             "E": np.zeros(ps.n, np.float32),
             "nu": np.zeros(ps.n, np.float32),
@@ -504,8 +543,15 @@ class Studio:
             ps = self.particles
             A, prompts = self.assignment() if mode == "assignment" else (None, None)
             return colorize(
-                mode, part=ps.part, part_names=ps.part_names, material=f.material, E=f.E, nu=f.nu, rho=f.rho,
-                assignment=A, prompts=prompts,
+                mode,
+                part=ps.part,
+                part_names=ps.part_names,
+                material=f.material,
+                E=f.E,
+                nu=f.nu,
+                rho=f.rho,
+                assignment=A,
+                prompts=prompts,
             )
 
     def summary(self) -> list[dict]:
@@ -573,7 +619,9 @@ class Studio:
         with self.lock:
             tl = self.timeline()
             sim = self.base_scene.sim
-            return schedule_series(tl, self.particles, self.fields, self.scene, target, sim.duration, sim.fps, substeps)
+            return schedule_series(
+                tl, self.particles, self.fields, self.scene, target, sim.duration, sim.fps, substeps
+            )
 
     # ------------------------------------------------------------------ simulate
     def _run_job(self, job: Job, work: Callable[[Job], Any]) -> Job:
@@ -614,7 +662,7 @@ class Studio:
         keyframes changed since the last rollout, it re-simulates from the checkpoint before the
         first change; otherwise from the start."""
         job = self._run_job(self.sim_job, self._simulate_work)
-        if wait:
+        if wait and job.thread is not None:
             job.thread.join()
         return job
 
@@ -632,7 +680,9 @@ class Studio:
                 self.predict()
             tl = self.timeline()
             scene = self.scene
-            ps = dataclasses.replace(self.particles, part=self.particles.part.copy(), part_names=list(self.particles.part_names))
+            ps = dataclasses.replace(
+                self.particles, part=self.particles.part.copy(), part_names=list(self.particles.part_names)
+            )
             fields = self.fields.copy()
             key = (self.version, tuple(sorted(tl.materials_used())))
             store, sim = self.store, self._sim
@@ -644,11 +694,19 @@ class Studio:
             job.message = f"frame {frame} / {total - 1}"
 
         start_frame = 0
-        reuse = store is not None and sim is not None and self._sim_key is not None and self._sim_key[0] == key[0] and set(key[1]) <= set(self._sim_key[1])
+        reuse = (
+            store is not None
+            and sim is not None
+            and self._sim_key is not None
+            and self._sim_key[0] == key[0]
+            and set(key[1]) <= set(self._sim_key[1])
+        )
         if reuse:
             job.message = "re-simulating from the checkpoint before the edit"
             sim.set_state(store.checkpoints[0].sim_state)  # a restart from frame 0 needs the initial state
-            res, new_store, start_frame = resimulate_from(store, sim, tl, ps, fields, scene, progress=progress)
+            res, new_store, start_frame = resimulate_from(
+                store, sim, tl, ps, fields, scene, progress=progress
+            )
             if start_frame < 0:
                 start_frame = len(res.times)  # nothing changed
         else:
@@ -709,8 +767,16 @@ class Studio:
             allv = {"E": res.E, "nu": res.nu, "rho": res.rho}.get(mode)
             for i in range(len(res.times)):
                 c, leg = colorize(
-                    mode, part=ps.part, part_names=ps.part_names, material=res.material[i], E=res.E[i], nu=res.nu[i],
-                    rho=res.rho[i], assignment=A, prompts=prompts, value_range_of=allv,
+                    mode,
+                    part=ps.part,
+                    part_names=ps.part_names,
+                    material=res.material[i],
+                    E=res.E[i],
+                    nu=res.nu[i],
+                    rho=res.rho[i],
+                    assignment=A,
+                    prompts=prompts,
+                    value_range_of=allv,
                 )
                 out.append(c)
             return out, leg
@@ -732,7 +798,7 @@ class Studio:
         from app.export import check_video_settings
 
         dest = files.safe_path(self.folder, folder, "export folder") if folder.strip() else self.out_dir
-        check_video_settings(int(frames), float(fps), tuple(size), "both", where="Export panel")
+        check_video_settings(int(frames), float(fps), (int(size[0]), int(size[1])), "both", where="Export panel")
         if self.result is None or not (self.out_dir / "trajectory.npz").is_file():
             raise _problem("nothing to export yet: press Simulate first", "export")
 
@@ -745,7 +811,7 @@ class Studio:
                 job.progress = 0.9 * k / max(n, 1)
                 job.message = f"video frame {k} / {n}"
 
-            paths = {}
+            paths: dict[str, Any] = {}
             if video:
                 paths["video"] = dest / "control.mp4"
             if rrd:
@@ -755,8 +821,13 @@ class Studio:
             if not paths:
                 raise _problem("choose at least one of video, rrd, PLY", "export")
             summary = export(
-                self.out_dir, frames=int(frames), fps=float(fps), size=(int(size[0]), int(size[1])),
-                scene_path=self.scene_path, progress=progress, **paths,
+                self.out_dir,
+                frames=int(frames),
+                fps=float(fps),
+                size=(int(size[0]), int(size[1])),
+                scene_path=self.scene_path,
+                progress=progress,
+                **paths,
             )
             out = {}
             if video:
@@ -775,7 +846,7 @@ class Studio:
             return summary
 
         job = self._run_job(self.export_job, work)
-        if wait:
+        if wait and job.thread is not None:
             job.thread.join()
         return job
 

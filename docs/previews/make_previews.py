@@ -33,10 +33,10 @@ COLORS = np.array(
 PANEL_TIMES = {
     "liquefy_on_collision": [0.0, 0.12, 0.2, 0.3, 0.6, 2.0],
     "collapse_on_landing": [0.0, 0.1, 0.15, 0.25, 0.5, 2.0],
-    "counter_intuitive_bounce": [0.0, 0.17, 0.3, 0.6, 1.0, 1.5],
+    "counter_intuitive_bounce": [0.0, 0.17, 0.4, 0.6, 0.9, 1.3],
     "hollow_deflate": [0.0, 0.4, 0.6, 0.9, 1.4, 2.0],
     "bullet_time": [0.0, 0.1, 0.4, 0.8, 1.1, 1.5],
-    "transform_midflight": [0.0, 0.06, 0.1, 0.18, 0.4, 1.5],
+    "transform_midflight": [0.0, 0.08, 0.12, 0.2, 0.5, 1.5],
 }
 
 

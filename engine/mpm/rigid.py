@@ -18,6 +18,6 @@ def skew(w):
 
 @ti.func
 def point_inertia(m, r, a2):
-    """Inertia about the centre of mass of a particle of mass m at offset r, as a small cube with
-    side^2 = a2 (keeps the body's inertia invertible)."""
+    """Inertia about the centre of mass of a particle of mass m at offset r, spread as a small cube
+    with side^2 = a2 (its own share m a2/6 I keeps the body's inertia invertible)."""
     return m * (r.dot(r) + a2 / 6.0) * ti.Matrix.identity(ti.f32, 3) - m * r.outer_product(r)

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..control import ContactInfo, Control, safe_values
 from ..fields import Fields, ParticleSet
-from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, wave_speed_sq
+from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID
 from ..runtime import init_taichi
 from ..scene import Scene
 
@@ -154,6 +154,7 @@ class MPMSimulation:
         # Control cache: the last uploaded arrays (uploads happen only on change).
         self._c_raw: dict[str, np.ndarray | None] = {"E": None, "nu": None, "rho": None}
         self._c2 = 0.0  # max P-wave speed^2 over stress-carrying particles, m^2/s^2
+        self._pending_c2: tuple | None = None  # (E, nu, rho, material, c2) seen by max_dt
         self._visc_limit = math.inf
         self._pin_raw: np.ndarray | None = None
         self._has_pin = 0
@@ -201,12 +202,24 @@ class MPMSimulation:
         }
 
     # ------------------------------------------------------------------ control upload
+    @staticmethod
+    def _max_c2(E, nu, rho, material) -> float:
+        """max over stress-carrying (non-rigid) particles of c^2 = (lambda + 2 mu) / rho
+        = E (1 - nu) / ((1 + nu)(1 - 2 nu) rho), float32 math on safe values."""
+        c2 = E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu) * rho)
+        rigid = material == RIGID
+        if np.any(rigid):
+            c2 = c2[~rigid]
+        return float(np.max(c2)) if c2.size else 0.0
+
     def _update_wave_speed(self, E, nu, rho, material) -> None:
-        keep = material != RIGID
-        if np.any(keep):
-            self._c2 = float(np.max(wave_speed_sq(E[keep], nu[keep], rho[keep])))
+        pend = self._pending_c2
+        if pend is not None and all(
+            np.array_equal(a, b) for a, b in zip(pend[:4], (E, nu, rho, material), strict=True)
+        ):
+            self._c2 = pend[4]
         else:
-            self._c2 = 0.0
+            self._c2 = self._max_c2(E, nu, rho, material)
         fl = material == FLUID
         if np.any(fl) and np.any(self._viscosity[fl] > 0):
             nu_k = self._viscosity[fl] / rho[fl]
@@ -292,8 +305,10 @@ class MPMSimulation:
             c2 = self._c2
         else:
             Es, nus, rhos = safe_values(E, nu, rho)
-            keep = np.asarray(control.material) != RIGID
-            c2 = float(np.max(wave_speed_sq(Es[keep], nus[keep], rhos[keep]))) if np.any(keep) else 0.0
+            mat = np.asarray(control.material)
+            c2 = self._max_c2(Es, nus, rhos, mat)
+            # the step that follows with this control reuses c2
+            self._pending_c2 = (Es, nus, rhos, mat.copy(), c2)
         vmax = math.sqrt(max(self._v2, 0.0))
         dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + 1e-12)
         acc = float(np.linalg.norm(np.asarray(control.gravity, dtype=np.float64)))

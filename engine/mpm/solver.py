@@ -510,12 +510,19 @@ def rigid_sums(
     b_c: nd,
     b_V: nd,
     b_W: nd,
+    C: nd,
+    geo: nd,
     n: ti.i32,
     nb: ti.i32,
     has_pin: ti.i32,
 ):
     """Per body: mass, centre of mass, momentum, angular momentum and inertia about the centre;
-    V = P / M, omega = I^-1 L (zero for a body with a pinned particle); sums reset."""
+    V = P / M, omega = I^-1 L (zero for a body with a pinned particle); sums reset.
+
+    APIC particles carry angular momentum in C too: with quadratic B-splines (D = dx^2/4 I) a
+    particle's share is m d axial(C) with axial(C)_a = eps_abc C_cb (2 w for C = [w]x), and its
+    inertia m 2d I. Counting both, the projection keeps the angular momentum of the transfer."""
+    d = 0.25 * geo[GEO_DX] * geo[GEO_DX]
     for p in range(n):
         if mat[p] == RIGID:
             b = body[p]
@@ -534,8 +541,10 @@ def rigid_sums(
             b = body[p]
             m = prm[p][2] * vol0[p]
             r = x[p] - b_c[b]
-            b_L[b] += m * r.cross(v[p])
-            b_I[b] += point_inertia(m, r, vol0[p] ** (2.0 / 3.0))
+            Cp = C[p]
+            axial = ti.Vector([Cp[2, 1] - Cp[1, 2], Cp[0, 2] - Cp[2, 0], Cp[1, 0] - Cp[0, 1]])
+            b_L[b] += m * (r.cross(v[p]) + d * axial)
+            b_I[b] += point_inertia(m, r, 12.0 * d)
     for b in range(nb):
         V = ti.Vector.zero(ti.f32, 3)
         W = ti.Vector.zero(ti.f32, 3)
@@ -852,6 +861,8 @@ class MPMSolver:
             self.b_c,
             self.b_V,
             self.b_W,
+            self.C,
+            self.geo,
             self.n,
             self.n_bodies,
             has_pin,

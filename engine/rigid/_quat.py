@@ -1,7 +1,8 @@
-"""Unit quaternions, stored as (w, x, y, z) float64 arrays of shape (..., 4).
+"""Unit quaternions (w, x, y, z).
 
-Vectorized numpy helpers for the per-body work, plus scalar pure-Python versions used inside the
-sequential (Gauss-Seidel) constraint loops, where numpy's per-call overhead would dominate.
+`quat_to_mat` is vectorized ((..., 4) float64 arrays); the rest are plain-float versions used in
+the substeps and the sequential (Gauss-Seidel) constraint loops, where numpy's per-call overhead
+would cost more than the arithmetic for a handful of bodies.
 """
 
 from __future__ import annotations
@@ -9,33 +10,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a*b of (..., 4) quaternions."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (the inverse of a unit quaternion)."""
-    out = np.array(q, dtype=np.float64, copy=True)
-    out[..., 1:] *= -1.0
-    return out
-
-
-def quat_normalize(q: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    return q / np.where(n > 0.0, n, 1.0)
 
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
@@ -53,19 +27,6 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
     m[..., 2, 1] = 2 * (y * z + w * x)
     m[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return m
-
-
-def integrate_quat(q: np.ndarray, omega: np.ndarray, h: float) -> np.ndarray:
-    """q + h/2 [omega, 0] q, normalized (XPBD orientation update; omega world frame, rad/s)."""
-    wq = np.concatenate([np.zeros(omega.shape[:-1] + (1,)), omega], axis=-1)
-    return quat_normalize(q + 0.5 * h * quat_mul(wq, q))
-
-
-def omega_from_quats(q: np.ndarray, q_prev: np.ndarray, h: float) -> np.ndarray:
-    """Angular velocity 2 vec(q q_prev^-1) / h, taking the short way round (w >= 0)."""
-    dq = quat_mul(q, quat_conj(q_prev))
-    sign = np.where(dq[..., :1] < 0.0, -1.0, 1.0)
-    return 2.0 * sign * dq[..., 1:] / h
 
 
 # ---- scalar helpers (tuples / lists of floats) for the sequential constraint loops ----------

@@ -16,7 +16,8 @@ Dynamics". One body per object. Per step of length dt:
      tangential multiplier stays below mu * lambda_n (each contact group -- a body against a
      plane or another body -- is pushed and held first at its centroid, then per contact);
    - recover v = (x - x_prev) / h, omega = 2 vec(q q_prev^-1) / h;
-   - velocities, per contact that pushed: restitution dv = n (-v_n + max(-e v~_n, 0)) with
+   - velocities, per contact group that pushed: restitution (at the group's centroid, so a face
+     landing flat bounces without spin) dv = n (-v_n + max(-e v~_n, 0)) with
      v~_n the normal velocity before the substep and e = 0 when |v_n| <= 2 |g| h (our normal n
      points from b into a, so approaching is v_n < 0: the paper's min with its opposite sign);
      then dynamic friction dv = -v_t/|v_t| min(h mu |f_n|, |v_t|). The friction bound is
@@ -29,6 +30,14 @@ Dynamics". One body per object. Per step of length dt:
 Contact coefficients: a body against the ground or a wall uses its own `friction` and
 `restitution`; two bodies use the average of the two objects' values. One coefficient serves
 as both the static and the dynamic friction.
+
+Time step: `max_dt` keeps every body point within half a particle spacing per step (so
+nothing tunnels through a surface one spacing thick) and at most DT_CAP = 1/240 s.
+
+Known limits: one Gauss-Seidel pass per substep converges slowly for a light body pressed
+between a heavy one and the ground (a 10:1 stack creeps about 2 mm/s sideways with friction 0.5;
+more `substeps` or `iterations` reduce it); no joints (a pinned part pins its whole body); no
+rolling or spinning resistance beyond what the facets of the particle hull give.
 """
 
 from __future__ import annotations
@@ -112,7 +121,8 @@ class RigidSimulation:
     particles: the scene's ParticleSet (every particle's material must be rigid).
     fields: its Fields (rho gives the masses). scene: the Scene (gravity, ground, domain, and per
     object friction, restitution, pinned, velocity).
-    substeps: XPBD substeps per step. domain: (2, 3) box whose faces are walls; default the
+    substeps: XPBD substeps per step. iterations: position passes per substep (the paper
+    prefers substeps; 1 is its choice). domain: (2, 3) box whose faces are walls; default the
     scene's `sim.domain`, else the box `engine.mpm.sim.fit_domain` would fit (the same rule).
     walls: False to drop the domain walls (the ground stays if the scene has it).
 
@@ -212,9 +222,8 @@ class RigidSimulation:
         if scene.sim.ground:
             planes.append((np.array([0.0, 0.0, 1.0]), 0.0, GROUND))
         if walls:
-            if domain is None:
-                domain = scene.sim.domain
-            dom = np.asarray(domain, dtype=np.float64) if domain is not None else None
+            given = domain if domain is not None else scene.sim.domain
+            dom = np.asarray(given, dtype=np.float64) if given is not None else None
             if dom is None and self._n:
                 dom = _fitted_domain(x0, self.spacing, bool(scene.sim.ground))
             if dom is not None:
@@ -864,8 +873,8 @@ def _rel_velocity(a, b, Ra, Rb, V, W):
 
 
 def _restitute(a, b, cen, e, Q, V, Wv, Vp, Wp, IM, II, v_rest: float) -> float:
-    """Normal velocity of a group at its centroid set to max(-e v~_n, 0) (v~_n: before the
-    substep; e = 0 when |v_n| <= v_rest); returns the impulse applied along n, kg m/s."""
+    """Normal velocity at arms and normal cen = (ra, rb, n) set to max(-e v~_n, 0) (v~_n: before
+    the substep; e = 0 when |v_n| <= v_rest); returns the impulse applied along n, kg m/s."""
     ra, rb, n = cen
     Ra, Rb = _arms(a, b, ra, rb, Q)
     ux, uy, uz = _rel_velocity(a, b, Ra, Rb, V, Wv)

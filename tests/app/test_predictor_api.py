@@ -29,9 +29,13 @@ def _majority(res, mask):
 
 
 def test_package_import_is_light():
-    code = ("import sys, app.predictor, app.predictor.cli, app.predictor.materials_table, app.predictor.dataset; "
-            "print('torch' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    code = (
+        "import sys, app.predictor, app.predictor.cli, app.predictor.materials_table, app.predictor.dataset; "
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
 
@@ -58,14 +62,17 @@ def test_knife_parts_follow_their_prompts():
 
 
 @needs_ckpt
-@pytest.mark.parametrize("category,prompt,material", [
-    ("ball", "honey", "fluid"),
-    ("block", "wet sand", "sand"),
-    ("duck", "a soft rubber duck", "elastic"),
-    ("block", "a lump of modeling clay", "plastic"),
-    ("block", "a stainless steel block", "metal"),
-    ("block", "a glass brick", "rigid"),
-])
+@pytest.mark.parametrize(
+    "category,prompt,material",
+    [
+        ("ball", "honey", "fluid"),
+        ("block", "wet sand", "sand"),
+        ("duck", "a soft rubber duck", "elastic"),
+        ("block", "a lump of modeling clay", "plastic"),
+        ("block", "a stainless steel block", "metal"),
+        ("block", "a glass brick", "rigid"),
+    ],
+)
 def test_single_prompt_objects(category, prompt, material):
     from app.predictor.api import predict_object
 
@@ -80,7 +87,9 @@ def test_unknown_regions_and_many_points():
     from app.predictor.api import predict_object
 
     pts, lab = _object("hammer", 10000)
-    res = predict_object(pts, np.full(len(pts), -1, np.int32), ["a steel head", "a wooden handle"], "a hammer")
+    res = predict_object(
+        pts, np.full(len(pts), -1, np.int32), ["a steel head", "a wooden handle"], "a hammer"
+    )
     assert res["E"].shape == (10000,)
     np.testing.assert_allclose(res["assignment"].sum(1), 1.0, atol=1e-4)
     assert np.isfinite(res["rho"]).all() and (res["rho"] > 0).all()

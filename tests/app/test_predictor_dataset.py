@@ -22,10 +22,24 @@ def small():
 def test_table_size_and_tags():
     assert len(TABLE) >= 40
     assert {m.tag for m in TABLE} == set(MATERIALS)
-    expect = {"steel": "metal", "stainless steel": "metal", "oak": "rigid", "glass": "rigid", "ice": "rigid",
-              "abs plastic": "rigid", "rubber": "elastic", "gelatin": "elastic", "cork": "elastic",
-              "clay": "plastic", "wax": "plastic", "dough": "plastic", "sand": "sand", "snow": "sand",
-              "honey": "fluid", "water": "fluid"}
+    expect = {
+        "steel": "metal",
+        "stainless steel": "metal",
+        "oak": "rigid",
+        "glass": "rigid",
+        "ice": "rigid",
+        "abs plastic": "rigid",
+        "rubber": "elastic",
+        "gelatin": "elastic",
+        "cork": "elastic",
+        "clay": "plastic",
+        "wax": "plastic",
+        "dough": "plastic",
+        "sand": "sand",
+        "snow": "sand",
+        "honey": "fluid",
+        "water": "fluid",
+    }
     for name, tag in expect.items():
         assert BY_NAME[name].tag == tag, name
     names = {n for m in TABLE for n in m.all_names}
@@ -34,9 +48,14 @@ def test_table_size_and_tags():
 
 def test_table_matches_handbook_figures():
     # REFERENCES.md: steel 200 GPa / 0.29 / 7850, aluminium 69 GPa / 0.33 / 2700, glass 70 GPa / 0.22 / 2500
-    for name, (E, nu, rho) in {"steel": (200e9, 0.29, 7850), "aluminium": (69e9, 0.33, 2700),
-                               "glass": (70e9, 0.22, 2500), "copper": (117e9, 0.34, 8960),
-                               "honey": (None, None, 1420), "olive oil": (None, None, 910)}.items():
+    for name, (E, nu, rho) in {
+        "steel": (200e9, 0.29, 7850),
+        "aluminium": (69e9, 0.33, 2700),
+        "glass": (70e9, 0.22, 2500),
+        "copper": (117e9, 0.34, 8960),
+        "honey": (None, None, 1420),
+        "olive oil": (None, None, 910),
+    }.items():
         m = BY_NAME[name]
         if E is not None:
             assert m.E[0] <= E <= m.E[1] and m.nu[0] <= nu <= m.nu[1], name

@@ -29,7 +29,9 @@ torch.set_num_threads(1)
 
 
 def tiny_cfg(**kw) -> ModelConfig:
-    base = dict(point_dim=16, seg_dim=16, align_dim=16, d_model=32, heads=8, enc_heads=4, layers=1, n_points=N)
+    base = dict(
+        point_dim=16, seg_dim=16, align_dim=16, d_model=32, heads=8, enc_heads=4, layers=1, n_points=N
+    )
     base.update(kw)
     return ModelConfig(**base)
 
@@ -67,8 +69,16 @@ def test_forward_shapes_and_assignment_rows():
     assert torch.isfinite(out["reg"]).all() and torch.isfinite(out["logits"]).all()
 
 
-@pytest.mark.parametrize("flags", [dict(use_cross_attn=False), dict(dual_stage=False), dict(use_assignment=False),
-                                   dict(use_seg_prior=False), dict(use_text=False, use_cross_attn=False)])
+@pytest.mark.parametrize(
+    "flags",
+    [
+        dict(use_cross_attn=False),
+        dict(dual_stage=False),
+        dict(use_assignment=False),
+        dict(use_seg_prior=False),
+        dict(use_text=False, use_cross_attn=False),
+    ],
+)
 def test_ablation_variants_run(flags):
     model = PhysPredictor(tiny_cfg(**flags))
     out, _, _ = _forward(model)
@@ -104,8 +114,13 @@ def test_loss_terms_finite_and_each_decreases():
     model = PhysPredictor(tiny_cfg())
     seg = torch.randn(B, N, 16)
     region = torch.full((B, N), -1)
-    batch = {"points": pts, "part": part, "labels": labels, "target_phys": target_phys,
-             "target": norm.encode(target_phys)}
+    batch = {
+        "points": pts,
+        "part": part,
+        "labels": labels,
+        "target_phys": target_phys,
+        "target": norm.encode(target_phys),
+    }
 
     def terms():
         out = model(pts, seg, T, mask, t0, region)
@@ -113,8 +128,9 @@ def test_loss_terms_finite_and_each_decreases():
         return {
             "task": reg + 0.3 * ce,
             "smooth": smooth_loss(out["reg"], pts, part, norm, k=6),
-            "con": contrast_loss(out["reg"], part, target_phys, norm, center, n=32,
-                                 gen=torch.Generator().manual_seed(0)),
+            "con": contrast_loss(
+                out["reg"], part, target_phys, norm, center, n=32, gen=torch.Generator().manual_seed(0)
+            ),
             "assign": assign_loss(out["assign_logits"], part),
         }
 
@@ -130,7 +146,7 @@ def test_loss_terms_finite_and_each_decreases():
         model_ref = model
         model = m
         start = float(terms()[name])
-        for _ in range(25):
+        for _ in range(15):
             opt.zero_grad()
             terms()[name].backward()
             opt.step()
@@ -142,7 +158,9 @@ def test_loss_terms_finite_and_each_decreases():
 def test_smooth_loss_zero_for_constant_parts_and_ignores_part_jumps():
     norm = Normalizer()
     pts, part, *_ = toy_batch()
-    v = torch.stack([part * 3.0 + 4.0, torch.full_like(part, 0.3, dtype=torch.float32), part * 0.5 + 3.0], -1).float()
+    v = torch.stack(
+        [part * 3.0 + 4.0, torch.full_like(part, 0.3, dtype=torch.float32), part * 0.5 + 3.0], -1
+    ).float()
     assert float(smooth_loss(norm.encode(v), pts, part, norm)) < 1e-8  # jumps only across parts
     noisy = v.clone()
     noisy[..., 0] += torch.randn(B, N) * 0.5

@@ -71,8 +71,14 @@ def test_rect_and_brush_select_front_points():
 def test_colors_log_legend_and_categories():
     n = 6
     E = np.array([1e3, 1e4, 1e5, 1e6, 1e7, 1e8], np.float32)
-    kw = dict(part=np.array([0, 0, 1, 1, 2, 2]), part_names=["a/x", "a/y", "b/z"], material=np.array([0, 0, 5, 5, 4, 4], np.int8),
-              E=E, nu=np.full(n, 0.3), rho=np.linspace(500, 8000, n))
+    kw = dict(
+        part=np.array([0, 0, 1, 1, 2, 2]),
+        part_names=["a/x", "a/y", "b/z"],
+        material=np.array([0, 0, 5, 5, 4, 4], np.int8),
+        E=E,
+        nu=np.full(n, 0.3),
+        rho=np.linspace(500, 8000, n),
+    )
     c, leg = colorize("E", **kw)
     assert leg.log and leg.lo == pytest.approx(1e3) and leg.hi == pytest.approx(1e8)
     assert leg.ticks(6) == pytest.approx([1e3, 1e4, 1e5, 1e6, 1e7, 1e8], rel=1e-6)
@@ -247,7 +253,6 @@ def test_keyframes_saved_in_time_order_and_bad_edit_rejected(scene_path):
 
 def test_simulate_resimulates_from_checkpoint_and_cancels(scene_path, monkeypatch):
     import engine.simulation
-
     from app.viewer.studio import Studio
 
     built = []
@@ -295,7 +300,6 @@ def test_simulate_resimulates_from_checkpoint_and_cancels(scene_path, monkeypatc
 
 def test_export_refuses_outside_and_downloads(scene_path, monkeypatch):
     import engine.simulation
-
     from app.viewer.studio import Studio
 
     monkeypatch.setattr(engine.simulation, "make_simulation", lambda ps, f, s, **kw: FakeSim(ps, f, s))
@@ -311,7 +315,9 @@ def test_export_refuses_outside_and_downloads(scene_path, monkeypatch):
     assert job.state == "done", job.message
     folder = scene_path.parent / "exports"
     assert (folder / "control.mp4").is_file() and (folder / "control_depth.mp4").is_file()
-    assert (folder / "rollout.rrd").is_file() and len(list((folder / "ply").glob("*.ply"))) == st.base_scene.sim.n_frames
+    assert (folder / "rollout.rrd").is_file() and len(
+        list((folder / "ply").glob("*.ply"))
+    ) == st.base_scene.sim.n_frames
     name, data = st.download("ply")
     assert name == "ply.zip" and data[:2] == b"PK"
     name, data = st.download("rrd")
@@ -346,3 +352,62 @@ def test_viewer_package_import_is_light():
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
     assert out.stdout.strip() == "False"
+
+
+def test_view_command_prints_url_and_binds_localhost(scene_path):
+    import signal
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)],
+        cwd=root,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        lines = []
+        end = time.monotonic() + 90
+        while time.monotonic() < end:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if f"http://127.0.0.1:{port}" in line:
+                break
+        assert any(f"http://127.0.0.1:{port}" in ln for ln in lines), "".join(lines)
+        with socket.create_connection(("127.0.0.1", port), timeout=5):
+            pass
+        listening = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
+        if listening:  # bound to the loopback address only, not 0.0.0.0
+            assert f"127.0.0.1:{port}" in listening and f"0.0.0.0:{port}" not in listening
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            rc = proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait(5)
+    assert rc == 0
+
+
+def test_view_command_bad_scene_exits_2(tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("objects:\n  - name: x\n    mesh: missing.glb\n")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    out = subprocess.run(
+        [sys.executable, "-m", "app.cli", "view", str(bad), "--port", "0"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2 and "missing.glb" in out.stderr and "Traceback" not in out.stderr

@@ -155,7 +155,11 @@ def test_viewer_end_to_end(tmp_path):
             assert studio.stale_objects() == ["jelly"]
 
             page.get_by_role("button", name="Predict changed parts").click()
-            wait_until(lambda: studio.stale_objects() == [] and "predicted jelly" in app.msg.content, 120, "prediction")
+            wait_until(
+                lambda: studio.stale_objects() == [] and "predicted jelly" in app.msg.content,
+                120,
+                "prediction",
+            )
             assert "jelly: a crisp caramel crust" in studio.assignment()[1]
 
             # ---- Fields: colour by E (log legend)
@@ -174,7 +178,12 @@ def test_viewer_end_to_end(tmp_path):
             wait_until(lambda: app.kf_E.value == "2e4" and abs(app.kf_tau.value - 0.02) < 1e-9, 5, "the form")
             page.get_by_role("button", name="Add at current time").click()
             wait_until(lambda: len(studio.keyframes) == 1, 10, "the keyframe")
-            assert studio.keyframes[0] == {"t": 0.0, "target": "jelly/crust", "set": {"E": 20000.0}, "tau": 0.02}
+            assert studio.keyframes[0] == {
+                "t": 0.0,
+                "target": "jelly/crust",
+                "set": {"E": 20000.0},
+                "tau": 0.02,
+            }
             # the schedule plot of the target follows: E(t) reaches the new value
             wait_until(lambda: abs(app.plot_data["E"][-1] - 2e4) < 20, 10, "the schedule plot")
             assert app.plot_data["E"][0] < app.plot_data["E"][-1]
@@ -183,11 +192,15 @@ def test_viewer_end_to_end(tmp_path):
             # ---- Simulate
             page.get_by_role("tab", name="Simulate").click()
             page.get_by_role("button", name="Simulate", exact=True).click()
-            wait_until(lambda: studio.sim_job.state not in ("idle", "running"), 400, "the simulation", step=0.5)
+            wait_until(
+                lambda: studio.sim_job.state not in ("idle", "running"), 400, "the simulation", step=0.5
+            )
             assert studio.sim_job.state == "done", studio.sim_job.message
             nf = studio.base_scene.sim.n_frames
             assert len(studio.result.times) == nf and len(app.frame_nodes) == nf
-            wait_until(lambda: page.evaluate(JS_VISIBLE, f"/frames/f{nf - 1:04d}") is not None, 30, "frame nodes")
+            wait_until(
+                lambda: page.evaluate(JS_VISIBLE, f"/frames/f{nf - 1:04d}") is not None, 30, "frame nodes"
+            )
             first = studio.result.positions.copy()
 
             # ---- scrub to frame 3 (the slider's number box)
@@ -202,12 +215,20 @@ def test_viewer_end_to_end(tmp_path):
             choose(page, "Kind", "impulse")
             choose(page, "Target", "jelly")
             fill(page, "Vector x, y, z", "0, 0, 1")
-            wait_until(lambda: app.kf_vec.value == "0, 0, 1" and app.kf_kind.value == "impulse", 5, "the form")
+            wait_until(
+                lambda: app.kf_vec.value == "0, 0, 1" and app.kf_kind.value == "impulse", 5, "the form"
+            )
             page.get_by_role("button", name="Add at current time").click()
             wait_until(lambda: len(studio.keyframes) == 2, 10, "the second keyframe")
             assert studio.keyframes[1] == {"t": 0.125, "target": "jelly", "impulse": [0.0, 0.0, 1.0]}
-            wait_until(lambda: studio.sim_job.state == "running" or studio.last_resim_frame == 3, 10, "re-simulation start")
-            wait_until(lambda: studio.sim_job.state not in ("idle", "running"), 300, "the re-simulation", step=0.5)
+            wait_until(
+                lambda: studio.sim_job.state == "running" or studio.last_resim_frame == 3,
+                10,
+                "re-simulation start",
+            )
+            wait_until(
+                lambda: studio.sim_job.state not in ("idle", "running"), 300, "the re-simulation", step=0.5
+            )
             assert studio.sim_job.state == "done", studio.sim_job.message
             assert studio.last_resim_frame == 3
             pos = studio.result.positions
@@ -231,9 +252,13 @@ def test_viewer_end_to_end(tmp_path):
             fill(page, "Folder", "exports")
             fill(page, "Video frames (4k+1)", "9")
             fill(page, "Size WxH", "160x96")
-            wait_until(lambda: app.exp_size.value == "160x96" and app.exp_frames.value == 9, 5, "the export form")
+            wait_until(
+                lambda: app.exp_size.value == "160x96" and app.exp_frames.value == 9, 5, "the export form"
+            )
             page.get_by_role("button", name="Export", exact=True).click()
-            wait_until(lambda: studio.export_job.state not in ("idle", "running"), 240, "the export", step=0.5)
+            wait_until(
+                lambda: studio.export_job.state not in ("idle", "running"), 240, "the export", step=0.5
+            )
             assert studio.export_job.state == "done", studio.export_job.message
             out = scene_path.parent / "exports"
             for f in ("control.mp4", "control_depth.mp4", "rollout.rrd"):

@@ -5,6 +5,8 @@ Particles are numpy boxes (engine.mpm.boxes), no meshes.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -278,3 +280,61 @@ def test_fused_gpu_path_matches_cpu_split_path():
     x_fused = sim.positions()
     assert np.abs(x_split - x_fused).max() < 1e-5
     assert np.abs(x_split - s0["x"]).max() > 1e-3
+
+
+def test_rigid_body_spins_with_constant_angular_velocity():
+    """A rigid block given a spin (impulse v = w x r) with no gravity and nothing to hit keeps its
+    angular velocity (within 2%) and its shape while it turns about 90 degrees."""
+    boxes = [dict(name="r", lo=(0.4, 0.45, 0.45), hi=(0.6, 0.55, 0.55), material="rigid", E=1e6, rho=500)]
+    p, f, sc, sim = _sim(
+        boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 1)), gravity=(0, 0, 0), ground=False
+    )
+    ctl = StaticController(p, f, sc)
+    c = ctl.control(0.0, 0.0)
+    w = np.array([0.0, 0.0, 4.0])
+    xc = p.x.mean(axis=0)
+    kick = np.cross(w, p.x - xc).astype(np.float32)
+    dt = 2e-3
+    sim.step(dataclasses.replace(c, impulse=kick), dt)
+
+    def omega_z():
+        x, v = sim.positions(), sim.velocities()
+        r = x - x.mean(axis=0)
+        return float(np.sum(r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0]) / np.sum(r[:, 0] ** 2 + r[:, 1] ** 2))
+
+    w1 = omega_z()
+    # the kick carries no APIC affine part, so the first projection spreads it over the particles'
+    # own inertia too (2 m dx^2/4 each): w1 = w I_points / (I_points + M dx^2 / 2)
+    i_pts = np.sum((p.x[:, 0] - xc[0]) ** 2 + (p.x[:, 1] - xc[1]) ** 2) / p.n
+    assert w1 == pytest.approx(4.0 * i_pts / (i_pts + 0.5 * (1 / 32) ** 2), rel=0.02)
+    steps = int((np.pi / 2) / (w1 * dt))
+    for _ in range(steps):
+        sim.step(c, dt)
+    x = sim.positions()
+    assert omega_z() == pytest.approx(w1, rel=0.02)
+    # turned by about 90 degrees: the long side now lies along y
+    assert np.ptp(x[:, 1]) > 1.5 * np.ptp(x[:, 0])
+    idx = np.arange(0, p.n, 17)
+    d0 = np.linalg.norm(p.x[idx, None] - p.x[None, idx], axis=-1)
+    d1 = np.linalg.norm(x[idx, None] - x[None, idx], axis=-1)
+    assert np.abs(d1 - d0).max() < 2e-3
+
+
+def test_plastic_deforms_permanently_elastic_recovers():
+    """Dropped side by side from 0.15 m: the plastic block (low yield stress) stays flattened,
+    the elastic block of the same E, nu, rho keeps its height, metal (high yield) too."""
+    boxes = []
+    for i, m in enumerate(["elastic", "plastic", "metal"]):
+        x0 = 0.15 + 0.25 * i
+        boxes.append(
+            dict(name=m, lo=(x0, 0.4, 0.15), hi=(x0 + 0.12, 0.52, 0.27), material=m, E=2e5, rho=1000)
+        )
+    p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 0.5)))
+    r = rollout(sim, StaticController(p, f, sc), 0.8, 5)
+    assert r.diverged is None
+    x = r.positions[-1]
+    h0 = 0.12
+    heights = {m: float(np.ptp(x[p.object == i, 2])) for i, m in enumerate(["elastic", "plastic", "metal"])}
+    assert heights["plastic"] < 0.75 * h0, heights
+    assert heights["elastic"] > 0.85 * h0, heights
+    assert heights["metal"] > 0.85 * h0, heights

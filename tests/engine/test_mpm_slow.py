@@ -130,7 +130,8 @@ def test_sliding_block_stops_at_coulomb_distance():
 
 @pytest.mark.parametrize("material", MATERIALS)
 def test_single_material_drop(material):
-    """Each material alone (its own compiled kernel): dropped from 0.2 m, finite, inside, settled."""
+    """Each material alone (its own compiled kernel): dropped from 0.2 m, finite, inside, below the
+    drop height at the end, and seen touching the ground by contacts() (called from on_frame)."""
     E = {"metal": 2e11, "rigid": 1e10}.get(material, 3e5)
     boxes = [
         dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), material=material, E=E, nu=0.3, rho=1200)
@@ -138,10 +139,17 @@ def test_single_material_drop(material):
     p, f, sc = make_scene(boxes, 1 / 64, SimConfig(grid=32, domain=((0, 0, 0), (1, 1, 0.6))))
     sim = MPMSimulation(p, f, sc, arch="cpu")
     assert sim.built["materials"] == [material]
-    r = rollout(sim, StaticController(p, f, sc), 0.6, 10)
+    touched = []
+    r = rollout(
+        sim,
+        StaticController(p, f, sc),
+        0.6,
+        10,
+        on_frame=lambda i, t, s: touched.append(s.contacts().ground[0]),
+    )
     assert r.diverged is None
     x = r.positions[-1]
     lo, hi = sim.domain
     assert np.all(x >= lo - 1e-5) and np.all(x <= hi + 1e-5)
     assert x[:, 2].max() < 0.2
-    assert sim.contacts().ground[0]
+    assert any(touched) and len(touched) == 6

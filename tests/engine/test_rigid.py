@@ -330,6 +330,28 @@ def test_stacked_boxes_stay_stacked(footprints, h, duration):
     assert info.touches(0, 1) and info.touches(1, 2)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("ratio, tol_mm", [(3.0, 1.0), (10.0, 5.0)])
+def test_heavy_box_on_light_box(ratio, tol_mm):
+    """Known weakness of one Gauss-Seidel pass: a light body squeezed between a heavy one and the
+    ground creeps sideways (about 0.3 mm/s at 3:1, 2 mm/s at 10:1, 20 mm/s at 100:1 here)."""
+    h = 0.05
+    shapes = [
+        ("light", box_points((0.3, 0.3, 0.1), (0, 0, 0.05), h), {"friction": 0.5}),
+        ("heavy", box_points((0.3, 0.3, 0.1), (0.01, 0, 0.15), h), {"friction": 0.5}),
+    ]
+    sim, control, p = make_world(shapes, h)
+    rho = np.array(control.rho)
+    rho[p.object == 1] *= ratio
+    control.rho = rho
+    x0 = sim.body_x.copy()
+    run(sim, control, 1.0)
+    moved = float(np.abs(sim.body_x - x0).max())
+    print(f"heavy on light {ratio}:1: largest centre-of-mass displacement over 1 s {moved * 1000:.3f} mm")
+    assert sim.finite()
+    assert moved < tol_mm * 1e-3
+
+
 def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
     h = 0.02
     shape = sphere_points(0.1, (0, 0, 0.4), h)
@@ -571,3 +593,24 @@ def test_rollout_drives_the_rigid_solver():
     # restart from the frame-3 checkpoint reproduces the same frames
     res2 = rollout(sim, StaticController(p, fields, sim0.scene), 0.3, 20, start_state=res.checkpoints[3])
     assert np.allclose(res2.positions, res.positions[3:], atol=1e-6)
+
+
+def test_quaternion_helpers_round_trip():
+    from engine.rigid._quat import (
+        omega_from_quats_py,
+        quat_to_mat,
+        quat_to_mat_py,
+        rotate,
+        rotate_by_small_angle,
+    )
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=4)
+    q = list(q / np.linalg.norm(q))
+    v = rng.normal(size=3)
+    R = quat_to_mat(np.array(q))
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+    assert np.allclose(rotate(q, v), R @ v) and np.allclose(quat_to_mat_py(q), R)
+    w, h = np.array([0.3, -1.2, 2.0]), 1e-4
+    q2 = rotate_by_small_angle(q, tuple(h * w))
+    assert np.allclose(omega_from_quats_py(q2, q, h), w, rtol=1e-6)

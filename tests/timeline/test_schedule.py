@@ -37,7 +37,7 @@ def jelly_set(E, nu, rho, tau, t=0.0, target="jelly"):
 
 
 @SETTINGS
-@given(E=log_E, nu=nus, rho=log_rho, tau=taus, dts=st.lists(st.floats(1e-5, 2e-2), min_size=1, max_size=8))
+@given(E=log_E, nu=nus, rho=log_rho, tau=taus, dts=st.lists(st.floats(0.002, 0.7), min_size=1, max_size=8))
 def test_five_tau_within_one_percent(tmp_path_factory, E, nu, rho, tau, dts):
     tmp = tmp_path_factory.mktemp("p")
     ctrl, p, f, s = controller(tmp, jelly_set(E, nu, rho, tau))
@@ -45,7 +45,7 @@ def test_five_tau_within_one_percent(tmp_path_factory, E, nu, rho, tau, dts):
     E0, nu0, rho0 = float(f.E[sel][0]), float(f.nu[sel][0]), float(f.rho[sel][0])
     t, i = 0.0, 0
     while t < 5 * tau:  # uneven adaptive steps, cycling through dts, ending exactly at 5 tau
-        h = min(dts[i % len(dts)], 5 * tau - t)
+        h = min(dts[i % len(dts)] * tau, 5 * tau - t)  # steps of 0.2% to 70% of tau
         ctrl.begin_step(t, None)
         c = ctrl.control(t, h)
         ctrl.commit(t, h)
