@@ -31,9 +31,12 @@ def cmd_validate(args) -> int:
         if scene is None:
             problems = list(problems)
         else:
-            from timeline.loader import validate_timeline
+            from timeline.loader import read_timeline
 
-            problems = list(problems) + list(validate_timeline(args.timeline, scene))
+            _, tl_problems, tl_warnings = read_timeline(args.timeline, scene)
+            problems = list(problems) + list(tl_problems)
+            for w in tl_warnings:
+                print(f"warning: {w}", file=sys.stderr)
     if problems:
         _print_problems(problems)
         return EXIT_INPUT

@@ -219,6 +219,8 @@ def simulate(
         from timeline.loader import load_timeline
 
         timeline = load_timeline(timeline_path, scene)
+        for w in getattr(timeline, "warnings", ()) or ():
+            print(f"warning: {w}", file=sys.stderr)
     prep = prepare(scene)
     ps = prep.particles
     t0 = time.perf_counter()

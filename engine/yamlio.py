@@ -20,6 +20,41 @@ _INT = re.compile(r"^[-+]?[0-9][0-9_]*$")
 _FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*\.?[0-9_]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?$")
 _INF = re.compile(r"^[-+]?\.?(?:inf|Inf|INF)$")
 _NAN = re.compile(r"^\.?(?:nan|NaN|NAN)$")
+_HEX = re.compile(r"^[-+]?0x[0-9a-fA-F][0-9a-fA-F_]*$")
+_OCT = re.compile(r"^[-+]?0o[0-7][0-7_]*$")
+_BIN = re.compile(r"^[-+]?0b[01][01_]*$")
+_BOOL_WORDS = {"yes": True, "on": True, "true": True, "no": False, "off": False, "false": False}
+MAX_DEPTH = 64  #: deepest nesting of lists and mappings a file may use
+MAX_NODES = 200_000  #: most values a file may expand to (anchors and aliases included)
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+MAX_FILE_BYTES = 20_000_000  #: larger YAML files are refused
+
+
+def show(v: Any, limit: int = 60) -> str:
+    """A value as a user wrote it in YAML, shortened: null, true, 'text', [1, 2]."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and v != v:
+        return ".nan"
+    if isinstance(v, float) and v in (float("inf"), float("-inf")):
+        return "-.inf" if v < 0 else ".inf"
+    if isinstance(v, list):
+        text = "[" + ", ".join(show(x, limit) for x in v[:8]) + (", ..." if len(v) > 8 else "") + "]"
+    elif isinstance(v, dict):
+        items = list(v.items())[:6]
+        text = "{" + ", ".join(f"{k}: {show(x, limit)}" for k, x in items) + (", ..." if len(v) > 6 else "") + "}"
+    elif isinstance(v, int) and abs(v) > 10**30:
+        text = f"an integer of about {int(abs(v).bit_length() * 0.30103) + 1} digits"
+    else:
+        text = repr(v)
+    text = text.replace("\n", "\\n").replace("\r", "\\r")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).replace("\r\n", "\n").replace("\r", "\n").split("\n")).strip()
 
 
 @dataclass(frozen=True)
@@ -31,9 +66,10 @@ class Problem:
     field: str
     message: str
 
-    def __str__(self) -> str:
+    def __str__(self) -> str:  # always exactly one line
         loc = f"{self.file}:{self.line}" if self.line else self.file
-        return f"{loc}: {self.field}: {self.message}" if self.field else f"{loc}: {self.message}"
+        loc, field, message = _one_line(loc), _one_line(self.field), _one_line(self.message)
+        return f"{loc}: {field}: {message}" if field else f"{loc}: {message}"
 
 
 class InputError(Exception):
@@ -69,7 +105,17 @@ def _scalar(node: yaml.ScalarNode) -> Any:
     if v in ("false", "False", "FALSE"):
         return False
     if _INT.match(v):
-        return int(v.replace("_", ""))
+        try:
+            return int(v.replace("_", ""))
+        except ValueError:  # more digits than Python converts: a number far too large for any field
+            return float("-inf") if v.startswith("-") else float("inf")
+    for rx, base in ((_HEX, 16), (_OCT, 8), (_BIN, 2)):
+        if rx.match(v):
+            sign = -1 if v.startswith("-") else 1
+            try:
+                return sign * int(v.lstrip("+-")[2:].replace("_", ""), base)
+            except ValueError:
+                return float("inf") * sign
     if _FLOAT.match(v) and any(c.isdigit() for c in v):
         return float(v.replace("_", ""))
     if _INF.match(v):
@@ -79,50 +125,155 @@ def _scalar(node: yaml.ScalarNode) -> Any:
     return v
 
 
+def _read_text(path: Path, fname: str) -> str:
+    """The file's text, or InputError saying in one line why it cannot be read as UTF-8 YAML."""
+    try:
+        if path.is_dir():
+            raise InputError([Problem(fname, None, "", "is a folder, not a file; give the path of a YAML file")])
+        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
+            size = path.stat().st_size / 1e6
+            raise InputError([Problem(fname, None, "", f"file is {size:.0f} MB, too large for a YAML file")])
+        raw = path.read_bytes()
+    except InputError:
+        raise
+    except FileNotFoundError:
+        raise InputError([Problem(fname, None, "", "file not found")]) from None
+    except PermissionError:
+        raise InputError([Problem(fname, None, "", "cannot read file (permission denied)")]) from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        msg = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InputError([Problem(fname, None, "", f"cannot read file ({msg})")]) from None
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]  # a UTF-8 byte order mark
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise InputError([Problem(fname, None, "", "file is UTF-16 text; save it as UTF-8")])
+    if b"\x00" in raw[:8192]:
+        raise InputError([Problem(fname, None, "", "looks like a binary file, not YAML text")])
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        byte = raw[exc.start : exc.start + 1].hex()
+        raise InputError(
+            [Problem(fname, line, "", f"file is not UTF-8 text (byte 0x{byte} on this line); save it as UTF-8")]
+        ) from None
+
+
+def _syntax_problem(fname: str, text: str, exc: Exception) -> Problem:
+    """One line for a PyYAML error, with the line where it has one."""
+    if isinstance(exc, yaml.reader.ReaderError):
+        line = text[: exc.position].count("\n") + 1 if isinstance(exc.position, int) else None
+        ch = exc.character
+        what = f"U+{ch:04X}" if isinstance(ch, int) else repr(ch)
+        return Problem(fname, line, "", f"YAML syntax error: character {what} is not allowed in YAML text")
+    if isinstance(exc, yaml.MarkedYAMLError):
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
+        problem = exc.problem or exc.context or ""
+        if "another document" in str(exc.problem) or "expected a single document" in str(exc.context):
+            return Problem(
+                fname, line, "", "the file holds more than one YAML document ('---' here); a scene file holds one"
+            )
+        if "\t" in problem or "'\\t'" in problem:
+            return Problem(fname, line, "", "YAML syntax error: a tab character; indent with spaces, not tabs")
+        ctx = f" ({exc.context})" if exc.context and exc.problem else ""
+        return Problem(fname, line, "", f"YAML syntax error: {problem}{ctx}")
+    return Problem(fname, None, "", f"YAML syntax error: {exc}")
+
+
 def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
     """Parse a YAML file. Raises InputError naming file and line on any syntax problem."""
     path = Path(path)
     fname = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError([Problem(fname, None, "", "file not found")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError([Problem(fname, None, "", f"cannot read file ({exc.__class__.__name__}: {exc})")]) from None
+    text = _read_text(path, fname)
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark else None
-        msg = f"YAML syntax error: {exc.problem or exc.context}"
-        raise InputError([Problem(fname, line, "", msg)]) from None
+    except RecursionError:
+        raise InputError([Problem(fname, None, "", f"nested too deeply (more than {MAX_DEPTH} levels)")]) from None
     except yaml.YAMLError as exc:
-        raise InputError([Problem(fname, None, "", f"YAML syntax error: {exc}")]) from None
+        raise InputError([_syntax_problem(fname, text, exc)]) from None
     lines: dict[PathKey, int] = {}
     problems: list[Problem] = []
+    budget = [MAX_NODES]
 
-    def conv(node: yaml.Node, p: PathKey) -> Any:
+    def key_of(knode: yaml.Node, p: PathKey) -> Any:
+        if not isinstance(knode, yaml.ScalarNode):
+            kind = "a list" if isinstance(knode, yaml.SequenceNode) else "a mapping"
+            problems.append(
+                Problem(fname, knode.start_mark.line + 1, field_name(p), f"a key must be a plain name, got {kind}")
+            )
+            return None
+        key = _scalar(knode)
+        if isinstance(key, float | int | bool) or key is None:
+            key = knode.value
+        return key
+
+    def pairs(node: yaml.MappingNode, p: PathKey, depth: int) -> list[tuple[yaml.Node, yaml.Node]]:
+        """The node's (key, value) pairs with YAML merge keys (<<: *anchor) expanded."""
+        merged: list[tuple[yaml.Node, yaml.Node]] = []
+        own: list[tuple[yaml.Node, yaml.Node]] = []
+        for knode, vnode in node.value:
+            if knode.tag == _MERGE_TAG and isinstance(knode, yaml.ScalarNode):
+                sources = vnode.value if isinstance(vnode, yaml.SequenceNode) else [vnode]
+                for src in sources:
+                    if not isinstance(src, yaml.MappingNode):
+                        problems.append(
+                            Problem(
+                                fname,
+                                knode.start_mark.line + 1,
+                                field_name(p + ("<<",)),
+                                "a merge key '<<' takes a mapping (e.g. *anchor) or a list of them",
+                            )
+                        )
+                        continue
+                    if depth > MAX_DEPTH:
+                        continue
+                    have = {k.value for k, _ in merged if isinstance(k, yaml.ScalarNode)}
+                    for kn, vn in pairs(src, p, depth + 1):  # earlier sources win
+                        if not (isinstance(kn, yaml.ScalarNode) and kn.value in have):
+                            merged.append((kn, vn))
+            else:
+                own.append((knode, vnode))
+        mine = {k.value for k, _ in own if isinstance(k, yaml.ScalarNode)}
+        return [kv for kv in merged if not (isinstance(kv[0], yaml.ScalarNode) and kv[0].value in mine)] + own
+
+    def conv(node: yaml.Node, p: PathKey, depth: int = 0) -> Any:
         lines[p] = node.start_mark.line + 1
+        budget[0] -= 1
+        if budget[0] < 0:
+            if budget[0] == -1:
+                problems.append(
+                    Problem(fname, node.start_mark.line + 1, field_name(p), f"the file expands to more than {MAX_NODES} values (anchors and aliases?)")
+                )
+            return None
+        if depth > MAX_DEPTH:
+            problems.append(
+                Problem(fname, node.start_mark.line + 1, field_name(p), f"nested too deeply (more than {MAX_DEPTH} levels)")
+            )
+            return None
         if isinstance(node, yaml.ScalarNode):
             return _scalar(node)
         if isinstance(node, yaml.SequenceNode):
-            return [conv(n, p + (i,)) for i, n in enumerate(node.value)]
+            return [conv(n, p + (i,), depth + 1) for i, n in enumerate(node.value)]
         if isinstance(node, yaml.MappingNode):
             out: dict[Any, Any] = {}
-            for knode, vnode in node.value:
-                key = _scalar(knode) if isinstance(knode, yaml.ScalarNode) else None
-                if isinstance(key, float | int | bool) or key is None:
-                    key = knode.value if isinstance(knode, yaml.ScalarNode) else str(key)
+            for knode, vnode in pairs(node, p, depth):
+                key = key_of(knode, p)
+                if key is None:
+                    continue
                 if key in out:
                     problems.append(
                         Problem(fname, knode.start_mark.line + 1, field_name(p + (key,)), "duplicate key")
                     )
-                out[key] = conv(vnode, p + (key,))
+                out[key] = conv(vnode, p + (key,), depth + 1)
                 lines[p + (key,)] = knode.start_mark.line + 1
             return out
         return None
 
-    data = conv(root, ()) if root is not None else None
+    try:
+        data = conv(root, ()) if root is not None else None
+    except RecursionError:
+        raise InputError([Problem(fname, None, "", f"nested too deeply (more than {MAX_DEPTH} levels)")]) from None
     if problems:
         raise InputError(problems)
     return data, lines
@@ -160,7 +311,8 @@ class Checker:
     def keys(self, d: dict, path: PathKey, allowed: tuple[str, ...], required: tuple[str, ...] = ()) -> None:
         for k in d:
             if k not in allowed:
-                self.add(path + (k,), f"unknown key '{k}'{suggest(k, allowed)}; allowed: {', '.join(allowed)}")
+                ks = str(k) if len(str(k)) <= 40 else str(k)[:37] + "..."
+                self.add(path + (k,), f"unknown key '{ks}'{suggest(ks, allowed)}; allowed: {', '.join(allowed)}")
         for k in required:
             if k not in d:
                 self.add(path, f"missing required key '{k}'")
@@ -180,15 +332,21 @@ class Checker:
         """Check v is a finite number in range; returns it as float (or int) or None after a problem."""
         kind = "an integer" if integer else "a number"
         if isinstance(v, str) and _FLOAT.match(v.strip()) and any(c.isdigit() for c in v):
-            v = float(v.strip().replace("_", ""))  # a quoted number such as "1e4" is still a number
+            try:  # a quoted number such as "1e4" is still a number
+                v = float(v.strip().replace("_", ""))
+            except (ValueError, OverflowError):
+                pass
         if isinstance(v, bool) or not isinstance(v, int | float):
-            self.add(path, f"must be {kind}{what}, got {v!r}")
+            self.add(path, f"must be {kind}{what}, got {show(v)}")
             return None
         if integer and not (isinstance(v, int) or float(v).is_integer()):
-            self.add(path, f"must be {kind}{what}, got {v!r}")
+            self.add(path, f"must be {kind}{what}, got {show(v)}")
+            return None
+        if isinstance(v, int) and abs(v) > 1e300:
+            self.add(path, f"must be a finite number{what}, got {show(v)} (far too large)")
             return None
         if v != v or v in (float("inf"), float("-inf")):
-            self.add(path, f"must be a finite number{what}, got {v!r}")
+            self.add(path, f"must be a finite number{what}, got {show(v)}")
             return None
         rng = []
         if gt is not None:
@@ -206,27 +364,37 @@ class Checker:
             or (le is not None and not v <= le)
         )
         if bad:
-            self.add(path, f"must be {' and '.join(rng)}{what}, got {v!r}")
+            self.add(path, f"must be {' and '.join(rng)}{what}, got {show(v)}")
             return None
         return int(v) if integer else float(v)
 
-    def vector(self, v: Any, path: PathKey, n: int = 3) -> tuple[float, ...] | None:
+    def vector(
+        self, v: Any, path: PathKey, n: int = 3, *, limit: float | None = None, what: str = ""
+    ) -> tuple[float, ...] | None:
+        """A list of n finite numbers (each within +-limit when given)."""
         if not isinstance(v, list) or len(v) != n:
-            self.add(path, f"must be a list of {n} numbers, got {v!r}")
+            got = f"a list of {len(v)}: {show(v)}" if isinstance(v, list) else show(v)
+            self.add(path, f"must be a list of {n} numbers{' [x, y, z]' if n == 3 else ''}{what}, got {got}")
             return None
-        out = [self.number(x, path + (i,)) for i, x in enumerate(v)]
+        if limit is None:
+            out = [self.number(x, path + (i,)) for i, x in enumerate(v)]
+        else:
+            out = [self.number(x, path + (i,), ge=-limit, le=limit, what=what) for i, x in enumerate(v)]
         if any(x is None for x in out):
             return None
         return tuple(float(x) for x in out)  # type: ignore[arg-type]
 
     def string(self, v: Any, path: PathKey) -> str | None:
         if not isinstance(v, str) or not v.strip():
-            self.add(path, f"must be a non-empty text, got {v!r}")
+            self.add(path, f"must be a non-empty text, got {show(v)}")
             return None
         return v
 
     def boolean(self, v: Any, path: PathKey) -> bool | None:
+        """true or false (yes/no and on/off are read as YAML 1.1 does)."""
+        if isinstance(v, str) and v.strip().lower() in _BOOL_WORDS:
+            return _BOOL_WORDS[v.strip().lower()]
         if not isinstance(v, bool):
-            self.add(path, f"must be true or false, got {v!r}")
+            self.add(path, f"must be true or false, got {show(v)}")
             return None
         return v

@@ -276,6 +276,8 @@ def resimulate_from(
     if t_change == float("inf"):
         store.timeline = new_timeline
         return store.result, store, -1
+    if not store.checkpoints:
+        raise ValueError("the store has no checkpoints: run the rollout with run_with_checkpoints()")
     ck = store.before(t_change)
     ctrl = TimelineController(new_timeline, particles, fields, scene, track_contacts=True)
     if ck is None or ck.frame == 0:

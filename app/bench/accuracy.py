@@ -10,7 +10,11 @@ around a base setting):
 - ``free_fall``: a block in vacuum above the ground; drop after t is g t^2 / 2. Error: relative
   error of the centre-of-mass drop.
 - ``sliding_block``: a block launched at v0 along the ground with Coulomb friction mu stops after
-  v0^2 / (2 mu g). Error: relative error of the centre-of-mass travel.
+  v0^2 / (2 mu g). Error: relative error of the centre-of-mass travel. ``sliding_block`` is an
+  elastic block on the MPM grid; ``sliding_rigid_xpbd`` is the same block made rigid, which
+  make_simulation hands to the XPBD rigid solver: only its particle resolution is swept (rigid
+  bodies are left out of the wave-speed bound, and XPBD takes its step from the motion, not
+  from the CFL number).
 - ``dam_break``: a water column of width a and height 2a against a wall; front position
   Z = x / a against T = t sqrt(2 g / a) from Martin & Moyce (1952) (REFERENCES.md, read as
   (T, Z) pairs). Error: mean relative error of Z over the measured points. This one compares
@@ -50,6 +54,7 @@ class CaseDef:
     c_maxes: tuple[float | None, ...]  #: the first is the base (None: no bound)
     quick_c_maxes: tuple[float | None, ...]
     wave_speed: float  #: the unbounded P-wave speed of the case, m/s (for the report)
+    sweeps: tuple[str, ...] = ("grid", "c_max", "cfl")  #: those that apply to the case's solver
 
 
 # ---------------------------------------------------------------- axial bar
@@ -133,6 +138,14 @@ def _block_layout(grid: int) -> tuple[list[Box], Any, float]:
     return boxes, cfg, 0.32 / grid / 2
 
 
+def _rigid_block_layout(grid: int) -> tuple[list[Box], Any, float]:
+    """The sliding block made rigid: make_simulation gives it to the XPBD rigid solver."""
+    boxes, cfg, spacing = _block_layout(grid)
+    b = boxes[0]
+    rigid = Box(b.name, b.lo, b.hi, "rigid", 1e10, 0.3, BLK_RHO, velocity=b.velocity, friction=b.friction)
+    return [rigid], cfg, spacing
+
+
 def fall_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     x0 = b.particles.x.copy()
     x0[:, 2] += FALL_Z0
@@ -198,13 +211,18 @@ CASES: dict[str, tuple[CaseDef, Any, Any]] = {
         _block_layout,
         slide_error,
     ),
+    "sliding_rigid_xpbd": (
+        CaseDef("sliding_rigid_xpbd", (12, 24, 36), (12, 24), (None,), (None,), 0.0, sweeps=("grid",)),
+        _rigid_block_layout,
+        slide_error,
+    ),
     "dam_break": (
         CaseDef("dam_break", (28, 56, 84), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
         _dam_layout,
         dam_error,
     ),
 }
-QUICK_CASES = ("axial_bar", "free_fall", "sliding_block")
+QUICK_CASES = ("axial_bar", "free_fall", "sliding_block", "sliding_rigid_xpbd")
 
 
 def _settings(cd: CaseDef, quick: bool) -> list[tuple[str, int, float | None, float]]:
@@ -219,6 +237,8 @@ def _settings(cd: CaseDef, quick: bool) -> list[tuple[str, int, float | None, fl
         ("c_max", [(g0, c, BASE_CFL) for c in cms]),
         ("cfl", [(g0, cms[0], c) for c in cfls]),
     ):
+        if sweep not in cd.sweeps:
+            continue
         for g, c, f in items:
             key = (g, c, f)
             out.append((sweep, g, c, f))

@@ -41,6 +41,7 @@ class ViewerApp:
         self.studio = studio
         self.server = server
         self.frame_nodes: list[Any] = []
+        self._frames_of: Any = None  # the rollout the frame nodes show
         self.frame_shown = -1
         self.playing = False
         self._play_thread: threading.Thread | None = None
@@ -594,7 +595,8 @@ class ViewerApp:
         self.status.content = self._status_text()
 
     def _upload_frames(self) -> None:
-        """One point cloud per frame, all hidden but the current one."""
+        """One point cloud per frame, all hidden but the current one. When only the colour mode
+        changed (same rollout), only the colours are sent."""
         st = self.studio
         res = st.result
         if res is None:
@@ -604,6 +606,10 @@ class ViewerApp:
         nf = len(res.times)
         keep = min(max(self.frame_shown, 0), nf - 1)
         with sv.atomic():
+            if self._frames_of is res and len(self.frame_nodes) == nf:
+                for node, c in zip(self.frame_nodes, cols, strict=True):
+                    node.colors = c
+                return
             for node in self.frame_nodes[nf:]:
                 node.remove()
             nodes = []
@@ -620,6 +626,7 @@ class ViewerApp:
                     )
                 )
             self.frame_nodes = nodes
+            self._frames_of = res
         self.frame_shown = keep
         self.frame_slider.max = max(nf - 1, 1)
         self.frame_slider.disabled = False
@@ -730,7 +737,8 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
     try:
         shown = "127.0.0.1" if host in ("127.0.0.1", "localhost") else host
         print(f"PhysChoreo Studio: http://{shown}:{app.server.get_port()}  (Ctrl-C to stop)", flush=True)
-        print(f"  scene {studio.scene_path}; timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
+        print(f"  scene {studio.scene_path}", flush=True)
+        print(f"  timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

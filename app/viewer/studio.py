@@ -798,7 +798,8 @@ class Studio:
         from app.export import check_video_settings
 
         dest = files.safe_path(self.folder, folder, "export folder") if folder.strip() else self.out_dir
-        check_video_settings(int(frames), float(fps), (int(size[0]), int(size[1])), "both", where="Export panel")
+        wh = (int(size[0]), int(size[1]))
+        check_video_settings(int(frames), float(fps), wh, "both", where="Export panel")
         if self.result is None or not (self.out_dir / "trajectory.npz").is_file():
             raise _problem("nothing to export yet: press Simulate first", "export")
 

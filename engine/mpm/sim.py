@@ -1,6 +1,6 @@
 """MPMSimulation: the numpy-facing side of the MPM solver (Model / State / Control).
 
-Model: rest volume, object / part ids, per-particle friction, yield strain, hardening,
+Model: rest volume, object / part ids, per-particle friction, yield stress, hardening modulus,
 Drucker–Prager alpha, viscosity, the grid. State: x, v, C, F, q (plastic state) and the material
 the state was last stepped with. Control: engine.control.Control, uploaded only when it changed.
 """
@@ -21,7 +21,7 @@ from ..scene import Scene
 #: Fitted domain padding (fractions of the objects' largest extent), as engine.particles.
 DOMAIN_PAD_SIDE = 0.35
 DOMAIN_PAD_TOP = 0.25
-#: Default yield strain (yield stress / E) when a part gives no yield stress.
+#: Default yield stress / E when a part gives none (engine.materials.derived_defaults).
 DEFAULT_YIELD_STRAIN = {"plastic": 1e-3, "metal": 2e-3}
 
 
@@ -123,18 +123,20 @@ class MPMSimulation:
         s.vol0.from_numpy(np.ascontiguousarray(particles.volume, dtype=np.float32))
         s.fric.from_numpy(fric_p)
         s.body.from_numpy(obj)
-        # Extras: yield strain (yield stress / E of the fields, so it follows the bound and
-        # edits of E), hardening, Drucker–Prager alpha, viscosity.
+        # Extras: yield stress and hardening modulus in Pa, from the fields (not scaled by the
+        # wave-speed bound: under a given load the stress, not the strain, is what the bound keeps,
+        # and an impact's stress rho c v drops with c, so yes/no-yield stays as in reality),
+        # Drucker–Prager alpha, viscosity.
         E0 = np.maximum(np.asarray(fields.E, np.float64), 1e-12)
         ys = np.asarray(fields.yield_stress, np.float64)
         default_ys = np.where(
             fields.material == METAL, DEFAULT_YIELD_STRAIN["metal"], DEFAULT_YIELD_STRAIN["plastic"]
         )
-        yield_strain = np.where(ys > 0, ys / E0, default_ys)
+        yield_stress = np.where(ys > 0, ys, default_ys * E0)
         extra = np.stack(
             [
-                yield_strain,
-                np.asarray(fields.hardening, np.float64),
+                yield_stress,
+                np.asarray(fields.hardening, np.float64) * E0,
                 _dp_alpha(np.asarray(fields.friction_angle, np.float64)),
                 np.maximum(np.asarray(fields.viscosity, np.float64), 0.0),
             ],

@@ -20,7 +20,7 @@ pinned, accel) is an array, never a constant.
 Array layout (N particles, B body slots, grid X x Y x Z nodes):
   x, v: (N,) vec3 m, m/s; C: (N,) mat3 1/s; F: (N,) mat3; q: (N,) f32 plastic state (sand volume
   correction, metal accumulated plastic strain); vol0: (N,) f32 m^3; extra: (N,) vec4 (yield
-  strain, hardening, Drucker-Prager alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
+  stress Pa, hardening modulus Pa, Drucker-Prager alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
   prm: (N,) vec3 (E Pa, nu, rho kg/m^3); mat, pin: (N,) i32; acc, imp: (N,) vec3;
   grid: (X,Y,Z) vec4 (momentum or velocity xyz, mass); gpin: (X,Y,Z) i32; gmu: (X,Y,Z) f32;
   geo: (16,) f32, see GEO_*. The G2P reductions are 0-D fields (R_*).
@@ -220,12 +220,12 @@ def _constitutive(
     if ti.static(cfg & (1 << PLASTIC)):
         if _is(m, PLASTIC, cfg):
             ex = extra[p]
-            Fp, tau, _dg = plastic.von_mises(Fp, mu, la, ex[0] * E)
+            Fp, tau, _dg = plastic.von_mises(Fp, mu, la, ex[0])
     if ti.static(cfg & (1 << METAL)):
         if _is(m, METAL, cfg):
             ex = extra[p]
             qn = 0.0
-            Fp, tau, qn = metal.hardening_von_mises(Fp, mu, la, E, ex[0] * E, ex[1], q[p])
+            Fp, tau, qn = metal.hardening_von_mises(Fp, mu, la, ex[0], ex[1], q[p])
             q[p] = qn
     if ti.static(cfg & (1 << SAND)):
         if _is(m, SAND, cfg):

@@ -32,7 +32,8 @@ def test_accuracy_quick(tmp_path, capsys):
     assert {"case", "setting", "error", "wall_s"} <= set(rows[0])
     assert len({r["case"] for r in rows}) >= 3
     for case in {r["case"] for r in rows}:
-        assert {r["sweep"] for r in rows if r["case"] == case} == {"grid", "c_max", "cfl"}
+        sweeps = {r["sweep"] for r in rows if r["case"] == case}
+        assert sweeps == ({"grid"} if case == "sliding_rigid_xpbd" else {"grid", "c_max", "cfl"})
         unb = [r for r in rows if r["case"] == case and r["c_max"] is None]
         assert all(r["error"] is not None and r["error"] < 0.2 for r in unb), unb
     # price of the bound on the bar: the period grows by c / c_max, so the error is c / c_max - 1
@@ -97,8 +98,9 @@ def test_accuracy_error_falls_with_run_time(tmp_path):
     coarsest (the dam break compares with an experiment and is left out)."""
     from app.bench.accuracy import run_accuracy
 
-    rep = run_accuracy(quick=False, cases=("axial_bar", "free_fall", "sliding_block"), log=lambda s: None)
-    for case in ("axial_bar", "free_fall", "sliding_block"):
+    closed_form = ("axial_bar", "free_fall", "sliding_block", "sliding_rigid_xpbd")
+    rep = run_accuracy(quick=False, cases=closed_form, log=lambda s: None)
+    for case in closed_form:
         g = sorted(
             (r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["wall_s"]
         )

@@ -382,19 +382,21 @@ def test_view_command_prints_url_and_binds_localhost(scene_path):
             if f"http://127.0.0.1:{port}" in line:
                 break
         assert any(f"http://127.0.0.1:{port}" in ln for ln in lines), "".join(lines)
-        with socket.create_connection(("127.0.0.1", port), timeout=5):
-            pass
-        listening = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
+        import urllib.request
+
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as r:
+            assert r.status == 200
+        listening = subprocess.run(["ss", "-ltn"], capture_output=True, text=True, check=False).stdout
         if listening:  # bound to the loopback address only, not 0.0.0.0
             assert f"127.0.0.1:{port}" in listening and f"0.0.0.0:{port}" not in listening
     finally:
         proc.send_signal(signal.SIGINT)
         try:
-            rc = proc.wait(20)
+            rest, _ = proc.communicate(timeout=60)
         except subprocess.TimeoutExpired:
             proc.kill()
-            rc = proc.wait(5)
-    assert rc == 0
+            rest, _ = proc.communicate()
+    assert proc.returncode == 0, rest
 
 
 def test_view_command_bad_scene_exits_2(tmp_path):
@@ -406,6 +408,7 @@ def test_view_command_bad_scene_exits_2(tmp_path):
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     out = subprocess.run(
         [sys.executable, "-m", "app.cli", "view", str(bad), "--port", "0"],
+        check=False,
         cwd=root,
         capture_output=True,
         text=True,

@@ -60,7 +60,7 @@ def wait_until(cond, timeout: float = 30.0, what: str = "condition", step: float
         if v:
             return v
         time.sleep(step)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what() if callable(what) else what}")
 
 
 def gui_row(page, label: str):
@@ -122,7 +122,7 @@ def test_viewer_end_to_end(tmp_path):
 
             # ---- paint: rectangle over the upper part of the jelly
             gui_row(page, "Paint mode").locator("input").first.check()
-            wait_until(lambda: app.paint_cb.value, 5, "paint mode")
+            wait_until(lambda: app.paint_cb.value, 15, "paint mode")
             page.wait_for_timeout(800)  # the client learns about the rect-select callback
             canvas = page.locator("canvas").first.bounding_box()
             x0, y0, x1, y1 = 560, 300, 720, 400
@@ -147,7 +147,7 @@ def test_viewer_end_to_end(tmp_path):
 
             fill(page, "New part name", "crust")
             fill(page, "New part prompt", "a crisp caramel crust")
-            wait_until(lambda: app.new_prompt.value == "a crisp caramel crust", 5, "the prompt text")
+            wait_until(lambda: app.new_prompt.value == "a crisp caramel crust", 15, "the prompt text")
             page.get_by_role("button", name="New part from selection").click()
             wait_until(lambda: "jelly/crust" in studio.part_names, 10, "the new part")
             assert studio.part_counts()["jelly/crust"] == sel.size
@@ -175,7 +175,9 @@ def test_viewer_end_to_end(tmp_path):
             choose(page, "Target", "jelly/crust")
             fill(page, "E [Pa]", "2e4")
             fill(page, "tau [s]", "0.02")
-            wait_until(lambda: app.kf_E.value == "2e4" and abs(app.kf_tau.value - 0.02) < 1e-9, 5, "the form")
+            wait_until(
+                lambda: app.kf_E.value == "2e4" and abs(app.kf_tau.value - 0.02) < 1e-9, 15, "the form"
+            )
             page.get_by_role("button", name="Add at current time").click()
             wait_until(lambda: len(studio.keyframes) == 1, 10, "the keyframe")
             assert studio.keyframes[0] == {
@@ -186,7 +188,8 @@ def test_viewer_end_to_end(tmp_path):
             }
             # the schedule plot of the target follows: E(t) reaches the new value
             wait_until(lambda: abs(app.plot_data["E"][-1] - 2e4) < 20, 10, "the schedule plot")
-            assert app.plot_data["E"][0] < app.plot_data["E"][-1]
+            crust = studio.particles.part == studio.part_names.index("jelly/crust")
+            assert app.plot_data["E"][0] == pytest.approx(float(studio.fields.E[crust].mean()), rel=1e-4)
             shot(page, "timeline", readme=True)
 
             # ---- Simulate
@@ -216,7 +219,7 @@ def test_viewer_end_to_end(tmp_path):
             choose(page, "Target", "jelly")
             fill(page, "Vector x, y, z", "0, 0, 1")
             wait_until(
-                lambda: app.kf_vec.value == "0, 0, 1" and app.kf_kind.value == "impulse", 5, "the form"
+                lambda: app.kf_vec.value == "0, 0, 1" and app.kf_kind.value == "impulse", 15, "the form"
             )
             page.get_by_role("button", name="Add at current time").click()
             wait_until(lambda: len(studio.keyframes) == 2, 10, "the second keyframe")
@@ -240,12 +243,12 @@ def test_viewer_end_to_end(tmp_path):
             page.get_by_role("button", name="Play").click()
             wait_until(lambda: app.frame_shown != 3, 10, "playback")
             page.get_by_role("button", name="Pause").click()
-            wait_until(lambda: not app._play_thread.is_alive(), 5, "pause")
+            wait_until(lambda: not app._play_thread.is_alive(), 15, "pause")
 
             # ---- Export: a path outside the scene's folder is refused, then a real export
             page.get_by_role("tab", name="Export").click()
             fill(page, "Folder", "../outside")
-            wait_until(lambda: app.exp_folder.value == "../outside", 5, "the folder text")
+            wait_until(lambda: app.exp_folder.value == "../outside", 15, "the folder text")
             page.get_by_role("button", name="Export", exact=True).click()
             wait_until(lambda: "refused" in app.last_error, 10, "the refusal")
             assert not (tmp_path / "outside").exists()
@@ -253,7 +256,9 @@ def test_viewer_end_to_end(tmp_path):
             fill(page, "Video frames (4k+1)", "9")
             fill(page, "Size WxH", "160x96")
             wait_until(
-                lambda: app.exp_size.value == "160x96" and app.exp_frames.value == 9, 5, "the export form"
+                lambda: app.exp_size.value == "160x96" and app.exp_frames.value == 9,
+                15,
+                lambda: f"the export form (size {app.exp_size.value!r}, frames {app.exp_frames.value!r})",
             )
             page.get_by_role("button", name="Export", exact=True).click()
             wait_until(

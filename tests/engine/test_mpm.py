@@ -105,9 +105,16 @@ def test_momentum_conserved_in_collision():
     )
     m = f.rho * p.volume
     p0 = (m[:, None] * sim.velocities()).sum(axis=0)
-    r = rollout(sim, StaticController(p, f, sc), 0.15, 20)
+    touch = []
+    r = rollout(
+        sim, StaticController(p, f, sc), 0.15, 100, on_frame=lambda i, t, s: touch.append(s.contacts())
+    )
     assert r.diverged is None
     v = sim.velocities()
+    # contacts(): apart at first, touching during the collision, never the ground (none here)
+    assert not sim.contacts().ground.any()
+    assert any(1 in ci.touching[0] and 0 in ci.touching[1] for ci in touch)
+    assert 1 not in touch[0].touching[0]
     p1 = (m[:, None] * v).sum(axis=0)
     assert np.linalg.norm(p1 - p0) / np.linalg.norm(p0) < 0.01
     vb = v[p.object == 1, 0].mean()
@@ -321,20 +328,27 @@ def test_rigid_body_spins_with_constant_angular_velocity():
 
 
 def test_plastic_deforms_permanently_elastic_recovers():
-    """Dropped side by side from 0.15 m: the plastic block (low yield stress) stays flattened,
-    the elastic block of the same E, nu, rho keeps its height, metal (high yield) too."""
-    boxes = []
-    for i, m in enumerate(["elastic", "plastic", "metal"]):
-        x0 = 0.15 + 0.25 * i
-        boxes.append(
-            dict(name=m, lo=(x0, 0.4, 0.15), hi=(x0 + 0.12, 0.52, 0.27), material=m, E=2e5, rho=1000)
-        )
-    p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 0.5)))
-    r = rollout(sim, StaticController(p, f, sc), 0.8, 5)
-    assert r.diverged is None
-    x = r.positions[-1]
-    h0 = 0.12
-    heights = {m: float(np.ptp(x[p.object == i, 2])) for i, m in enumerate(["elastic", "plastic", "metal"])}
-    assert heights["plastic"] < 0.75 * h0, heights
-    assert heights["elastic"] > 0.85 * h0, heights
-    assert heights["metal"] > 0.85 * h0, heights
+    """Dropped side by side from 0.15 m: the plastic block (low yield stress, 1e-3 E) stays
+    flattened, the elastic block of the same E, nu, rho keeps its height; a steel block (2e11 Pa,
+    yield 400 MPa, bounded to c_max) keeps its shape too: the bound scales E, not the yield
+    stress, and the impact stress rho c v stays far below yield, as for real steel."""
+
+    def drop(materials, E, rho):
+        boxes = []
+        for i, m in enumerate(materials):
+            x0 = 0.15 + 0.25 * i
+            boxes.append(
+                dict(name=m, lo=(x0, 0.4, 0.15), hi=(x0 + 0.12, 0.52, 0.27), material=m, E=E, rho=rho)
+            )
+        p, f, sc, sim = _sim(boxes, 1 / 64, grid=32, domain=((0, 0, 0), (1, 1, 0.5)))
+        r = rollout(sim, StaticController(p, f, sc), 0.8, 5)
+        assert r.diverged is None
+        x = r.positions[-1]
+        h0 = float(np.ptp(p.x[p.object == 0, 2]))  # particle centres: 0.12 m less one spacing
+        return {m: float(np.ptp(x[p.object == i, 2])) / h0 for i, m in enumerate(materials)}
+
+    heights = drop(["elastic", "plastic"], 2e5, 1000.0)
+    assert heights["plastic"] < 0.75, heights
+    assert heights["elastic"] > 0.9, heights
+    heights = drop(["metal"], 2e11, 7850.0)
+    assert heights["metal"] > 0.97, heights

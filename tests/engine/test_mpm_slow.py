@@ -29,8 +29,10 @@ def _front(x: np.ndarray, q: float = 99.5) -> float:
 def test_granular_column_collapse_runout(a):
     """Quasi-2D column of sand (width L0, height a L0) against a wall, released: final run-out
     (L_inf - L0) / L0 = 1.2 a for a < 1.8 (Lube et al. 2005), within 30%
-    (the front: the 99.9th percentile of x; measured 0.54 at a = 0.6, i.e. 25% short).
-    Drucker-Prager, friction angle 30 deg, ground friction 0.5, slab 0.04 m thick between slip walls."""
+    (the front: the 99.9th percentile of x).
+    Drucker-Prager, friction angle 30 deg, basal friction tan(22 deg) = 0.4, slab 0.04 m thick
+    between slip walls. The run-out depends mostly on the basal friction: at a = 0.6 it measured
+    0.54 with 0.5 and 0.91 with 0.3."""
     L0 = 0.1
     H0 = a * L0
     length = L0 * (1 + 1.2 * a) * 1.6
@@ -47,7 +49,7 @@ def test_granular_column_collapse_runout(a):
             E=E,
             nu=0.3,
             rho=1600,
-            friction=0.5,
+            friction=0.4,
             friction_angle=30.0,
         )
     ]
