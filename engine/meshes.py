@@ -6,8 +6,11 @@ Parts come from the file's named geometries: GLB/GLTF nodes, OBJ objects and gro
 
 from __future__ import annotations
 
+import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
@@ -20,21 +23,72 @@ class MeshError(Exception):
     """A mesh file that cannot be used; the message says why."""
 
 
+_FORMAT = {".glb": "GLB", ".gltf": "glTF", ".obj": "OBJ", ".ply": "PLY", ".stl": "STL"}
+_GENERATED = re.compile(r"^geometry(_\d+)?$")  # names trimesh makes up for unnamed geometry
+
+
+def _check_gltf(path: Path) -> None:
+    """A .gltf is JSON that may point at external buffers: say clearly when it is broken or one is missing."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise MeshError("not a valid glTF file (not UTF-8 JSON text)") from None
+    except json.JSONDecodeError as exc:
+        raise MeshError(f"not a valid glTF file (JSON error on line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(doc, dict):
+        raise MeshError("not a valid glTF file (the JSON is not an object)")
+    buffers = doc.get("buffers") or []
+    for i, b in enumerate(buffers if isinstance(buffers, list) else []):
+        uri = b.get("uri") if isinstance(b, dict) else None
+        if not isinstance(uri, str) or uri.startswith("data:"):
+            continue
+        ext = path.parent / unquote(uri)
+        if not ext.is_file():
+            raise MeshError(
+                f"missing external buffer '{uri}' (buffers[{i}] of the .gltf; it must sit at {ext})"
+            )
+
+
 def _load_scene(path: Path):
     import trimesh
 
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise MeshError(f"unsupported mesh format '{suffix}'; allowed: {', '.join(MESH_SUFFIXES)}")
-    if not path.is_file():
-        raise MeshError("mesh file not found")
+    try:
+        if path.is_dir():
+            raise MeshError("is a folder, not a mesh file")
+        if not path.is_file():
+            raise MeshError("mesh file not found")
+        if path.stat().st_size == 0:
+            raise MeshError("mesh file is empty (0 bytes)")
+        with open(path, "rb"):
+            pass
+    except PermissionError:
+        raise MeshError("cannot read mesh: permission denied") from None
+    except (OSError, ValueError) as exc:
+        raise MeshError(f"cannot read mesh: {exc.__class__.__name__}: {str(exc)[:120]}") from None
+    if suffix == ".gltf":
+        _check_gltf(path)
+    fmt = _FORMAT[suffix]
     try:
         if suffix == ".obj":
             scene = trimesh.load_scene(path, split_objects=True, split_groups=True, group_material=False)
         else:
             scene = trimesh.load_scene(path)
-    except Exception as exc:  # trimesh raises many kinds on corrupt files
-        raise MeshError(f"cannot read mesh ({exc.__class__.__name__}: {str(exc)[:120]})") from None
+    except MeshError:
+        raise
+    except FileNotFoundError as exc:
+        raise MeshError(
+            f"cannot read mesh: the {fmt} file refers to a missing file ({str(exc)[:120]})"
+        ) from None
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # trimesh raises many kinds on corrupt files
+        msg = " ".join(str(exc).split())[:120]
+        raise MeshError(
+            f"cannot read mesh: corrupt or truncated {fmt} file? ({exc.__class__.__name__}: {msg})"
+        ) from None
     return scene
 
 
@@ -52,21 +106,70 @@ def _named_parts(scene) -> list[tuple[str, np.ndarray, object]]:
     return out
 
 
+def _obj_group_names(path: Path, names: list[str]) -> list[str]:
+    """OBJ parts named 'object_group' by trimesh (a file with both `o` and `g`) take the group name
+    when the group names are unique, as the scene file's parts are the file's groups."""
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return names
+    objs, groups = set(), set()
+    for line in text.splitlines():
+        tok = line.strip().split(None, 1)
+        if len(tok) == 2 and tok[0] == "o":
+            objs.add(tok[1].strip())
+        elif len(tok) == 2 and tok[0] == "g":
+            groups.add(tok[1].strip())
+    out = []
+    for n in names:
+        short = n
+        for o in objs:
+            if n.startswith(o + "_") and n[len(o) + 1 :] in groups:
+                short = n[len(o) + 1 :]
+                break
+        out.append(short)
+    return out if len(set(out)) == len(out) else names
+
+
+def _check_geometry(parts: list[tuple[str, np.ndarray, object]], names: list[str]) -> None:
+    for (_, t, geom), name in zip(parts, names, strict=True):
+        v = np.asarray(geom.vertices, dtype=np.float64)
+        label = f"part '{name}'" if len(names) > 1 else "the mesh"
+        if not np.isfinite(v).all() or not np.isfinite(t).all():
+            raise MeshError(f"{label} has vertex coordinates that are not finite (nan or inf)")
+        area = float(np.asarray(geom.area_faces, dtype=np.float64).sum()) if len(geom.faces) else 0.0
+        if not area > 0:
+            raise MeshError(f"{label} has zero surface area (every triangle is degenerate)")
+
+
 def part_names(path: str | Path) -> list[str]:
     """The part names a mesh file offers (raises MeshError if the file is unusable)."""
     path = Path(path)
     parts = _named_parts(_load_scene(path))
     if not parts:
-        raise MeshError("mesh has no triangles")
+        raise MeshError("mesh has no triangles (only points or lines?); a surface mesh is needed")
     if len(parts) == 1:
-        return [SINGLE_PART if parts[0][0] in (path.name, path.stem, "geometry_0") else parts[0][0]]
+        n0 = parts[0][0]
+        single = (
+            path.suffix.lower() in (".stl", ".ply") or n0 in (path.name, path.stem) or _GENERATED.match(n0)
+        )
+        names = [SINGLE_PART if single else n0]
+        _check_geometry(parts, names)
+        return names
     names = [p[0] for p in parts]
+    if path.suffix.lower() == ".obj":
+        names = _obj_group_names(path, names)
     seen: dict[str, int] = {}
-    out = []
+    out: list[str] = []
     for n in names:  # make duplicates unique: name, name_1, ...
         k = seen.get(n, 0)
-        out.append(n if k == 0 else f"{n}_{k}")
+        u = n if k == 0 else f"{n}_{k}"
+        while u in out or (u != n and u in names):
+            k += 1
+            u = f"{n}_{k}"
+        out.append(u)
         seen[n] = k + 1
+    _check_geometry(parts, out)
     return out
 
 

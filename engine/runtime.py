@@ -26,6 +26,22 @@ def backend() -> str | None:
     return _BACKEND
 
 
+def _cuda_driver_present() -> bool:
+    """True when the CUDA driver library can be found (a device may still be missing)."""
+    import ctypes.util
+
+    if ctypes.util.find_library("cuda"):
+        return True
+    for path in (
+        "/usr/lib/x86_64-linux-gnu/libcuda.so.1",
+        "/usr/lib64/libcuda.so.1",
+        "/usr/lib/wsl/lib/libcuda.so.1",
+    ):
+        if os.path.exists(path):
+            return True
+    return False
+
+
 def init_taichi(arch: str = "auto") -> str:
     """Start Taichi once per process and return the backend name, "cpu" or "cuda".
 
@@ -56,6 +72,9 @@ def init_taichi(arch: str = "auto") -> str:
     )
     if arch == "cpu":
         ti.init(arch=ti.cpu, **common)
+        chosen = "cpu"
+    elif arch == "auto" and not _cuda_driver_present():
+        ti.init(arch=ti.cpu, **common)  # no driver: skip Taichi's CUDA probe and its warnings
         chosen = "cpu"
     else:
         # Taichi falls back to the CPU by itself when no CUDA device works.

@@ -27,6 +27,10 @@ _BOOL_WORDS = {"yes": True, "on": True, "true": True, "no": False, "off": False,
 MAX_DEPTH = 64  #: deepest nesting of lists and mappings a file may use
 MAX_NODES = 200_000  #: most values a file may expand to (anchors and aliases included)
 _MERGE_TAG = "tag:yaml.org,2002:merge"
+_CORE_TAGS = {
+    f"tag:yaml.org,2002:{t}"
+    for t in ("null", "bool", "int", "float", "str", "seq", "map", "timestamp", "value")
+}
 MAX_FILE_BYTES = 20_000_000  #: larger YAML files are refused
 
 
@@ -40,17 +44,31 @@ def show(v: Any, limit: int = 60) -> str:
         return ".nan"
     if isinstance(v, float) and v in (float("inf"), float("-inf")):
         return "-.inf" if v < 0 else ".inf"
+    if isinstance(v, tuple):
+        v = list(v)
     if isinstance(v, list):
         text = "[" + ", ".join(show(x, limit) for x in v[:8]) + (", ..." if len(v) > 8 else "") + "]"
     elif isinstance(v, dict):
         items = list(v.items())[:6]
-        text = "{" + ", ".join(f"{k}: {show(x, limit)}" for k, x in items) + (", ..." if len(v) > 6 else "") + "}"
+        text = (
+            "{"
+            + ", ".join(f"{k}: {show(x, limit)}" for k, x in items)
+            + (", ..." if len(v) > 6 else "")
+            + "}"
+        )
     elif isinstance(v, int) and abs(v) > 10**30:
         text = f"an integer of about {int(abs(v).bit_length() * 0.30103) + 1} digits"
     else:
         text = repr(v)
     text = text.replace("\n", "\\n").replace("\r", "\\r")
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _num(x: float) -> str:
+    """A bound as people write it: 4, 0.5, 4294967295, 1e+13."""
+    if float(x).is_integer() and abs(x) < 1e10:
+        return str(int(x))
+    return f"{x:g}"
 
 
 def _one_line(text: str) -> str:
@@ -69,6 +87,8 @@ class Problem:
     def __str__(self) -> str:  # always exactly one line
         loc = f"{self.file}:{self.line}" if self.line else self.file
         loc, field, message = _one_line(loc), _one_line(self.field), _one_line(self.message)
+        if len(field) > 100:  # deeply nested junk: keep the line readable
+            field = field[:60] + "..." + field[-30:]
         return f"{loc}: {field}: {message}" if field else f"{loc}: {message}"
 
 
@@ -129,7 +149,13 @@ def _read_text(path: Path, fname: str) -> str:
     """The file's text, or InputError saying in one line why it cannot be read as UTF-8 YAML."""
     try:
         if path.is_dir():
-            raise InputError([Problem(fname, None, "", "is a folder, not a file; give the path of a YAML file")])
+            raise InputError(
+                [Problem(fname, None, "", "is a folder, not a file; give the path of a YAML file")]
+            )
+        if path.exists() and not path.is_file():  # a device or pipe: reading could hang
+            raise InputError(
+                [Problem(fname, None, "", "is not a regular file; give the path of a YAML file")]
+            )
         if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
             size = path.stat().st_size / 1e6
             raise InputError([Problem(fname, None, "", f"file is {size:.0f} MB, too large for a YAML file")])
@@ -155,7 +181,11 @@ def _read_text(path: Path, fname: str) -> str:
         line = raw[: exc.start].count(b"\n") + 1
         byte = raw[exc.start : exc.start + 1].hex()
         raise InputError(
-            [Problem(fname, line, "", f"file is not UTF-8 text (byte 0x{byte} on this line); save it as UTF-8")]
+            [
+                Problem(
+                    fname, line, "", f"file is not UTF-8 text (byte 0x{byte} on this line); save it as UTF-8"
+                )
+            ]
         ) from None
 
 
@@ -172,10 +202,15 @@ def _syntax_problem(fname: str, text: str, exc: Exception) -> Problem:
         problem = exc.problem or exc.context or ""
         if "another document" in str(exc.problem) or "expected a single document" in str(exc.context):
             return Problem(
-                fname, line, "", "the file holds more than one YAML document ('---' here); a scene file holds one"
+                fname,
+                line,
+                "",
+                "the file holds more than one YAML document ('---' here); a scene file holds one",
             )
         if "\t" in problem or "'\\t'" in problem:
-            return Problem(fname, line, "", "YAML syntax error: a tab character; indent with spaces, not tabs")
+            return Problem(
+                fname, line, "", "YAML syntax error: a tab character; indent with spaces, not tabs"
+            )
         ctx = f" ({exc.context})" if exc.context and exc.problem else ""
         return Problem(fname, line, "", f"YAML syntax error: {problem}{ctx}")
     return Problem(fname, None, "", f"YAML syntax error: {exc}")
@@ -189,7 +224,9 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except RecursionError:
-        raise InputError([Problem(fname, None, "", f"nested too deeply (more than {MAX_DEPTH} levels)")]) from None
+        raise InputError(
+            [Problem(fname, None, "", f"nested too deeply (more than {MAX_DEPTH} levels)")]
+        ) from None
     except yaml.YAMLError as exc:
         raise InputError([_syntax_problem(fname, text, exc)]) from None
     lines: dict[PathKey, int] = {}
@@ -200,7 +237,9 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
         if not isinstance(knode, yaml.ScalarNode):
             kind = "a list" if isinstance(knode, yaml.SequenceNode) else "a mapping"
             problems.append(
-                Problem(fname, knode.start_mark.line + 1, field_name(p), f"a key must be a plain name, got {kind}")
+                Problem(
+                    fname, knode.start_mark.line + 1, field_name(p), f"a key must be a plain name, got {kind}"
+                )
             )
             return None
         key = _scalar(knode)
@@ -243,12 +282,32 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
         if budget[0] < 0:
             if budget[0] == -1:
                 problems.append(
-                    Problem(fname, node.start_mark.line + 1, field_name(p), f"the file expands to more than {MAX_NODES} values (anchors and aliases?)")
+                    Problem(
+                        fname,
+                        node.start_mark.line + 1,
+                        field_name(p),
+                        f"the file expands to more than {MAX_NODES} values (anchors and aliases?)",
+                    )
                 )
             return None
         if depth > MAX_DEPTH:
             problems.append(
-                Problem(fname, node.start_mark.line + 1, field_name(p), f"nested too deeply (more than {MAX_DEPTH} levels)")
+                Problem(
+                    fname,
+                    node.start_mark.line + 1,
+                    field_name(p),
+                    f"nested too deeply (more than {MAX_DEPTH} levels)",
+                )
+            )
+            return None
+        if node.tag not in _CORE_TAGS and not (isinstance(node, yaml.ScalarNode) and node.tag == _MERGE_TAG):
+            problems.append(
+                Problem(
+                    fname,
+                    node.start_mark.line + 1,
+                    field_name(p),
+                    f"unsupported YAML tag '{node.tag.replace('tag:yaml.org,2002:', '!!')}'; write plain values",
+                )
             )
             return None
         if isinstance(node, yaml.ScalarNode):
@@ -273,7 +332,9 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
     try:
         data = conv(root, ()) if root is not None else None
     except RecursionError:
-        raise InputError([Problem(fname, None, "", f"nested too deeply (more than {MAX_DEPTH} levels)")]) from None
+        raise InputError(
+            [Problem(fname, None, "", f"nested too deeply (more than {MAX_DEPTH} levels)")]
+        ) from None
     if problems:
         raise InputError(problems)
     return data, lines
@@ -312,7 +373,9 @@ class Checker:
         for k in d:
             if k not in allowed:
                 ks = str(k) if len(str(k)) <= 40 else str(k)[:37] + "..."
-                self.add(path + (k,), f"unknown key '{ks}'{suggest(ks, allowed)}; allowed: {', '.join(allowed)}")
+                self.add(
+                    path + (k,), f"unknown key '{ks}'{suggest(ks, allowed)}; allowed: {', '.join(allowed)}"
+                )
         for k in required:
             if k not in d:
                 self.add(path, f"missing required key '{k}'")
@@ -350,13 +413,13 @@ class Checker:
             return None
         rng = []
         if gt is not None:
-            rng.append(f"> {gt:g}")
+            rng.append(f"> {_num(gt)}")
         if ge is not None:
-            rng.append(f">= {ge:g}")
+            rng.append(f">= {_num(ge)}")
         if lt is not None:
-            rng.append(f"< {lt:g}")
+            rng.append(f"< {_num(lt)}")
         if le is not None:
-            rng.append(f"<= {le:g}")
+            rng.append(f"<= {_num(le)}")
         bad = (
             (gt is not None and not v > gt)
             or (ge is not None and not v >= ge)

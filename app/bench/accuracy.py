@@ -22,9 +22,11 @@ around a base setting):
   Moyce (as inviscid simulations generally are; the experiment's gate opening delays the
   front), so its error does not fall to zero with resolution. Each row keeps the Z values.
 
-wall_s is the rollout's own time (kernel compilation excluded: it is reported once per layout
-as compile_s). The c_max sweep is the price of the wave-speed bound: its rows give the error and
-the wall time against the unbounded run of the same grid and CFL number (``bound_price``).
+wall_s is the rollout's own time (kernel compilation and a short warm-up run excluded: they are
+reported once per layout as compile_s and warmup_s). On a shared machine wall times are noisy;
+each row also gives its step count, which is not. The c_max sweep is the price of the
+wave-speed bound: its rows give the error and the wall time against the unbounded run of the
+same grid and CFL number (``bound_price``).
 """
 
 from __future__ import annotations
@@ -250,8 +252,14 @@ def setting_name(grid: int, c_max, cfl: float) -> str:
     return f"grid={grid} c_max={'none' if c_max is None else f'{c_max:g}'} cfl={cfl:g}"
 
 
-def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=print) -> dict:
-    """Run the sweeps; returns {"rows": [...], "bound_price": [...], "layouts": [...]}."""
+def run_accuracy(
+    quick: bool = False, cases: tuple[str, ...] | None = None, log=print, repeats: int | None = None
+) -> dict:
+    """Run the sweeps; returns {"rows": [...], "bound_price": [...], "layouts": [...]}.
+
+    repeats: runs per setting; wall_s is the fastest (default 2, quick mode 1)."""
+    if repeats is None:
+        repeats = 1 if quick else 2
     from engine.runtime import init_taichi
 
     backend = init_taichi("cpu")
@@ -262,6 +270,8 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
     t_start = time.perf_counter()
     for name in names:
         cd, layout, measure = CASES[name]
+        grids = cd.quick_grids if quick else cd.grids
+        g0 = grids[len(grids) // 2]
         results: dict[tuple[int, Any, float], dict] = {}
         for sweep, grid, c_max, cfl in _settings(cd, quick):
             key = (grid, c_max, cfl)
@@ -273,6 +283,13 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
             if lkey not in built_cache:
                 b = build(boxes, cfg, spacing)
                 built_cache[lkey] = b
+                t_warm = time.perf_counter()
+                run(b, 0.004, 500.0)  # first-call work (kernel loading) kept out of the timed runs
+                if grid == g0 and not quick:
+                    # The first few hundred steps on a new layout run slower (measured about 1.4x);
+                    # the base layout of the c_max and CFL sweeps gets one untimed run first.
+                    measure(b, cd.c_maxes[0], BASE_CFL)
+                t_warm = time.perf_counter() - t_warm
                 layouts.append(
                     {
                         "layout": layout.__name__.strip("_"),
@@ -280,10 +297,15 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
                         "particles": b.particles.n,
                         "compile_s": b.compile_s,
                         "build_s": b.build_s,
+                        "warmup_s": t_warm,
                     }
                 )
             b = built_cache[lkey]
             err, r = measure(b, c_max, cfl)
+            walls = [r.wall_s]
+            for _ in range(repeats - 1):  # wall time: the best of a few runs (shared machines are noisy)
+                walls.append(measure(b, c_max, cfl)[1].wall_s)
+            r.wall_s = min(walls)
             row = {
                 "case": name,
                 "setting": setting_name(grid, c_max, cfl),
@@ -321,6 +343,7 @@ def run_accuracy(quick: bool = False, cases: tuple[str, ...] | None = None, log=
         "layouts": layouts,
         "wave_speeds": {n: CASES[n][0].wave_speed for n in names},
         "total_s": time.perf_counter() - t_start,
+        "repeats": repeats,
     }
 
 

@@ -250,12 +250,13 @@ def run_stability(quick: bool = False, log=print) -> dict:
 
 def table(report: dict) -> str:
     lines = [
-        f"{'case':34s} {'finite':>6s} {'inside':>6s} {'energy_growth':>13s} {'wall_s':>7s} {'steps':>6s}"
+        f"{'case':34s} {'finite':>6s} {'inside':>6s} {'energy_growth':>13s} {'E_end/E0':>8s} "
+        f"{'wall_s':>7s} {'steps':>6s}"
     ]
     for r in report["rows"]:
         lines.append(
             f"{r['case']:34s} {str(r['finite']):>6s} {str(r['inside']):>6s} "
-            f"{r['energy_growth']:13.3g} {r['wall_s']:7.2f} {r['steps']:6d}"
+            f"{r['energy_growth']:13.3g} {r['energy_final_ratio']:8.3f} {r['wall_s']:7.2f} {r['steps']:6d}"
         )
     n_ok = sum(r["finite"] and r["inside"] for r in report["rows"])
     lines.append(f"{n_ok}/{len(report['rows'])} cases finite and inside")

@@ -25,6 +25,9 @@ from .selection import CameraView
 from .studio import Job, Studio
 
 NEW_KEYFRAME = "(new keyframe)"
+#: How particles are drawn (viser point-cloud options).
+POINT_SHAPE = "rounded"
+POINT_SHADING = "gradient"
 REGIONS = ("all", "surface", "interior")
 
 
@@ -113,7 +116,8 @@ class ViewerApp:
             np.full((ps.n, 3), 200, np.uint8),
             point_size=self.point_size,
             precision="float32",
-            point_shape="rounded",
+            point_shape=POINT_SHAPE,
+            point_shading=POINT_SHADING,
         )
         self.sel_node = sv.scene.add_point_cloud(
             "/selection",
@@ -532,6 +536,16 @@ class ViewerApp:
         self.frame_slider = gui.add_slider("Frame", 0, max(sim.n_frames - 1, 1), 1, 0, disabled=True)
         self.fps_num = gui.add_number("fps", float(sim.fps), min=1.0, max=240.0, step=1.0)
         self.show_rest = gui.add_checkbox("Show rest particles", True)
+        self.surface_only = gui.add_checkbox(
+            "Surface particles only",
+            False,
+            hint="faster playback on slow graphics: the fill inside is not drawn",
+        )
+
+        @self.surface_only.on_update
+        def _(_e) -> None:
+            self._frames_of = None
+            self._upload_frames()
 
         @self.sim_btn.on_click
         @self._guard
@@ -605,10 +619,11 @@ class ViewerApp:
         sv = self.server
         nf = len(res.times)
         keep = min(max(self.frame_shown, 0), nf - 1)
+        idx = np.flatnonzero(st.particles.surface) if self.surface_only.value else slice(None)
         with sv.atomic():
             if self._frames_of is res and len(self.frame_nodes) == nf:
                 for node, c in zip(self.frame_nodes, cols, strict=True):
-                    node.colors = c
+                    node.colors = c[idx]
                 return
             for node in self.frame_nodes[nf:]:
                 node.remove()
@@ -617,11 +632,12 @@ class ViewerApp:
                 nodes.append(
                     sv.scene.add_point_cloud(
                         f"/frames/f{i:04d}",
-                        res.positions[i],
-                        cols[i],
+                        res.positions[i][idx],
+                        cols[i][idx],
                         point_size=self.point_size,
                         precision="float32",
-                        point_shape="rounded",
+                        point_shape=POINT_SHAPE,
+                        point_shading=POINT_SHADING,
                         visible=i == keep,
                     )
                 )

@@ -5,8 +5,8 @@
 It opens the real viewer (``ViewerApp``) on a generated one-object scene filled to about
 ``--particles`` particles, gives it a synthetic rollout of ``--frames`` frames (the rest state
 with a wobble, so every frame differs; no physics is run), uploads the frames as the app does
-(one point cloud per frame) and drives headless Chromium: the Frame slider is focused and the
-right-arrow key pressed, one frame at a time. For each press it measures, in the page, the time
+(one point cloud per frame) and drives headless Chromium: the Frame slider's number box is focused
+and the up-arrow key pressed, one frame at a time. For each press it measures, in the page, the time
 from the keydown event to the first animation frame after the new frame's node became visible
 (the slider update goes to the server, which flips two visibility flags and sends them back;
 so this is the full round trip plus a render). Prints a summary and writes it as JSON.
@@ -163,36 +163,50 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
             page.wait_for_function(JS_HAS, arg=last, timeout=300_000, polling=100)
             upload_s = time.perf_counter() - t0
             page.get_by_role("tab", name="Simulate").click()
-            thumb = (
+            # the Frame slider's number box: a form field, so viser's keyboard camera controls
+            # (arrow keys rotate the camera elsewhere) leave the key alone; ArrowUp steps by one
+            box = (
                 page.locator("label")
                 .filter(has_text="Frame")
                 .first.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]")
-                .locator("[role=slider]")
+                .locator("input:not([type='hidden'])")
+                .last
             )
             client = next(iter(app.server.get_clients().values()))
             views = {}
-            for view, zoom in (("default view", 1.0), ("zoomed out x4", 4.0)):
-                c = client.camera
-                if zoom != 1.0:
-                    la, pos = np.asarray(c.look_at), np.asarray(c.position)
-                    c.position = tuple(la + (pos - la) * zoom)
-                    page.wait_for_timeout(1500)
-                thumb.focus()
+            c = client.camera
+            home = (np.asarray(c.position).copy(), np.asarray(c.look_at).copy())
+            for view, zoom, surface in (
+                ("default view", 1.0, False),
+                ("zoomed out x4", 4.0, False),
+                ("default view, surface particles only", 1.0, True),
+            ):
+                la, pos = home[1], home[0]
+                c.position = tuple(la + (pos - la) * zoom)
+                if surface != app.surface_only.value:
+                    app.surface_only.value = surface
+                    app._frames_of = None
+                    app._upload_frames()
+                    page.wait_for_function(JS_HAS, arg=last, timeout=300_000, polling=100)
+                page.wait_for_timeout(1500)
                 page.evaluate(JS_LISTEN)
                 res_view = {}
-                k = int(app.frame_shown)
                 for mode, n_sw, gap_ms in (
-                    ("back-to-back", switches, 0),
-                    ("isolated", max(5, switches // 3), 700),
+                    ("back-to-back", min(switches, frames - 1), 0),
+                    ("isolated", min(max(5, switches // 3), frames - 1), 700),
                 ):
+                    app.frame_slider.value = 0
+                    app.show_frame(0)
+                    page.wait_for_timeout(1000)
+                    box.focus()
+                    k = 0
                     app.frame_switches.clear()
                     lat, flag, missed = [], [], 0
                     for _ in range(n_sw):
                         if gap_ms:
                             page.wait_for_timeout(gap_ms)  # let the previous switch's renders finish
-                        key = "ArrowRight" if k < frames - 1 else "Home"
-                        k = k + 1 if k < frames - 1 else 0
-                        page.keyboard.press(key)
+                        k += 1
+                        page.keyboard.press("ArrowUp")
                         r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
                         if r is None or r["t0"] is None:
                             missed += 1
@@ -210,6 +224,7 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
             "particles": int(studio.particles.n),
             "frames": frames,
             "views": views,
+            "surface_particles": int(studio.particles.surface.sum()),
             "upload_s": upload_s,
             "upload_mb": float(frames * studio.particles.n * 15 / 1e6),
             "prepare_s": prep_s,

@@ -379,9 +379,9 @@ def test_view_command_prints_url_and_binds_localhost(scene_path):
             if not line:
                 break
             lines.append(line)
-            if f"http://127.0.0.1:{port}" in line:
+            if f"PhysChoreo Studio: http://127.0.0.1:{port}" in line:  # (viser's banner comes first)
                 break
-        assert any(f"http://127.0.0.1:{port}" in ln for ln in lines), "".join(lines)
+        assert any(f"PhysChoreo Studio: http://127.0.0.1:{port}" in ln for ln in lines), "".join(lines)
         import urllib.request
 
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as r:

@@ -2,13 +2,15 @@
 load, paint a region and give it a prompt, predict, add a keyframe, simulate, scrub, add a
 keyframe after frame 3 (re-simulated from its checkpoint), export and download, reload and
 reopen. Asserts on what the app then holds and on the saved files. Screenshots go to
-test-artifacts/viewer/ (and the README's panel shots to docs/screenshots/).
+test-artifacts/viewer/; with PHYSCHOREO_README_SHOTS=1 the panel shots also replace the README's
+docs/screenshots/*.png (off by default, so `make test` leaves tracked files alone).
 
 The viewer runs in this process (a thread), so the test can read its state directly.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import socket
@@ -83,7 +85,7 @@ def shot(page, name: str, readme: bool = False) -> None:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.wait_for_timeout(400)
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
-    if readme:
+    if readme and os.environ.get("PHYSCHOREO_README_SHOTS") == "1":
         SHOTS.mkdir(parents=True, exist_ok=True)
         shutil.copy(ARTIFACTS / f"{name}.png", SHOTS / f"{name}.png")
 

@@ -160,7 +160,12 @@ def test_each_material_dropped_on_ground_stays_finite_and_inside():
         )
     p, f, sc, sim = _sim(boxes, 1 / 80, grid=40, domain=((0, 0, 0), (1, 1, 0.6)))
     assert sim.built["materials"] == mats
-    r = rollout(sim, StaticController(p, f, sc), 0.4, 10)
+    touched = np.zeros(len(mats), bool)
+
+    def on_frame(i, t, s):
+        touched[:] |= s.contacts().ground
+
+    r = rollout(sim, StaticController(p, f, sc), 0.4, 20, on_frame=on_frame)
     assert r.diverged is None, r.diverged
     x = r.positions[-1]
     assert np.all(np.isfinite(x)) and _inside(sim, x)
@@ -176,8 +181,8 @@ def test_each_material_dropped_on_ground_stays_finite_and_inside():
     assert np.abs(d1 - d0).max() < 2e-3
     assert np.abs(v[rigid]).max() < 0.5
     # ground contact seen by contacts()
-    ci = sim.contacts()
-    assert ci.ground.all()
+    # every block reached the ground (metal, bounded to c_max and far below yield, may bounce)
+    assert touched.all(), touched
     assert r.stats["scale_min"] < 1.0  # metal 2e11 was bounded
 
 

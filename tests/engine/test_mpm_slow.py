@@ -132,8 +132,8 @@ def test_sliding_block_stops_at_coulomb_distance():
 
 @pytest.mark.parametrize("material", MATERIALS)
 def test_single_material_drop(material):
-    """Each material alone (its own compiled kernel): dropped from 0.2 m, finite, inside, below the
-    drop height at the end, and seen touching the ground by contacts() (called from on_frame)."""
+    """Each material alone (its own compiled kernel): dropped from 0.2 m, finite, inside, never above
+    where it started, and seen touching the ground by contacts() (called from on_frame)."""
     E = {"metal": 2e11, "rigid": 1e10}.get(material, 3e5)
     boxes = [
         dict(name="b", lo=(0.4, 0.4, 0.2), hi=(0.55, 0.55, 0.35), material=material, E=E, nu=0.3, rho=1200)
@@ -153,5 +153,35 @@ def test_single_material_drop(material):
     x = r.positions[-1]
     lo, hi = sim.domain
     assert np.all(x >= lo - 1e-5) and np.all(x <= hi + 1e-5)
-    assert x[:, 2].max() < 0.2
+    # no energy gained: never above where it started (an elastic block may still be bouncing)
+    assert r.positions[1:, :, 2].max() < 0.35
     assert any(touched) and len(touched) == 6
+
+
+def test_per_object_friction():
+    """Two blocks sliding side by side with friction 0.3 and 0.6 (per-object friction scattered to
+    the grid): each stops after v0^2 / (2 mu g), within 15%."""
+    v0 = 1.0
+    boxes = [
+        dict(
+            name=f"b{i}",
+            lo=(0.1, y, 0.0),
+            hi=(0.2, y + 0.1, 0.05),
+            E=2e5,
+            rho=1000,
+            friction=mu,
+            velocity=(v0, 0, 0),
+        )
+        for i, (y, mu) in enumerate([(0.2, 0.3), (0.6, 0.6)])
+    ]
+    p, f, sc = make_scene(boxes, 1 / 128, SimConfig(grid=64, domain=((0, 0, 0), (1, 1, 0.3))))
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    assert sim.solver.per_particle_friction
+    r = rollout(sim, StaticController(p, f, sc), 1.5 * v0 / (0.3 * G), 10)
+    assert r.diverged is None
+    for i, mu in enumerate([0.3, 0.6]):
+        k = p.object == i
+        d = r.positions[-1, k, 0].mean() - r.positions[0, k, 0].mean()
+        exact = v0**2 / (2 * mu * G)
+        print(f"mu {mu}: sliding distance {d:.4f} vs {exact:.4f}")
+        assert d == pytest.approx(exact, rel=0.15)

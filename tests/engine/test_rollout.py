@@ -140,3 +140,55 @@ def test_control_is_numpy_only():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=".")
     assert out.stdout.strip() == "False"
     assert Control  # the dataclass is importable without taichi
+
+
+class Stiffening:
+    """A timeline-like controller: E rises from 1e4 to 1e9 Pa over the rollout (smoothed each step
+    with gamma = 1 - exp(-dt / tau)), bounded by c_max with the shared scale s."""
+
+    def __init__(self, particles, fields, scene, tau=0.02):
+        from engine.control import wave_bound_scale
+
+        self.base = StaticController(particles, fields, scene).control(0.0, 0.0)
+        self.E = np.full(particles.n, 1e4, np.float64)
+        self.tau = tau
+        self.c_max = scene.sim.c_max
+        self.bound = wave_bound_scale
+        self._pending = None
+
+    def target(self, t):
+        return 1e4 * (1e5 ** min(t / 0.2, 1.0))
+
+    def begin_step(self, t, sim):
+        pass
+
+    def control(self, t, dt):
+        g = 1.0 - np.exp(-dt / self.tau)
+        E = (1 - g) * self.E + g * self.target(t + dt)
+        s = self.bound(E, self.base.nu, self.base.rho, self.base.material, self.c_max)
+        self._pending = E
+        return dataclasses.replace(self.base, E=(s * E).astype(np.float32), scale=s)
+
+    def commit(self, t, dt):
+        self.E = self._pending
+
+    def get_state(self):
+        return {"E": self.E.copy()}
+
+    def set_state(self, s):
+        self.E = s["E"].copy()
+
+
+def test_changing_stiffness_every_step_stays_within_cfl():
+    """E edited every step (1e4 -> 1e9 Pa): uploads each step, dt follows the bounded wave speed,
+    recorded E per frame rises until the bound caps c at c_max."""
+    p, f, sc = _small(E=1e4)
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    ctl = Stiffening(p, f, sc)
+    r = rollout(sim, ctl, 0.3, 20)
+    assert r.diverged is None
+    assert np.all(np.diff(r.E[:, 0]) >= -1e-3 * r.E[1:, 0])  # non-decreasing
+    c_last = float(np.sqrt(wave_speed_sq(r.E[-1, 0], r.nu[-1, 0], r.rho[-1, 0])))
+    assert c_last == pytest.approx(30.0, rel=1e-3)  # capped by the bound
+    assert r.stats["scale_min"] < 1e-2
+    assert r.stats["dt_min"] < 0.6 * r.stats["dt_max"]
