@@ -100,6 +100,10 @@ def _mesh_path(ck: Checker, m: Any, path: tuple, folder: Path) -> Path | None:
     try:
         mp = (folder / Path(m.strip()).expanduser()).resolve()
         is_dir, is_file = mp.is_dir(), mp.is_file()
+        if not (is_dir or is_file) and "\\" in m:  # a Windows-style path: meshes\\knife.glb
+            alt = (folder / Path(m.strip().replace("\\", "/")).expanduser()).resolve()
+            if alt.is_file():
+                mp, is_file = alt, True
     except (OSError, ValueError, RuntimeError) as exc:  # NUL byte, name too long, symlink loop
         why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         ck.add(path, f"not a usable path ({why}), got {show(m)}")
@@ -163,7 +167,8 @@ def _pinned(ck: Checker, pin: Any, p: tuple, known: list[str]) -> bool | tuple[s
         and pin.strip().lower() in _BOOL_WORDS
     ):
         return _BOOL_WORDS[pin.strip().lower()]
-    if isinstance(pin, str) and pin.strip():
+    one = isinstance(pin, str) and bool(pin.strip())
+    if one:
         pin = [pin]  # a single part name
     if not isinstance(pin, list):
         ck.add(pp, f"must be true, false or a list of part names, got {show(pin)}")
@@ -174,20 +179,20 @@ def _pinned(ck: Checker, pin: Any, p: tuple, known: list[str]) -> bool | tuple[s
         x = str(x0) if isinstance(x0, int | float) and not isinstance(x0, bool) and str(x0) in known else x0
         if not isinstance(x, str) or not x.strip():
             ck.add(
-                pp + (j,),
+                (pp if one else pp + (j,)),
                 f"must be a part name (text), got {show(x)}; pinned takes true, false or a list of parts",
             )
             ok = False
             continue
         if known and x not in known:
             ck.add(
-                pp + (j,),
+                (pp if one else pp + (j,)),
                 f"part '{x}' is not in the mesh{suggest(x, known)}; the mesh has: {', '.join(known)}",
             )
             ok = False
             continue
         if x in out:
-            ck.add(pp + (j,), f"part '{x}' is listed twice")
+            ck.add((pp if one else pp + (j,)), f"part '{x}' is listed twice")
             ok = False
             continue
         out.append(x)
@@ -239,7 +244,7 @@ def _object(ck: Checker, raw: Any, i: int, folder: Path, check_mesh: bool) -> Ob
             ck.add(p + ("parts",), f"must map part names to prompts or part mappings{hint}, got {show(rp)}")
         else:
             single = mesh_names is not None and len(mesh_names) == 1
-            if single and len(rp) > 1:
+            if mesh_names is not None and single and len(rp) > 1:
                 ck.add(
                     p + ("parts",),
                     f"the mesh has a single geometry, so it has one part (give it any one name, e.g. "

@@ -10,6 +10,7 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from urllib.parse import unquote
 
 import numpy as np
@@ -92,7 +93,7 @@ def _load_scene(path: Path):
     return scene
 
 
-def _named_parts(scene) -> list[tuple[str, np.ndarray, object]]:
+def _named_parts(scene) -> list[tuple[str, np.ndarray, Any]]:
     """(name, 4x4 transform, Trimesh) for every triangle geometry of a trimesh Scene."""
     import trimesh
 
@@ -131,7 +132,7 @@ def _obj_group_names(path: Path, names: list[str]) -> list[str]:
     return out if len(set(out)) == len(out) else names
 
 
-def _check_geometry(parts: list[tuple[str, np.ndarray, object]], names: list[str]) -> None:
+def _check_geometry(parts: list[tuple[str, np.ndarray, Any]], names: list[str]) -> None:
     for (_, t, geom), name in zip(parts, names, strict=True):
         v = np.asarray(geom.vertices, dtype=np.float64)
         label = f"part '{name}'" if len(names) > 1 else "the mesh"

@@ -300,13 +300,14 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
                 )
             )
             return None
+        short_tag = str(node.tag).replace("tag:yaml.org,2002:", "!!")
         if node.tag not in _CORE_TAGS and not (isinstance(node, yaml.ScalarNode) and node.tag == _MERGE_TAG):
             problems.append(
                 Problem(
                     fname,
                     node.start_mark.line + 1,
                     field_name(p),
-                    f"unsupported YAML tag '{node.tag.replace('tag:yaml.org,2002:', '!!')}'; write plain values",
+                    f"unsupported YAML tag '{short_tag}'; write plain values",
                 )
             )
             return None
@@ -340,9 +341,41 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[PathKey, int]]:
     return data, lines
 
 
+#: words people use for a key that has a short name here
+_SYNONYMS = {
+    "density": "rho",
+    "young": "E",
+    "youngs": "E",
+    "young_modulus": "E",
+    "youngs_modulus": "E",
+    "modulus": "E",
+    "stiffness": "E",
+    "poisson": "nu",
+    "poissons": "nu",
+    "poisson_ratio": "nu",
+    "poissons_ratio": "nu",
+    "file": "mesh",
+    "path": "mesh",
+    "model": "mesh",
+    "pos": "position",
+    "location": "position",
+    "rot": "rotation",
+    "orientation": "rotation",
+    "vel": "velocity",
+    "fixed": "pinned",
+    "pin": "pinned",
+    "mat": "material",
+    "resolution": "grid",
+    "target": "look_at",
+}
+
+
 def suggest(word: str, allowed: list[str] | tuple[str, ...]) -> str:
     """' (did you mean 'x'?)' for the closest allowed word, or ''."""
     w = str(word).lower()
+    syn = _SYNONYMS.get(w.replace("'", "").replace(" ", "_").replace("-", "_"))
+    if syn in allowed:
+        return f" (did you mean '{syn}'?)"
     close = difflib.get_close_matches(w, [a.lower() for a in allowed], n=1, cutoff=0.5)
     if close:
         close = [a for a in allowed if a.lower() == close[0]]

@@ -1,15 +1,15 @@
 """Benchmark scenes built from numpy particle boxes (no meshes), and one runner for them.
 
 A case is a list of boxes (object name, lo, hi, material, E, nu, rho, velocity, ...) plus
-SimConfig values. Particles sit on a regular lattice, `ppc` per cell along each axis, so the
-particle count follows the grid. `run_case` builds the solver through
-engine.simulation.make_simulation, runs engine.rollout.rollout with a controller, and measures
-mechanical energy every frame.
+SimConfig values. Particles sit on a regular lattice at the given spacing (the cases use dx/2,
+two per cell along each axis), so the particle count follows the grid. `build` makes the solver
+once per layout through engine.simulation.make_simulation; `run` restores its initial state
+(positions and velocities may be replaced), runs engine.rollout.rollout with a controller, and
+measures kinetic and gravitational energy every frame.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from engine.fields import Fields, ParticleSet
-from engine.materials import MATERIAL_ID, RIGID, derived_defaults
+from engine.materials import MATERIAL_ID, derived_defaults
 from engine.scene import ObjectSpec, Scene, SimConfig
 
 
@@ -254,17 +254,6 @@ def with_c_max(scene: Scene, c_max: float | None) -> Scene:
 
 
 def sim_config(**kw) -> SimConfig:
-    """SimConfig for benchmarks: CPU backend, no frame limit worries."""
+    """SimConfig for benchmarks: CPU backend, no particle-count limit; keywords override."""
     base = SimConfig(arch="cpu", max_particles=10_000_000)
     return replace(base, **kw)
-
-
-def is_rigid(material: str) -> bool:
-    return MATERIAL_ID[material] == RIGID
-
-
-def fmt(v: float) -> str:
-    """Compact number for settings strings."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "none"
-    return f"{v:g}"

@@ -370,6 +370,7 @@ def bound_price(rows: list[dict]) -> list[dict]:
                 "wall_s": r["wall_s"],
                 "wall_s_unbounded": ref["wall_s"],
                 "speedup": ref["wall_s"] / r["wall_s"] if r["wall_s"] > 0 else None,
+                "step_speedup": ref["steps"] / r["steps"] if r["steps"] else None,
                 "steps": r["steps"],
                 "steps_unbounded": ref["steps"],
                 "steps_saved": 1.0 - r["steps"] / ref["steps"] if ref["steps"] else None,
@@ -383,76 +384,88 @@ def _pct(e) -> str:
 
 
 def table(report: dict) -> str:
-    lines = [f"{'case':14s} {'sweep':6s} {'setting':32s} {'error':>10s} {'wall_s':>8s} {'steps':>7s}"]
+    lines = [
+        f"{'case':18s} {'sweep':6s} {'setting':30s} {'error':>10s} {'wall_s':>8s} {'steps':>7s} "
+        f"{'particles':>9s}"
+    ]
     for r in report["rows"]:
         lines.append(
-            f"{r['case']:14s} {r['sweep']:6s} {r['setting']:32s} {_pct(r['error']):>10s} "
-            f"{r['wall_s']:8.2f} {r['steps']:7d}"
+            f"{r['case']:18s} {r['sweep']:6s} {r['setting']:30s} {_pct(r['error']):>10s} "
+            f"{r['wall_s']:8.2f} {r['steps']:7d} {r['particles']:9d}"
         )
     if report["bound_price"]:
         lines.append("")
         lines.append("price of the wave-speed bound (against c_max = none, same grid and CFL):")
         lines.append(
-            f"{'case':14s} {'c_max':>6s} {'error':>10s} {'unbounded':>10s} {'speedup':>8s} {'steps':>13s}"
+            f"{'case':18s} {'c_max':>6s} {'error':>10s} {'unbounded':>10s} {'steps':>13s} "
+            f"{'fewer steps':>11s} {'wall speedup':>12s}"
         )
         for p in report["bound_price"]:
             sp = "-" if p["speedup"] is None else f"{p['speedup']:.2f}x"
             lines.append(
-                f"{p['case']:14s} {p['c_max']:6g} {_pct(p['error']):>10s} "
-                f"{_pct(p['error_unbounded']):>10s} {sp:>8s} {p['steps']:>6d}/{p['steps_unbounded']:<6d}"
+                f"{p['case']:18s} {p['c_max']:6g} {_pct(p['error']):>10s} {_pct(p['error_unbounded']):>10s} "
+                f"{p['steps']:>6d}/{p['steps_unbounded']:<6d} {p['step_speedup']:10.2f}x {sp:>12s}"
             )
     return "\n".join(lines)
 
 
 def plot(report: dict, path) -> None:
-    """Log-log error against wall time: one colour per case, marker per sweep; the grid sweep
-    joined by a line, c_max points labelled."""
+    """Log-log error against wall time (left) and against particle-steps (right, the machine-
+    independent cost): one colour per case, marker per sweep; the grid sweep joined by a line,
+    c_max points labelled with their value."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 5.5), dpi=120)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), dpi=110, sharey=True)
     markers = {"grid": "o", "c_max": "s", "cfl": "^"}
     cases = list(dict.fromkeys(r["case"] for r in report["rows"]))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, case in enumerate(cases):
-        col = colors[i % len(colors)]
-        for sweep, mk in markers.items():
-            pts = [r for r in report["rows"] if r["case"] == case and r["sweep"] == sweep and r["error"]]
-            if not pts:
-                continue
-            w = [max(r["wall_s"], 1e-3) for r in pts]
-            e = [max(r["error"], 1e-6) for r in pts]
-            ls = "-" if sweep == "grid" else "none"
-            ax.plot(
-                w,
-                e,
-                marker=mk,
-                color=col,
-                linestyle=ls,
-                label=f"{case} ({sweep})" if sweep == "grid" else None,
-                markerfacecolor=col if sweep != "c_max" else "white",
-            )
-            if sweep == "c_max":
-                for r, wi, ei in zip(pts, w, e, strict=True):
-                    ax.annotate(
-                        "none" if r["c_max"] is None else f"{r['c_max']:g}",
-                        (wi, ei),
-                        fontsize=7,
-                        xytext=(3, 3),
-                        textcoords="offset points",
-                        color=col,
-                    )
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("wall time of the rollout (s)")
-    ax.set_ylabel("relative error")
-    ax.set_title(
-        "Error against run time (o grid sweep, □ c_max sweep [labels: c_max m/s], △ CFL sweep)", fontsize=9
+    for ax, xkey in zip(axes, ("wall", "work"), strict=True):
+        for i, case in enumerate(cases):
+            col = colors[i % len(colors)]
+            for sweep, mk in markers.items():
+                pts = [r for r in report["rows"] if r["case"] == case and r["sweep"] == sweep and r["error"]]
+                if not pts:
+                    continue
+                if xkey == "wall":
+                    xs = [max(r["wall_s"], 1e-3) for r in pts]
+                else:
+                    xs = [max(r["steps"] * r["particles"], 1) for r in pts]
+                e = [max(r["error"], 1e-6) for r in pts]
+                ax.plot(
+                    xs,
+                    e,
+                    marker=mk,
+                    color=col,
+                    linestyle="-" if sweep == "grid" else "none",
+                    label=case if sweep == "grid" else None,
+                    markerfacecolor=col if sweep != "c_max" else "white",
+                )
+                if sweep == "c_max":
+                    for r, xi, ei in zip(pts, xs, e, strict=True):
+                        ax.annotate(
+                            "none" if r["c_max"] is None else f"{r['c_max']:g}",
+                            (xi, ei),
+                            fontsize=7,
+                            xytext=(3, 3),
+                            textcoords="offset points",
+                            color=col,
+                        )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.set_xlabel(
+            "wall time of the rollout (s)" if xkey == "wall" else "particle-steps (particles x steps)"
+        )
+    axes[0].set_ylabel("relative error")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(
+        "Error against run time: o grid sweep (line), \u25a1 c_max sweep (label: c_max in m/s), "
+        "\u25b3 CFL sweep",
+        fontsize=10,
     )
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

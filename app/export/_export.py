@@ -179,10 +179,16 @@ def render_videos(
         wt = VideoWriter(tv, W, H, fps) if tv is not None else None
         wd = VideoWriter(dv, W, H, fps) if dv is not None else None
         try:
+            last_key = None
             for k in range(frames):
                 t0 = time.perf_counter()
-                rgb, depth = renderer.render(frame_positions(k), colors)
-                gray = depth_to_gray(depth, near, far) if wd is not None else None
+                # a frame that shows the same instant as the previous one (the held last frame of a
+                # shorter rollout) reuses its images
+                key = (int(i0[k]), int(i1[k]), round(float(w[k]), 9))
+                if key != last_key:
+                    rgb, depth = renderer.render(frame_positions(k), colors)
+                    gray = depth_to_gray(depth, near, far) if wd is not None else None
+                    last_key = key
                 t1 = time.perf_counter()
                 if wt is not None:
                     wt.write(rgb)

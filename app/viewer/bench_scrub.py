@@ -134,7 +134,13 @@ def synthetic_rollout(x0: np.ndarray, fields, frames: int, fps: float = 24.0) ->
     )
 
 
-def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_ms: float = 10_000) -> dict:
+def run(
+    particles: int = 30_000,
+    frames: int = 121,
+    switches: int = 60,
+    timeout_ms: float = 10_000,
+    viewport: tuple[int, int] = (1280, 800),
+) -> dict:
     from playwright.sync_api import sync_playwright
 
     from app.viewer.app import make_app
@@ -152,7 +158,7 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
         studio.result = synthetic_rollout(studio.particles.x, studio.fields, frames)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
             page.goto(f"http://127.0.0.1:{port}")
             page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
             page.wait_for_function(JS_HAS, arg="/particles", timeout=60_000)
@@ -229,6 +235,7 @@ def run(particles: int = 30_000, frames: int = 121, switches: int = 60, timeout_
             "upload_mb": float(frames * studio.particles.n * 15 / 1e6),
             "prepare_s": prep_s,
             "browser": f"chromium {version} headless, --disable-gpu (software WebGL)",
+            "viewport": list(viewport),
             "load_average": os.getloadavg(),
             "cpus": os.cpu_count(),
             "threshold_ms": 50.0,
@@ -262,17 +269,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=121)
     ap.add_argument("--switches", type=int, default=60)
     ap.add_argument("--out", default="test-artifacts/bench_scrub.json")
+    ap.add_argument("--viewport", default="1280x800", help="browser window WxH")
     a = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():
         print(f"{CHROMIUM} is missing", file=sys.stderr)
         return 1
-    res = run(a.particles, a.frames, a.switches)
+    w, h = (int(v) for v in a.viewport.lower().split("x"))
+    res = run(a.particles, a.frames, a.switches, viewport=(w, h))
     from app.io import write_json_atomic
 
     write_json_atomic(a.out, res)
     print(
         f"scrub: {res['particles']} particles x {res['frames']} frames ({res['upload_mb']:.0f} MB uploaded "
-        f"in {res['upload_s']:.1f} s); {res['browser']}; load average {res['load_average'][0]:.1f} "
+        f"in {res['upload_s']:.1f} s); {res['browser']}, {res['viewport'][0]}x{res['viewport'][1]}; "
+        f"load average {res['load_average'][0]:.1f} "
         f"on {res['cpus']} cpus"
     )
     for view, vv in res["views"].items():

@@ -1,7 +1,14 @@
 """Elastic: fixed-corotated hyperelasticity (Stomakhin et al. 2012).
 
-Kirchhoff stress tau = 2 mu (F - R) F^T + lambda J (J - 1) I, with R the rotation of the polar
-decomposition F = R S and J = det F. Robust to inversion; no plasticity.
+Kirchhoff stress tau = 2 mu (F - R) F^T + lambda J (J - 1) I, with R the rotation closest to F
+(the polar rotation; for an inverted F the proper rotation that maximizes tr(R^T F), as the
+sign-corrected SVD gives) and J = det F. Robust to inversion; no plasticity.
+
+R is found by the iterative rotation extraction of Müller et al. 2016 ("A Robust Method to
+Extract the Rotational Part of Deformations"), warm-started from each particle's rotation of the
+previous step (a quaternion kept in the state): one or two iterations per step instead of a full
+3x3 SVD, which was about 97% of the constitutive cost on the CPU. Inverted or nearly flat
+elements (J < J_FAST_MIN) still take the SVD.
 """
 
 import os
@@ -9,10 +16,101 @@ import os
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 import taichi as ti  # noqa: E402
 
+#: Iteration limit of the rotation extraction (it stops when the correction is below ROT_TOL;
+#: warm-started, one or two iterations; from the identity, up to about 20 for a half turn).
+ROT_ITERS = 24
+ROT_TOL = 1e-6
+#: Below this J (inverted or nearly flat elements, where the iteration converges slowly) R comes
+#: from the full SVD, whose sign convention puts the reflection on the smallest stretch.
+J_FAST_MIN = 0.05
+
 
 @ti.func
-def kirchhoff(F, mu, la):
-    """F: 3x3 deformation gradient; mu, lambda: Lamé parameters (Pa). Returns tau (3x3, Pa)."""
+def quat_to_mat(q):
+    """Rotation matrix of the unit quaternion q = (w, x, y, z)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ti.Matrix(
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    )
+
+
+@ti.func
+def extract_rotation(A, q0):
+    """Unit quaternion of the rotation closest to A, iterated from the guess q:
+    omega = sum_i r_i x a_i / (|sum_i r_i . a_i| + eps) (r_i, a_i the columns of R(q) and A),
+    q <- rot(|omega|, omega / |omega|) q, until |omega| < ROT_TOL."""
+    q = q0 / q0.norm()
+    for _ in range(ROT_ITERS):
+        R = quat_to_mat(q)
+        num = ti.Vector([0.0, 0.0, 0.0])
+        den = 0.0
+        for c in ti.static(range(3)):
+            r = ti.Vector([R[0, c], R[1, c], R[2, c]])
+            a = ti.Vector([A[0, c], A[1, c], A[2, c]])
+            num += r.cross(a)
+            den += r.dot(a)
+        omega = num / (ti.abs(den) + 1e-9)
+        w = omega.norm()
+        if w < ROT_TOL:
+            break
+        axis = omega / w
+        h = 0.5 * w
+        s = ti.sin(h)
+        dw = ti.cos(h)
+        dv = axis * s
+        qv = ti.Vector([q[1], q[2], q[3]])
+        nw = dw * q[0] - dv.dot(qv)
+        nv = dw * qv + q[0] * dv + dv.cross(qv)
+        q = ti.Vector([nw, nv[0], nv[1], nv[2]])
+        q = q / q.norm()
+    return q
+
+
+@ti.func
+def mat_to_quat(R):
+    """Unit quaternion (w, x, y, z) of the rotation matrix R (Shepperd's branches)."""
+    q = ti.Vector([1.0, 0.0, 0.0, 0.0])
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = 2.0 * ti.sqrt(tr + 1.0)
+        q = ti.Vector([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * ti.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = ti.Vector([(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * ti.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = ti.Vector([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s])
+    else:
+        s = 2.0 * ti.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = ti.Vector([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
+    return q / q.norm()
+
+
+@ti.func
+def kirchhoff(F, mu, la, q0):
+    """F: 3x3 deformation gradient; mu, lambda: Lamé parameters (Pa); q0: the particle's rotation
+    quaternion of the previous step. Returns (tau 3x3 Pa, the rotation quaternion of F)."""
+    J = F.determinant()
+    q = q0
+    R = ti.Matrix.identity(ti.f32, 3)
+    if J > J_FAST_MIN:
+        q = extract_rotation(F, q0)
+        R = quat_to_mat(q)
+    else:
+        U, _sig, V = ti.svd(F)
+        R = U @ V.transpose()
+        q = mat_to_quat(R)
+    tau = 2.0 * mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
+    return tau, q
+
+
+@ti.func
+def kirchhoff_svd(F, mu, la):
+    """The same stress with R from a full SVD (F = U S V^T, R = U V^T); the reference."""
     U, sig, V = ti.svd(F)
     R = U @ V.transpose()
     J = sig[0, 0] * sig[1, 1] * sig[2, 2]

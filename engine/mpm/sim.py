@@ -45,6 +45,12 @@ def fit_domain(x: np.ndarray, spacing: float, scene: Scene) -> tuple[np.ndarray,
     return out_lo, out_hi
 
 
+def _identity_quats(n: int) -> np.ndarray:
+    q = np.zeros((n, 4), np.float32)
+    q[:, 0] = 1.0
+    return q
+
+
 def _dp_alpha(phi_deg: np.ndarray) -> np.ndarray:
     """Drucker–Prager cone coefficient alpha = sqrt(2/3) 2 sin(phi) / (3 - sin(phi))."""
     phi = np.where(phi_deg > 0, phi_deg, 30.0)
@@ -120,6 +126,7 @@ class MPMSimulation:
         s.C.from_numpy(np.zeros((self.n, 3, 3), np.float32))
         s.F.from_numpy(np.tile(np.eye(3, dtype=np.float32), (self.n, 1, 1)))
         s.q.from_numpy(np.zeros(self.n, np.float32))
+        s.rq.from_numpy(_identity_quats(self.n))
         s.vol0.from_numpy(np.ascontiguousarray(particles.volume, dtype=np.float32))
         s.fric.from_numpy(fric_p)
         s.body.from_numpy(obj)
@@ -286,6 +293,10 @@ class MPMSimulation:
         q[idx] = 0.0
         s.F.from_numpy(F)
         s.q.from_numpy(q)
+        if k.size:
+            rot = s.rq.to_numpy()
+            rot[k] = (1.0, 0.0, 0.0, 0.0)
+            s.rq.from_numpy(rot)
         s.mat.from_numpy(new.astype(np.int32))
         self._mat_last = new.copy()
         self._n_rigid = int(np.count_nonzero(new == RIGID))
@@ -351,7 +362,8 @@ class MPMSimulation:
 
     def get_state(self) -> dict:
         """Copies of the state arrays: x, v (N,3) float32; C, F (N,3,3) float32; q (N,) float32;
-        material (N,) int8 (the material the state was last stepped with)."""
+        rot (N,4) float32 (elastic particles' rotation quaternion, the warm start of the next
+        step); material (N,) int8 (the material the state was last stepped with)."""
         s = self.solver
         return {
             "x": s.x.to_numpy(),
@@ -359,6 +371,7 @@ class MPMSimulation:
             "C": s.C.to_numpy(),
             "F": s.F.to_numpy(),
             "q": s.q.to_numpy(),
+            "rot": s.rq.to_numpy(),
             "material": self._mat_last.copy(),
         }
 
@@ -370,6 +383,10 @@ class MPMSimulation:
         s.C.from_numpy(np.ascontiguousarray(state["C"], dtype=np.float32))
         s.F.from_numpy(np.ascontiguousarray(state["F"], dtype=np.float32))
         s.q.from_numpy(np.ascontiguousarray(state["q"], dtype=np.float32))
+        rot = state.get("rot")
+        s.rq.from_numpy(
+            _identity_quats(self.n) if rot is None else np.ascontiguousarray(rot, dtype=np.float32)
+        )
         mat = np.asarray(state["material"], dtype=np.int8)
         if not np.array_equal(mat, self._mat_last):
             self._mat_last = mat.copy()

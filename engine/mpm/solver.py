@@ -19,8 +19,9 @@ pinned, accel) is an array, never a constant.
 
 Array layout (N particles, B body slots, grid X x Y x Z nodes):
   x, v: (N,) vec3 m, m/s; C: (N,) mat3 1/s; F: (N,) mat3; q: (N,) f32 plastic state (sand volume
-  correction, metal accumulated plastic strain); vol0: (N,) f32 m^3; extra: (N,) vec4 (yield
-  stress Pa, hardening modulus Pa, Drucker-Prager alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
+  correction, metal accumulated plastic strain); rq: (N,) vec4 elastic rotation quaternion;
+  vol0: (N,) f32 m^3; extra: (N,) vec4 (yield stress Pa, hardening modulus Pa, Drucker-Prager
+  alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
   prm: (N,) vec3 (E Pa, nu, rho kg/m^3); mat, pin: (N,) i32; acc, imp: (N,) vec3;
   grid: (X,Y,Z) vec4 (momentum or velocity xyz, mass); gpin: (X,Y,Z) i32; gmu: (X,Y,Z) f32;
   geo: (16,) f32, see GEO_*. The G2P reductions are 0-D fields (R_*).
@@ -188,6 +189,7 @@ def _constitutive(
     C: ti.template(),
     F: ti.template(),
     q: ti.template(),
+    rq: ti.template(),
     vol0: ti.template(),
     extra: ti.template(),
     prm: ti.template(),
@@ -216,7 +218,9 @@ def _constitutive(
     la = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
     if ti.static(cfg & (1 << ELASTIC)):
         if _is(m, ELASTIC, cfg):
-            tau = elastic.kirchhoff(Fp, mu, la)
+            qr = ti.Vector([1.0, 0.0, 0.0, 0.0])
+            tau, qr = elastic.kirchhoff(Fp, mu, la, rq[p])
+            rq[p] = qr
     if ti.static(cfg & (1 << PLASTIC)):
         if _is(m, PLASTIC, cfg):
             ex = extra[p]
@@ -294,6 +298,7 @@ def p2g(
     C: nd,
     F: nd,
     q: nd,
+    rq: nd,
     vol0: nd,
     extra: nd,
     fric: nd,
@@ -318,7 +323,7 @@ def p2g(
     ground_g = geo[GEO_GROUND]
     for p in range(n):
         affine, mv, mass = _constitutive(
-            p, v, C, F, q, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
+            p, v, C, F, q, rq, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
         )
         _scatter(
             p, x[p], affine, mv, mass, fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g, has_pin, cfg
@@ -331,6 +336,7 @@ def p2g_stress(
     C: nd,
     F: nd,
     q: nd,
+    rq: nd,
     vol0: nd,
     extra: nd,
     prm: nd,
@@ -348,7 +354,7 @@ def p2g_stress(
     inv_dx = geo[GEO_INV_DX]
     for p in range(n):
         affine, mv, mass = _constitutive(
-            p, v, C, F, q, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
+            p, v, C, F, q, rq, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
         )
         A[p] = affine
         P4[p] = ti.Vector([mv[0], mv[1], mv[2], mass])
@@ -697,6 +703,7 @@ class MPMSolver:
         # State
         self.x, self.v, self.C, self.F = V3(), V3(), M3(), M3()
         self.q = ti.ndarray(f32, N)
+        self.rq = ti.Vector.ndarray(4, f32, N)  # elastic: rotation of F as a quaternion (w, x, y, z)
         # Model
         self.vol0 = ti.ndarray(f32, N)
         self.extra = ti.Vector.ndarray(4, f32, N)
@@ -757,6 +764,7 @@ class MPMSolver:
                 self.C,
                 self.F,
                 self.q,
+                self.rq,
                 self.vol0,
                 self.extra,
                 self.prm,
@@ -791,6 +799,7 @@ class MPMSolver:
                 self.C,
                 self.F,
                 self.q,
+                self.rq,
                 self.vol0,
                 self.extra,
                 self.fric,

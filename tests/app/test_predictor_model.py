@@ -65,7 +65,7 @@ def test_forward_shapes_and_assignment_rows():
     assert out["reg"].shape == (B, N, 3)
     assert out["assignment"].shape == (B, N, K)
     np.testing.assert_allclose(out["assignment"].sum(-1).detach().numpy(), 1.0, atol=1e-5)
-    assert float(out["assignment"][0, :, 2].max()) < 1e-6  # a padded prompt gets no weight
+    assert float(out["assignment"][0, :, 2].max().detach()) < 1e-6  # a padded prompt gets no weight
     assert torch.isfinite(out["reg"]).all() and torch.isfinite(out["logits"]).all()
 
 

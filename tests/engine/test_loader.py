@@ -358,7 +358,7 @@ BAD = [
     (K + "    parts: {blade: 5}\n", ["parts.blade", "part prompt"]),
     (H + "    parts: {a: x, b: y}\n", ["single geometry", "one part"]),
     # pinned
-    (K + "    pinned: hndle\n", ["pinned[0]", "did you mean 'handle'"]),
+    (K + "    pinned: hndle\n", ["pinned: part", "did you mean 'handle'"]),
     (K + "    pinned: [handle, handle]\n", ["pinned[1]", "listed twice"]),
     (K + "    pinned: [null]\n", ["pinned[0]", "part name"]),
     (K + "    pinned: {handle: true}\n", ["pinned", "true, false or a list"]),
@@ -374,6 +374,11 @@ BAD = [
     (H + "sim: {domain: [null, [1, 1, 1]]}\n", ["sim.domain[0]"]),
     (H + "sim: {domain: {min: [0, 0, 0], max: [1, 1, 1]}}\n", ["sim.domain"]),
     (H + "sim: {domain: [[0, 0, 0], [1, 0, 1]]}\n", ["max must exceed"]),
+    # unknown keys written the way people name them
+    (K + "    parts: {blade: {density: 7850}}\n", ["unknown key 'density'", "did you mean 'rho'"]),
+    (K + "    parts: {blade: {youngs_modulus: 1e9}}\n", ["did you mean 'E'"]),
+    (K + "    parts: {blade: {poisson: 0.3}}\n", ["did you mean 'nu'"]),
+    (K + "    fixed: true\n", ["unknown key 'fixed'", "did you mean 'pinned'"]),
     # duplicate names
     ("objects:\n  - &o {name: a, mesh: meshes/cube.stl}\n  - *o\n", ["duplicate object name 'a'"]),
     # mesh files

@@ -3,8 +3,6 @@
 Particles are numpy boxes (engine.mpm.boxes), no meshes.
 """
 
-from __future__ import annotations
-
 import dataclasses
 
 import numpy as np
@@ -50,6 +48,7 @@ def test_free_fall_matches_closed_form():
     exact = 0.5 * G * r.times**2
     k = r.times > 0.1
     rel = np.abs(drop[k] - exact[k]) / exact[k]
+    print(f"free fall: largest relative error of the fall distance {rel.max():.4f}")
     assert rel.max() < 0.02, rel
     # no spread sideways in free fall
     assert np.ptp(r.positions[-1, :, 0]) == pytest.approx(np.ptp(r.positions[0, :, 0]), rel=0.02)
@@ -85,6 +84,7 @@ def test_bar_axial_vibration_period():
     # crossing times (linear interpolation), mean spacing = period
     tc = r.times[up] + (r.times[1] - r.times[0]) * (-s[up] / (s[up + 1] - s[up]))
     T = float(np.mean(np.diff(tc)))
+    print(f"bar: period {T:.4f} s vs 4L/c = {T_exact:.4f} s; tip swing {z.max() - z.min():.4f} m")
     assert abs(T - T_exact) / T_exact < 0.10, (T, T_exact)
     # amplitude: the static stretch rho g L^2 / (2E), the tip swinging about it to twice
     static = rho * G * L**2 / (2 * E)
@@ -116,6 +116,7 @@ def test_momentum_conserved_in_collision():
     assert any(1 in ci.touching[0] and 0 in ci.touching[1] for ci in touch)
     assert 1 not in touch[0].touching[0]
     p1 = (m[:, None] * v).sum(axis=0)
+    print(f"collision: momentum relative error {np.linalg.norm(p1 - p0) / np.linalg.norm(p0):.2e}")
     assert np.linalg.norm(p1 - p0) / np.linalg.norm(p0) < 0.01
     vb = v[p.object == 1, 0].mean()
     assert vb > 0.5, "block b was not struck"
@@ -323,6 +324,7 @@ def test_rigid_body_spins_with_constant_angular_velocity():
     for _ in range(steps):
         sim.step(c, dt)
     x = sim.positions()
+    print(f"rigid spin: w after kick {w1:.4f}, after 90 deg {omega_z():.4f} rad/s")
     assert omega_z() == pytest.approx(w1, rel=0.02)
     # turned by about 90 degrees: the long side now lies along y
     assert np.ptp(x[:, 1]) > 1.5 * np.ptp(x[:, 0])
@@ -357,3 +359,67 @@ def test_plastic_deforms_permanently_elastic_recovers():
     assert heights["elastic"] > 0.9, heights
     heights = drop(["metal"], 2e11, 7850.0)
     assert heights["metal"] > 0.97, heights
+
+
+def test_rotation_extraction_matches_svd_stress():
+    """The fixed-corotated stress with R from the rotation extraction equals the SVD-based one:
+    random rotations (up to 180 degrees) of stretched F started cold from the identity, and
+    inverted F (det F < 0) started warm from a guess within 30 degrees, as in a rollout where R
+    moves a little per step."""
+    import taichi as ti
+
+    from engine.mpm import elastic
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+    rng = np.random.default_rng(0)
+
+    def rot(a):
+        th = np.linalg.norm(a)
+        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]) / th
+        return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K, a / th, th
+
+    n = 400
+    Fs, q0 = [], []
+    for i in range(n):
+        a = rng.normal(size=3)
+        a *= rng.uniform(0.01, np.pi) / np.linalg.norm(a)
+        R, axis, th = rot(a)
+        S = np.diag(rng.uniform(0.5, 1.6, 3))
+        guess = np.array([1.0, 0, 0, 0])
+        if i % 2:
+            S = np.diag(np.sort(rng.uniform(0.2, 1.5, 3))[::-1]) * np.array([1, 1, -1])  # inverted
+            b = rng.normal(size=3)
+            b *= rng.uniform(0.01, np.radians(30)) / np.linalg.norm(b)
+            Rg = rot(b)[0] @ R
+            w = np.sqrt(max(1e-12, 1 + np.trace(Rg))) / 2
+            guess = np.array(
+                [
+                    w,
+                    (Rg[2, 1] - Rg[1, 2]) / (4 * w),
+                    (Rg[0, 2] - Rg[2, 0]) / (4 * w),
+                    (Rg[1, 0] - Rg[0, 1]) / (4 * w),
+                ]
+            )
+        U = rot(rng.normal(size=3))[0]
+        Fs.append(R @ U @ S @ U.T)
+        q0.append(guess)
+    F = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    F.from_numpy(np.asarray(Fs, np.float32))
+    Q = ti.Vector.ndarray(4, ti.f32, n)
+    Q.from_numpy(np.asarray(q0, np.float32))
+    out = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    ref = ti.Matrix.ndarray(3, 3, ti.f32, n)
+
+    @ti.kernel
+    def run(F: ti.types.ndarray(), Q: ti.types.ndarray(), out: ti.types.ndarray(), ref: ti.types.ndarray()):
+        for p in range(F.shape[0]):
+            tau, _q = elastic.kirchhoff(F[p], 1.0, 1.0, Q[p])
+            out[p] = tau
+            ref[p] = elastic.kirchhoff_svd(F[p], 1.0, 1.0)
+
+    run(F, Q, out, ref)
+    a, b = out.to_numpy(), ref.to_numpy()
+    err = np.abs(a - b).max(axis=(1, 2)) / np.maximum(1.0, np.abs(b).max(axis=(1, 2)))
+    print(f"rotation extraction vs SVD: largest relative stress difference {err.max():.2e}")
+    assert err.max() < 1e-3, np.nonzero(err > 1e-3)
