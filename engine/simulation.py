@@ -40,10 +40,10 @@ def make_simulation(
     mats = materials_in_use(fields, materials_used)
     if mats == {RIGID}:
         try:
-            from .rigid import RigidSimulation  # type: ignore[attr-defined]
-        except ImportError:
-            RigidSimulation = None  # noqa: N806  (the rigid solver is not there yet)
-        if RigidSimulation is not None:
+            from .rigid import RigidSimulation
+        except ImportError:  # the rigid solver is not there: the MPM path handles rigid too
+            pass
+        else:
             return RigidSimulation(particles, fields, scene)
     from .mpm import MPMSimulation
 

@@ -22,6 +22,9 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("which", choices=BENCHES, help="which report")
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for <which>.json and <which>.png")
     parser.add_argument("--quick", action="store_true", help="tiny grids, few cases (for tests)")
+    parser.add_argument(
+        "--arch", choices=("cpu", "cuda", "auto"), default="cpu", help="Taichi backend (default cpu)"
+    )
     return parser
 
 
@@ -59,6 +62,9 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print) -> di
 
 def run_bench(args: argparse.Namespace) -> int:
     """Run the bench command; exit 0 done, 1 when a stability case ends non-finite or outside."""
+    import os
+
+    os.environ["PHYSCHOREO_BENCH_ARCH"] = getattr(args, "arch", "cpu") or "cpu"
     report = run_report(args.which, args.out, quick=args.quick, log=lambda s: print(s, flush=True))
     print(report["table"])
     out = Path(args.out)

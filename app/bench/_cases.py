@@ -201,6 +201,8 @@ def run(
     f = fields if fields is not None else b.fields
     ctrl = controller if controller is not None else StaticController(b.particles, f, b.scene)
     old_cfl = getattr(sim, "cfl", None)
+    if cfl is not None and old_cfl is None and abs(cfl - b.scene.sim.cfl) > 1e-12:
+        raise RuntimeError(f"{type(sim).__name__} has no CFL number to sweep")
     if cfl is not None and old_cfl is not None:
         sim.cfl = float(cfl)
     mass = f.rho.astype(np.float64) * b.particles.volume.astype(np.float64)
@@ -253,7 +255,14 @@ def with_c_max(scene: Scene, c_max: float | None) -> Scene:
     return replace(scene, sim=replace(scene.sim, c_max=c_max))
 
 
+def bench_arch() -> str:
+    """Taichi backend of the benchmarks: $PHYSCHOREO_BENCH_ARCH (set by `bench --arch`), default cpu."""
+    import os
+
+    return os.environ.get("PHYSCHOREO_BENCH_ARCH", "cpu")
+
+
 def sim_config(**kw) -> SimConfig:
-    """SimConfig for benchmarks: CPU backend, no particle-count limit; keywords override."""
-    base = SimConfig(arch="cpu", max_particles=10_000_000)
+    """SimConfig for benchmarks: the bench backend, no particle-count limit; keywords override."""
+    base = SimConfig(arch=bench_arch(), max_particles=10_000_000)
     return replace(base, **kw)

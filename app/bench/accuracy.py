@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ._cases import Box, Built, build, run, sim_config, with_c_max
+from ._cases import Box, Built, bench_arch, build, run, sim_config, with_c_max
 
 G = 9.81
 BASE_CFL = 0.4
@@ -262,7 +262,7 @@ def run_accuracy(
         repeats = 1 if quick else 2
     from engine.runtime import init_taichi
 
-    backend = init_taichi("cpu")
+    backend = init_taichi(bench_arch())
     names = cases or (QUICK_CASES if quick else tuple(CASES))
     rows: list[dict] = []
     layouts: list[dict] = []

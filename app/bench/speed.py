@@ -106,10 +106,10 @@ def measure(n: int, grid: int, work: float) -> dict:
     from engine.control import StaticController
     from engine.runtime import init_taichi
 
-    from ._cases import build
+    from ._cases import bench_arch, build
     from ._reference import ReferenceMPM
 
-    backend = init_taichi("cpu")
+    backend = init_taichi(bench_arch())
     boxes, cfg, spacing = block_layout(n, grid)
     rss0 = _vm("VmHWM")
     cur0 = _vm("VmRSS")

@@ -23,7 +23,7 @@ import numpy as np
 
 from engine.materials import DEFAULT_PROPS, MATERIAL_ID, MATERIALS
 
-from ._cases import Box, Built, build, run, sim_config, with_c_max
+from ._cases import Box, Built, bench_arch, build, run, sim_config, with_c_max
 
 DURATION = 0.15
 FPS = 40.0
@@ -221,7 +221,7 @@ def run_case(b: Built, case: StabCase) -> dict:
 def run_stability(quick: bool = False, log=print) -> dict:
     from engine.runtime import init_taichi
 
-    backend = init_taichi("cpu")
+    backend = init_taichi(bench_arch())
     t_start = time.perf_counter()
     boxes, cfg, spacing = layout(quick)
     b = build(boxes, cfg, spacing, materials_used=list(MATERIALS))

@@ -10,7 +10,8 @@ Entities, all on the timeline "time" (seconds, a duration):
   differences, masses rho x volume);
 - ``stats/dt`` (s) scalar: the solver step of each frame when trajectory.npz has ``dt``
   (F,), otherwise the mean step (frame interval x frames / steps) from report.json;
-- ``events``: a TextLog line at each keyframe event and at a divergence (from report.json).
+- ``events``: a TextLog line at each timeline event of report.json (described from the timeline
+  file it names: target, set, impulse, ...) and at a divergence.
 """
 
 from __future__ import annotations
@@ -47,16 +48,52 @@ def estimate_energy(traj: Trajectory, spacing: float, gravity: float = 9.81) -> 
     return {"kinetic": ke, "potential": pe, "total": ke + pe}
 
 
+def _timeline_keyframes(report: dict[str, Any]) -> list:
+    """The keyframes of the rollout's timeline file (report.json "timeline"), [] if unreadable."""
+    path = report.get("timeline")
+    if not path:
+        return []
+    try:
+        from engine.yamlio import load_yaml
+
+        data, _ = load_yaml(path)
+        kfs = data.get("keyframes") if isinstance(data, dict) else None
+        return kfs if isinstance(kfs, list) else []
+    except Exception:  # noqa: BLE001 (a label detail: the event is logged without it)
+        return []
+
+
+def _describe(kf: dict) -> str:
+    parts = []
+    for key in ("target", "region", "set", "impulse", "acceleration", "gravity", "pinned", "tau", "when"):
+        if key in kf:
+            parts.append(f"{key} {kf[key]}")
+    return ", ".join(parts)
+
+
 def _events(report: dict[str, Any]) -> list[tuple[float, str]]:
+    """(t, text) of the timeline events (report.json "events": {"index", "line", "t"}, described
+    from the timeline file when it can be read) and of a divergence."""
     out: list[tuple[float, str]] = []
+    kfs = _timeline_keyframes(report)
     for key in ("events", "keyframes"):
         for ev in report.get(key) or []:
-            if isinstance(ev, dict) and isinstance(ev.get("t"), int | float):
-                what = {k: v for k, v in ev.items() if k != "t"}
-                out.append((float(ev["t"]), f"{key[:-1]}: {what}"))
+            if not (isinstance(ev, dict) and isinstance(ev.get("t"), int | float)):
+                continue
+            i = ev.get("index")
+            label = f"keyframe {i}" if isinstance(i, int) else "event"
+            if isinstance(ev.get("line"), int):
+                label += f" (line {ev['line']})"
+            if isinstance(i, int) and 0 <= i < len(kfs) and isinstance(kfs[i], dict):
+                text = _describe(kfs[i])
+            else:
+                text = ", ".join(f"{k} {v}" for k, v in ev.items() if k not in ("t", "index", "line"))
+            out.append((float(ev["t"]), f"{label}: {text}" if text else label))
     div = report.get("diverged")
-    if isinstance(div, dict) and isinstance(div.get("t"), int | float):
-        out.append((float(div["t"]), f"diverged: {div}"))
+    if isinstance(div, dict):
+        t = div.get("time", div.get("t"))
+        if isinstance(t, int | float):
+            out.append((float(t), f"diverged: {div.get('reason', div)}"))
     return sorted(out, key=lambda e: e[0])
 
 

@@ -42,7 +42,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
         default=None,
         help="reuse the frozen segmentation prior of this checkpoint instead of pre-training one",
     )
-    p.add_argument("--device", default="cpu", help="accepted for symmetry; training runs on the CPU here")
+    p.add_argument("--device", default=None, help="torch device: cpu (default) or cuda")
 
 
 def train_config_from_args(args):
@@ -53,7 +53,7 @@ def train_config_from_args(args):
     if args.config == "paper":
         tc.model = ModelConfig.paper()
         tc.max_epochs, tc.samples_per_epoch, tc.max_minutes, tc.seg_steps = 100, 7600, 600.0, 2000
-    for name in ("max_minutes", "max_epochs", "samples_per_epoch", "seg_steps", "batch", "threads"):
+    for name in ("max_minutes", "max_epochs", "samples_per_epoch", "seg_steps", "batch", "threads", "device"):
         v = getattr(args, name, None)
         if v is not None:
             setattr(tc, name, v)

@@ -50,6 +50,7 @@ class TrainConfig:
     p_region_partial: float = 0.2  # the rest: no region (assignment alone decides)
     text_noise: float = 0.01
     threads: int = 2
+    device: str = "cpu"  # "cuda" for the paper configuration on a GPU
     weights: LossWeights = field(default_factory=LossWeights)
     model: ModelConfig = field(default_factory=ModelConfig.cpu)
 
@@ -90,7 +91,8 @@ class Data:
         idx = np.arange(S) if indices is None else np.unique(np.asarray(indices))
         for s in range(0, len(idx), 128):
             it = torch.as_tensor(idx[s : s + 128])
-            self.seg[it] = seg(self.points[it]).half()
+            dev = next(seg.parameters()).device
+            self.seg[it] = seg(self.points[it].to(dev)).half().cpu()
         log(f"segmentation features for {len(idx)} samples in {time.time() - t0:.0f}s")
 
 
@@ -194,6 +196,10 @@ def make_batch(
     return out
 
 
+def to_device(batch: dict, device) -> dict:
+    return {k: v.to(device) for k, v in batch.items()}
+
+
 def run_model(model: PhysPredictor, seg: SegPriorEncoder | None, batch: dict, norm: Normalizer) -> dict:
     s = batch.get("seg")
     if model.cfg.use_seg_prior and s is None:
@@ -203,17 +209,19 @@ def run_model(model: PhysPredictor, seg: SegPriorEncoder | None, batch: dict, no
 
 
 # --------------------------------------------------------------------------------------------
-def pretrain_seg(data: Data, cfg: SegConfig, steps: int, batch: int, seed: int, log=print) -> SegPriorEncoder:
+def pretrain_seg(
+    data: Data, cfg: SegConfig, steps: int, batch: int, seed: int, log=print, device: str = "cpu"
+) -> SegPriorEncoder:
     """Contrastive (point-to-part-prototype) pre-training of the segmentation prior on part labels."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed + 17)
-    seg = SegPriorEncoder(cfg)
+    seg = SegPriorEncoder(cfg).to(device)
     opt = torch.optim.AdamW(seg.parameters(), lr=2e-3, weight_decay=1e-4)
     tr = data.ds.indices("train")
     t0 = time.time()
     for step in range(steps):
         it = torch.as_tensor(rng.choice(tr, batch, replace=False))
-        pts, lab = data.points[it], data.part[it]
+        pts, lab = data.points[it].to(device), data.part[it].to(device)
         loss = proto_contrast_loss(seg(pts), lab)
         opt.zero_grad()
         loss.backward()
@@ -234,7 +242,7 @@ def evaluate_loss(model, seg, data, idx, tc: TrainConfig, norm, center, seed=123
     tot, n, acc, errs = 0.0, 0, 0.0, np.zeros(3)
     for s in range(0, len(idx), 64):
         b_idx = idx[s : s + 64]
-        batch = make_batch(data, b_idx, model.cfg.n_points, rng, tc, augment=False)
+        batch = to_device(make_batch(data, b_idx, model.cfg.n_points, rng, tc, augment=False), tc.device)
         batch["target"] = norm.encode(batch["target_phys"])
         out = run_model(model, seg, batch, norm)
         w = LossWeights(smooth=0.0, con=0.0, assign=0.0)
@@ -243,7 +251,7 @@ def evaluate_loss(model, seg, data, idx, tc: TrainConfig, norm, center, seed=123
         n += len(b_idx)
         acc += float((out["logits"].argmax(-1) == batch["labels"]).float().mean()) * len(b_idx)
         pv = norm.decode(out["reg"])
-        errs += (pv - batch["target_phys"]).abs().mean((0, 1)).numpy() * len(b_idx)
+        errs += (pv - batch["target_phys"]).abs().mean((0, 1)).cpu().numpy() * len(b_idx)
     model.train()
     return {"loss": tot / n, "acc": acc / n, "logE": errs[0] / n, "nu": errs[1] / n, "logrho": errs[2] / n}
 
@@ -266,7 +274,9 @@ def train(
     norm, center = train_normalizer(ds)
     seg_cfg = SegConfig(out_dim=mc.seg_dim, n_points=mc.n_points)
     if seg is None and mc.use_seg_prior:
-        seg = pretrain_seg(data, seg_cfg, tc.seg_steps, tc.seg_batch, tc.seed, log)
+        seg = pretrain_seg(data, seg_cfg, tc.seg_steps, tc.seg_batch, tc.seed, log, tc.device)
+    if seg is not None:
+        seg = seg.to(tc.device)
     if mc.use_seg_prior and data.seg is None:
         data.attach_seg(seg, log)
     if mc.use_retrieval:
@@ -276,6 +286,7 @@ def train(
         model.set_retrieval(keys, vals)
     else:
         model = PhysPredictor(mc)
+    model = model.to(tc.device)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     steps_per_epoch = max(1, tc.samples_per_epoch // tc.batch)
     total_steps = steps_per_epoch * tc.max_epochs
@@ -305,7 +316,7 @@ def train(
         agg: dict[str, float] = {}
         for s in range(steps_per_epoch):
             b_idx = perm[s * tc.batch : (s + 1) * tc.batch]
-            batch = make_batch(data, b_idx, mc.n_points, rng, tc)
+            batch = to_device(make_batch(data, b_idx, mc.n_points, rng, tc), tc.device)
             batch["target"] = norm.encode(batch["target_phys"])
             out = run_model(model, seg, batch, norm)
             loss, terms = total_loss(
@@ -360,9 +371,9 @@ def _atomic_torch_save(obj, path: Path) -> None:
 def save_checkpoint(path: Path, model, seg, norm: Normalizer, center, hist) -> None:
     ck = {
         "format": "physchoreo-predictor-1",
-        "model": {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()},
+        "model": {k: (v.half() if v.is_floating_point() else v).cpu() for k, v in model.state_dict().items()},
         "model_config": model.cfg.to_dict(),
-        "seg": None if seg is None else {k: v.half() for k, v in seg.state_dict().items()},
+        "seg": None if seg is None else {k: v.half().cpu() for k, v in seg.state_dict().items()},
         "seg_config": None if seg is None else asdict(seg.cfg),
         "normalizer": {"mean": norm.mean, "std": norm.std},
         "contrast_center": center,

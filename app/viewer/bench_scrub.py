@@ -269,13 +269,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=121)
     ap.add_argument("--switches", type=int, default=60)
     ap.add_argument("--out", default="test-artifacts/bench_scrub.json")
-    ap.add_argument("--viewport", default="1280x800", help="browser window WxH")
     a = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():
         print(f"{CHROMIUM} is missing", file=sys.stderr)
         return 1
-    w, h = (int(v) for v in a.viewport.lower().split("x"))
-    res = run(a.particles, a.frames, a.switches, viewport=(w, h))
+    res = run(a.particles, a.frames, a.switches)
     from app.io import write_json_atomic
 
     write_json_atomic(a.out, res)

@@ -243,8 +243,8 @@ class MPMSimulation:
             self._switch_materials(np.asarray(c.material, dtype=np.int8))
         changed = mat_changed
         for k in ("E", "nu", "rho"):
-            a = getattr(c, k)
-            if self._c_raw[k] is None or not np.array_equal(a, self._c_raw[k]):
+            last = self._c_raw[k]
+            if last is None or not np.array_equal(getattr(c, k), last):
                 changed = True
         if changed:
             for k in ("E", "nu", "rho"):
@@ -311,7 +311,7 @@ class MPMSimulation:
         from gravity and accel within cfl dx per step and the viscous diffusion limit."""
         E, nu, rho = control.E, control.nu, control.rho
         same = all(
-            self._c_raw[k] is not None and np.array_equal(getattr(control, k), self._c_raw[k])
+            (last := self._c_raw[k]) is not None and np.array_equal(getattr(control, k), last)
             for k in ("E", "nu", "rho")
         ) and np.array_equal(control.material, self._mat_last)
         if same:

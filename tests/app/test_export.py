@@ -268,7 +268,7 @@ def test_render_speed_50k_121_frames(tmp_path):
     """121 frames of 50k points at 1280x704 (tracking + depth) in well under two minutes."""
     import time
 
-    make_rollout(tmp_path, n=50_000, frames=49)
+    make_rollout(tmp_path, n=50_000, frames=121)  # 121 distinct frames: nothing is held
     t0 = time.perf_counter()
     s = export(tmp_path, video=tmp_path / "v.mp4")
     wall = time.perf_counter() - t0
@@ -287,3 +287,20 @@ def test_non_finite_positions_are_skipped(tmp_path):
     with pytest.warns(UserWarning, match="non-finite"):
         s = export(tmp_path, video=tmp_path / "v.mp4", rrd=tmp_path / "r.rrd", frames=5, size=(64, 48))
     assert s["video"]["frames"] == 5 and s["rrd"]["frames"] == 5
+
+
+def test_rrd_events_are_described_from_the_timeline(tmp_path):
+    make_rollout(tmp_path, n=100, frames=5, events=False)
+    tl = tmp_path / "tl.yaml"
+    tl.write_text("keyframes:\n  - t: 0.1\n    target: cube/right\n    set: {material: fluid}\n")
+    report = {
+        "events": [{"index": 0, "line": 2, "t": 0.1}],
+        "timeline": str(tl),
+        "diverged": {"step": 9, "time": 0.15, "frame": 3, "reason": "non-finite particle state"},
+    }
+    write_json_atomic(tmp_path / "report.json", report)
+    export(tmp_path, rrd=tmp_path / "r.rrd")
+    ev = [str(v[0]) for v in read_rrd_column(tmp_path / "r.rrd", "events", "TextLog:text")]
+    assert len(ev) == 2
+    assert "keyframe 0 (line 2)" in ev[0] and "fluid" in ev[0] and "cube/right" in ev[0]
+    assert "diverged" in ev[1] and "non-finite" in ev[1]
