@@ -31,8 +31,12 @@ def cmd_validate(args) -> int:
         if scene is None:
             problems = list(problems)
         else:
+            from app.viewer.files import load_paint, paint_path, scene_with_painted
             from timeline.loader import read_timeline
 
+            paint = load_paint(paint_path(scene.path))  # painted parts are targets too
+            if paint is not None:
+                scene = scene_with_painted(scene, paint.painted)
             _, tl_problems, tl_warnings = read_timeline(args.timeline, scene)
             problems = list(problems) + list(tl_problems)
             for w in tl_warnings:
@@ -77,10 +81,29 @@ def cmd_simulate(args) -> int:
     return EXIT_OK
 
 
+def demo_workspace(root: Path | None = None) -> Path:
+    """A copy of the bundled default scene (and its meshes) under ./out/demo, made once, so the
+    viewer's edits, autosaves and rollouts never touch the repository's own assets."""
+    import shutil
+
+    root = Path(root) if root is not None else Path.cwd() / "out" / "demo"
+    assets = DEFAULT_SCENE.parent.parent
+    scene = root / "scenes" / DEFAULT_SCENE.name
+    if not scene.exists():
+        (root / "scenes").mkdir(parents=True, exist_ok=True)
+        shutil.copytree(assets / "meshes", root / "meshes", dirs_exist_ok=True)
+        shutil.copy2(DEFAULT_SCENE, scene)
+    return scene
+
+
 def cmd_view(args) -> int:
     from app.viewer import run_viewer
 
-    return run_viewer(args.scene or str(DEFAULT_SCENE), timeline=args.timeline, host=args.host, port=args.port)
+    scene = args.scene
+    if scene is None:
+        scene = str(demo_workspace())
+        print(f"default scene: working copy at {scene}")
+    return run_viewer(scene, timeline=args.timeline, host=args.host, port=args.port)
 
 
 def _add_lazy(sub, name: str, help_: str, module: str, add: str, run: str):

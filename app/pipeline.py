@@ -46,6 +46,7 @@ def prepare(scene: Scene | str | Path) -> Prepared:
             raise InputError([Problem(str(scene.path), None, f"objects[{i}].mesh", str(exc))]) from None
     t1 = time.perf_counter()
     particles = fill_scene(scene, meshes)
+    scene = _apply_paint_sidecar(scene, particles)
     t2 = time.perf_counter()
     if particles.n > scene.sim.max_particles:
         raise InputError(
@@ -62,6 +63,17 @@ def prepare(scene: Scene | str | Path) -> Prepared:
     for w in particles.warnings:
         print(f"warning: {w}", file=sys.stderr)
     return Prepared(scene, meshes, particles, {"mesh_s": t1 - t0, "fill_s": t2 - t1})
+
+
+def _apply_paint_sidecar(scene: Scene, particles: ParticleSet) -> Scene:
+    """Parts painted in the viewer (SCENE.paint.npz beside the scene) become real parts here too,
+    so `simulate`, `predict` and timelines see them as the viewer does."""
+    from app.viewer.files import apply_paint, load_paint, paint_path, scene_with_painted
+
+    paint = load_paint(paint_path(scene.path))
+    if paint is None:
+        return scene
+    return scene_with_painted(scene, apply_paint(particles, paint))
 
 
 def predict_particles(scene: Scene, particles: ParticleSet, checkpoint=None) -> dict[str, np.ndarray]:

@@ -135,6 +135,38 @@ def transfer_labels(paint: Paint, x: np.ndarray, names: list[str], current: np.n
     return np.where(lab >= 0, lab, current).astype(np.int32)
 
 
+def apply_paint(ps, paint: Paint) -> dict[str, str]:
+    """Give the particle set `ps` (in place) the sidecar's labels: painted parts are appended to
+    `ps.part_names`, each particle takes its stored label (never one of another object).
+    Returns the painted parts present, name -> prompt."""
+    names = list(ps.part_names)
+    for full in paint.painted:
+        if full.split("/", 1)[0] in ps.object_names and full not in names:
+            names.append(full)
+    labels = transfer_labels(paint, ps.x, names, ps.part)
+    owner = np.array([ps.object_names.index(n.split("/", 1)[0]) for n in names])
+    ps.part = np.where(owner[labels] == ps.object, labels, ps.part).astype(np.int32)
+    ps.part_names = names
+    return {full: prompt for full, prompt in paint.painted.items() if full in names}
+
+
+def scene_with_painted(scene, painted: dict[str, str]):
+    """The scene with each painted part added to its object as a part with its prompt."""
+    import dataclasses
+
+    from engine.scene import PartSpec
+
+    objs = []
+    for o in scene.objects:
+        extra = tuple(
+            PartSpec(name=full.split("/", 1)[1], prompt=prompt or None)
+            for full, prompt in painted.items()
+            if full.split("/", 1)[0] == o.name and o.part(full.split("/", 1)[1]) is None
+        )
+        objs.append(dataclasses.replace(o, parts=o.parts + extra) if extra else o)
+    return dataclasses.replace(scene, objects=tuple(objs))
+
+
 # ---------------------------------------------------------------------------- scene prompts
 def _leading_comments(text: str) -> str:
     out = []

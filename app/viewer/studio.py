@@ -266,22 +266,9 @@ class Studio:
         paint = files.load_paint(self.paint_path)
         if paint is None:
             return
-        ps = self.particles
-        names = list(ps.part_names)
-        for full in paint.painted:
-            obj = full.split("/", 1)[0]
-            if obj in ps.object_names and full not in names:
-                names.append(full)
-        labels = files.transfer_labels(paint, ps.x, names, ps.part)
-        # a label may only name a part of the particle's own object
-        owner = np.array([ps.object_names.index(n.split("/", 1)[0]) for n in names])
-        labels = np.where(owner[labels] == ps.object, labels, ps.part).astype(np.int32)
-        ps.part = labels
-        ps.part_names = names
-        for full, prompt in paint.painted.items():
-            if full in names:
-                self.painted[full] = prompt
-                self.part_prompts[full] = prompt
+        for full, prompt in files.apply_paint(self.particles, paint).items():
+            self.painted[full] = prompt
+            self.part_prompts[full] = prompt
         self._drop_empty_painted()
 
     def select(self, idx: np.ndarray, mode: str = "add") -> int:

@@ -76,3 +76,15 @@ def test_simulate_bad_scene_is_exit_2(tmp_path):
     p.write_text("objects: []\n")
     r = run("simulate", str(p), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_demo_workspace_copies_the_default_scene(tmp_path):
+    from app.cli import demo_workspace
+    from engine.loader import read_scene
+
+    scene = demo_workspace(tmp_path / "demo")
+    assert scene.exists() and (tmp_path / "demo" / "meshes" / "knife.glb").exists()
+    s, probs = read_scene(scene)
+    assert not probs and str(tmp_path) in str(s.objects[0].mesh)
+    scene.write_text(scene.read_text() + "\n# edited\n")
+    assert "# edited" in demo_workspace(tmp_path / "demo").read_text()  # made once, then kept

@@ -113,3 +113,24 @@ def test_diverged_rollout_keeps_frames_and_exits_3(tmp_path, monkeypatch):
     assert 1 <= z["positions"].shape[0] < 13
     assert np.isfinite(z["positions"]).all()
     assert (out / "last_good_state.npz").exists()
+
+
+def test_painted_parts_from_the_viewer_sidecar_are_parts_everywhere(tmp_path):
+    from app import pipeline
+    from app.cli import main
+    from app.viewer.files import paint_path, save_paint
+
+    scene = small_scene(tmp_path)
+    prep = pipeline.prepare(scene)
+    ps = prep.particles
+    top = ps.x[:, 2] > np.median(ps.x[:, 2])
+    part = ps.part.copy()
+    part[top] = len(ps.part_names)
+    save_paint(paint_path(scene), ps.x, part, [*ps.part_names, "cube/top"], {"cube/top": "a crust of hard candy"})
+    prep2 = pipeline.prepare(scene)
+    assert prep2.particles.part_names == ["cube/body", "cube/top"]
+    assert np.array_equal(prep2.particles.part == 1, top)
+    assert prep2.scene.object("cube").part("top").prompt == "a crust of hard candy"
+    tl = tmp_path / "tl.yaml"
+    tl.write_text("keyframes:\n  - {t: 0.1, target: cube/top, set: {E: 1e5}}\n")
+    assert main(["validate", str(scene), "--timeline", str(tl)]) == 0
