@@ -1,4 +1,9 @@
 # The bundled default scene: a knife falls onto a jelly cube beside a rubber duck and a heap of sand.
+# The knife's values are given; the jelly is fully predicted from its prompts. The duck and the sand
+# give E (and the duck nu) and leave material and density to the predictor: their handbook
+# stiffness (rubber ~1e7 Pa at nu 0.48, sand ~1e8 Pa) has wave speeds of 250-450 m/s, and the
+# shared wave-speed bound at c_max = 30 m/s would then scale every E, the jelly's too, by ~0.004.
+# Remove those E/nu values and raise sim.c_max to simulate handbook stiffness (slower).
 objects:
   - name: knife
     mesh: ../meshes/knife.glb
@@ -20,8 +25,8 @@ objects:
     mesh: ../meshes/duck.glb
     prompt: a yellow rubber duck
     parts:
-      body: a soft rubber body
-      head: a soft rubber head
+      body: {prompt: a soft rubber body, E: 3.0e5, nu: 0.4}
+      head: {prompt: a soft rubber head, E: 3.0e5, nu: 0.4}
       beak: a hard plastic beak
     position: [0.24, 0.12, 0.16]
     velocity: [-0.5, 0.0, 0.0]
@@ -30,7 +35,7 @@ objects:
     mesh: ../meshes/sand_heap.glb
     prompt: a heap of dry sand
     parts:
-      heap: dry fine sand
+      heap: {prompt: dry fine sand, E: 1.0e6}
     position: [-0.24, -0.06, 0.0]
     friction: 0.5
 sim:
