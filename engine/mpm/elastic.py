@@ -9,6 +9,12 @@ Extract the Rotational Part of Deformations"), warm-started from each particle's
 previous step (a quaternion kept in the state): one or two iterations per step instead of a full
 3x3 SVD, which was about 97% of the constitutive cost on the CPU. Inverted or nearly flat
 elements (J < J_FAST_MIN) still take the SVD.
+
+The fixed-corotated energy stays finite as F collapses (stress -> 0 as J -> 0), so an impact
+far above the wave speed can crush an element flat or past flat. ``update`` (the solver's
+model) therefore keeps F's singular values at least SIG_FLOOR: on the SVD branch a flattened or
+inverted F is projected back to U max(Sigma, SIG_FLOOR) V^T (a small loss of stored energy,
+never a gain), so an element keeps a restoring stress and never stays inverted.
 """
 
 import os
@@ -23,6 +29,8 @@ ROT_TOL = 1e-6
 #: Below this J (inverted or nearly flat elements, where the iteration converges slowly) R comes
 #: from the full SVD, whose sign convention puts the reflection on the smallest stretch.
 J_FAST_MIN = 0.05
+#: Smallest singular value ``update`` keeps in F (see above).
+SIG_FLOOR = 0.05
 
 
 @ti.func
@@ -115,3 +123,27 @@ def kirchhoff_svd(F, mu, la):
     R = U @ V.transpose()
     J = sig[0, 0] * sig[1, 1] * sig[2, 2]
     return 2.0 * mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
+
+
+@ti.func
+def update(F, mu, la, q0):
+    """The solver's elastic model: (F, tau, q) with F kept away from flat and inverted shapes
+    (singular values at least SIG_FLOOR when J <= J_FAST_MIN), tau and q as ``kirchhoff`` of
+    that F. For J > J_FAST_MIN, F is returned unchanged and tau, q are ``kirchhoff``'s."""
+    J = F.determinant()
+    Fo = F
+    q = q0
+    R = ti.Matrix.identity(ti.f32, 3)
+    if J > J_FAST_MIN:
+        q = extract_rotation(F, q0)
+        R = quat_to_mat(q)
+    else:
+        U, sig, V = ti.svd(F)
+        for d in ti.static(range(3)):
+            sig[d, d] = ti.max(sig[d, d], SIG_FLOOR)
+        Fo = U @ sig @ V.transpose()
+        J = sig[0, 0] * sig[1, 1] * sig[2, 2]
+        R = U @ V.transpose()
+        q = mat_to_quat(R)
+    tau = 2.0 * mu * (Fo - R) @ Fo.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
+    return Fo, tau, q

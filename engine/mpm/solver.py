@@ -95,14 +95,29 @@ def _origin(geo: ti.template()):
 
 
 @ti.func
-def _reduce(xp, vp, origin, inv_dx):
-    """Active box (B-spline base cells), max speed squared and the non-finite flag."""
+def _speed2(vp, Cp, dx):
+    """Squared speed bound of the particle's APIC velocity field v + C (x - x_p) over a cell:
+    (|v| + dx |C|_F)^2. A CFL dt on it keeps dt |C| <= cfl, so that the deformation update
+    I + dt C can neither invert F nor flip its sign (with a particle speed alone, a layer of
+    particles at rest on the ground can keep an impact's large C and take dt |C| > 1)."""
+    cn = ti.sqrt(
+        Cp[0, 0] * Cp[0, 0] + Cp[0, 1] * Cp[0, 1] + Cp[0, 2] * Cp[0, 2]
+        + Cp[1, 0] * Cp[1, 0] + Cp[1, 1] * Cp[1, 1] + Cp[1, 2] * Cp[1, 2]
+        + Cp[2, 0] * Cp[2, 0] + Cp[2, 1] * Cp[2, 1] + Cp[2, 2] * Cp[2, 2]
+    )
+    s = ti.sqrt(vp.dot(vp)) + dx * cn
+    return s * s
+
+
+@ti.func
+def _reduce(xp, v2, origin, inv_dx):
+    """Active box (B-spline base cells), max squared speed v2 (see _speed2) and the non-finite
+    flag."""
     Xp = (xp - origin) * inv_dx
     base = ti.cast(Xp - 0.5, ti.i32)
     for d in ti.static(range(3)):
         ti.atomic_min(R_LO[d][None], base[d])
         ti.atomic_max(R_HI[d][None], base[d])
-    v2 = vp.dot(vp)
     if not (v2 < 1e30 and xp.dot(xp) < 1e30):
         R_BAD[None] = 1
     else:
@@ -122,12 +137,13 @@ def _clamp_x(xp, geo: ti.template()):
 
 # ---------------------------------------------------------------------- small kernels
 @ti.kernel
-def reduce_all(x: nd, v: nd, geo: nd, n: ti.i32):
+def reduce_all(x: nd, v: nd, C: nd, geo: nd, n: ti.i32):
     """Recompute the reductions from the current particles (after set_state / build)."""
     origin = _origin(geo)
+    dx = geo[GEO_DX]
     inv_dx = geo[GEO_INV_DX]
     for p in range(n):
-        _reduce(x[p], v[p], origin, inv_dx)
+        _reduce(x[p], _speed2(v[p], C[p], dx), origin, inv_dx)
 
 
 @ti.kernel
@@ -219,7 +235,7 @@ def _constitutive(
     if ti.static(cfg & (1 << ELASTIC)):
         if _is(m, ELASTIC, cfg):
             qr = ti.Vector([1.0, 0.0, 0.0, 0.0])
-            tau, qr = elastic.kirchhoff(Fp, mu, la, rq[p])
+            Fp, tau, qr = elastic.update(Fp, mu, la, rq[p])
             rq[p] = qr
     if ti.static(cfg & (1 << PLASTIC)):
         if _is(m, PLASTIC, cfg):
@@ -423,23 +439,36 @@ def grid_update(
             if has_pin:
                 if gpin[I]:
                     v = ti.Vector([0.0, 0.0, 0.0])
-            # Ground plane z = 0: no penetration, Coulomb friction |v_t| -= mu |v_n|.
+            # Ground plane z = 0, a band of nodes: those at and below it get no penetration and
+            # Coulomb friction |v_t| -= mu |v_n|; those strictly below it (inside the ground) keep
+            # no normal velocity out of it either. (A node inside the ground moving up would let a
+            # layer of particles pressed onto the ground keep a compressive APIC velocity field
+            # at zero particle velocity, step after step.)
             if ti.static(cfg & CFG_GROUND):
-                if ti.cast(k, ti.f32) <= ground_g + 1e-4 and v[2] < 0.0:
-                    mu_f = mu_uniform
-                    if ti.static(cfg & CFG_PP_FRICTION):
-                        mu_f = gmu[I] / m
-                    vn = -v[2]
-                    vt = ti.sqrt(v[0] * v[0] + v[1] * v[1])
-                    s = 0.0
-                    if vt > mu_f * vn:
-                        s = 1.0 - mu_f * vn / vt
-                    v = ti.Vector([v[0] * s, v[1] * s, 0.0])
-            # Domain walls: slip, no outward motion.
+                kf = ti.cast(k, ti.f32)
+                if kf <= ground_g + 1e-4:
+                    if v[2] < 0.0:
+                        mu_f = mu_uniform
+                        if ti.static(cfg & CFG_PP_FRICTION):
+                            mu_f = gmu[I] / m
+                        vn = -v[2]
+                        vt = ti.sqrt(v[0] * v[0] + v[1] * v[1])
+                        s = 0.0
+                        if vt > mu_f * vn:
+                            s = 1.0 - mu_f * vn / vt
+                        v = ti.Vector([v[0] * s, v[1] * s, 0.0])
+                    elif kf < ground_g - 1e-4:
+                        v[2] = 0.0
+            # Domain walls, slip: no outward motion on the wall nodes, no normal motion at all
+            # on the padding nodes beyond them (for the same reason as below the ground).
             for d in ti.static(range(3)):
-                if I[d] <= PAD and v[d] < 0.0:
+                if I[d] < PAD:
                     v[d] = 0.0
-                if I[d] >= hi_wall[d] and v[d] > 0.0:
+                elif I[d] == PAD and v[d] < 0.0:
+                    v[d] = 0.0
+                if I[d] > hi_wall[d]:
+                    v[d] = 0.0
+                elif I[d] == hi_wall[d] and v[d] > 0.0:
                     v[d] = 0.0
             grid[I] = ti.Vector([v[0], v[1], v[2], m])
 
@@ -494,7 +523,7 @@ def g2p(
             if not pinned:
                 xp = _clamp_x(xp + dt * new_v, geo)
                 x[p] = xp
-            _reduce(xp, new_v, origin, inv_dx)
+            _reduce(xp, _speed2(new_v, new_C, geo[GEO_DX]), origin, inv_dx)
 
 
 # ---------------------------------------------------------------------- rigid bodies
@@ -601,7 +630,7 @@ def rigid_apply(
             if not pinned:
                 xp = _clamp_x(xp + dt * vp, geo)
                 x[p] = xp
-            _reduce(xp, vp, origin, inv_dx)
+            _reduce(xp, _speed2(vp, C[p], geo[GEO_DX]), origin, inv_dx)
 
 
 # ---------------------------------------------------------------------- contacts
@@ -746,7 +775,7 @@ class MPMSolver:
 
     # ------------------------------------------------------------------ calls
     def reduce_all(self):
-        reduce_all(self.x, self.v, self.geo, self.n)
+        reduce_all(self.x, self.v, self.C, self.geo, self.n)
 
     def read_reductions(self):
         return read_reductions()

@@ -6,6 +6,14 @@ test-artifacts/viewer/; with PHYSCHOREO_README_SHOTS=1 the panel shots also repl
 docs/screenshots/*.png (off by default, so `make test` leaves tracked files alone).
 
 The viewer runs in this process (a thread), so the test can read its state directly.
+
+Why every input is confirmed on the server before the next one: viser's browser client sends GUI
+changes through one shared sender throttled to 50 ms that keeps only the latest message, so an
+input followed within 50 ms by another input or a click is dropped (often on a loaded machine,
+where the browser's timers run late). `enter` therefore waits until the app's handle holds the
+value and re-enters it if it was lost. Jobs count as finished once their thread (which runs the
+app's end-of-job callback: frame nodes, download buttons) has exited. Waits that depend on
+machine load are generous (WAIT) but return as soon as their condition holds.
 """
 
 from __future__ import annotations
@@ -55,7 +63,13 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_until(cond, timeout: float = 30.0, what: str = "condition", step: float = 0.1):
+#: seconds a wait that depends on machine load may take (each returns as soon as it is met)
+WAIT = 60.0
+#: seconds after which an input the server has not received is entered again
+RETRY = 3.0
+
+
+def wait_until(cond, timeout: float = WAIT, what: str = "condition", step: float = 0.1):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         v = cond()
@@ -70,15 +84,66 @@ def gui_row(page, label: str):
     return lab.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]")
 
 
-def fill(page, label: str, text: str) -> None:
+def enter(page, do, applied, what: str, redo=None, timeout: float = WAIT) -> None:
+    """Run the UI input `do`, then wait until `applied()` (the server-side handle holds the
+    value); if it does not within RETRY s (doubling each time), run `redo` (default `do`) again:
+    viser's client can drop an input message (see the module docstring)."""
+    do()
+    end = time.monotonic() + timeout
+    gap = RETRY
+    nxt = time.monotonic() + gap
+    redone = False
+    while True:
+        if applied():
+            if not redone:
+                return
+            # a redo sends intermediate values ("" first); wait in the browser past its 50 ms
+            # throttle, so the final message has left before the next input could displace it
+            page.evaluate("() => new Promise((r) => setTimeout(r, 250))")
+            if applied():
+                return
+        now = time.monotonic()
+        if now > end:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for the server to get {what}")
+        if now > nxt:
+            (redo or do)()
+            redone = True
+            gap *= 2
+            nxt = time.monotonic() + gap
+        time.sleep(0.05)
+
+
+def fill(page, label: str, text: str, applied) -> None:
+    """Type `text` into the labelled text or number box and wait until `applied()`."""
     box = gui_row(page, label).locator("input:not([type='hidden'])").last
-    box.fill(text)
-    box.press("Enter")
+
+    def redo() -> None:  # the box may already show `text`: change it so the client sends again
+        box.fill("")
+        box.fill(text)
+
+    enter(page, lambda: box.fill(text), applied, f"{label} = {text!r}", redo)
 
 
-def choose(page, label: str, option: str) -> None:
-    gui_row(page, label).locator("input:not([type='hidden'])").first.click()
-    page.get_by_role("option", name=option, exact=True).first.click()
+def choose(page, label: str, option: str, applied, other: str | None = None) -> None:
+    """Pick `option` in the labelled dropdown and wait until `applied()`. A retry picks `other`
+    first (re-picking the shown option sends nothing)."""
+    box = gui_row(page, label).locator("input:not([type='hidden'])").first
+
+    def pick(o: str) -> None:
+        box.click()
+        page.get_by_role("option", name=o, exact=True).first.click()
+
+    def redo() -> None:
+        if other is not None:
+            pick(other)
+        pick(option)
+
+    enter(page, lambda: pick(option), applied, f"{label} = {option!r}", redo)
+
+
+def job_finished(job) -> bool:
+    """The job ended and its thread, which runs the app's end-of-job callback, has exited."""
+    return job.state not in ("idle", "running") and job.thread is not None and not job.thread.is_alive()
 
 
 def shot(page, name: str, readme: bool = False) -> None:
@@ -91,9 +156,9 @@ def shot(page, name: str, readme: bool = False) -> None:
 
 
 def connect(page, port: int) -> None:
-    page.goto(f"http://127.0.0.1:{port}")
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
-    page.wait_for_function(f"(name) => ({JS_VISIBLE})(name) === true", arg="/particles", timeout=60_000)
+    page.goto(f"http://127.0.0.1:{port}", timeout=WAIT * 1000)
+    page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=WAIT * 1000)
+    page.wait_for_function(f"(name) => ({JS_VISIBLE})(name) === true", arg="/particles", timeout=WAIT * 1000)
     # headless Chromium renders WebGL in software and viser says so in a notification over the
     # canvas; hide notifications so they cover neither the drag nor the screenshots
     page.add_style_tag(content="[class*='Notification'] { display: none !important; }")
@@ -117,22 +182,38 @@ def test_viewer_end_to_end(tmp_path):
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=LAUNCH_ARGS)
             page = browser.new_page(viewport={"width": 1280, "height": 800}, accept_downloads=True)
+            page.set_default_timeout(WAIT * 1000)  # locator actions wait for their element this long
             connect(page, port)
             n = studio.particles.n
             assert 300 < n < 5000
             shot(page, "parts", readme=True)
 
             # ---- paint: rectangle over the upper part of the jelly
-            gui_row(page, "Paint mode").locator("input").first.check()
-            wait_until(lambda: app.paint_cb.value, 15, "paint mode")
-            page.wait_for_timeout(800)  # the client learns about the rect-select callback
+            paint = gui_row(page, "Paint mode").locator("input").first
+
+            def repaint() -> None:
+                paint.uncheck()
+                paint.check()
+
+            enter(page, paint.check, lambda: app.paint_cb.value, "paint mode", repaint)
+            # the drag must wait until the client has the pointer filters of paint mode (else it
+            # orbits the camera); the app registers rect-select before click, so the click filter
+            # arriving means both are there
+            page.wait_for_function(
+                "() => window.__viserPointer && window.__viserPointer.hasSceneClickFilter()",
+                timeout=WAIT * 1000,
+            )
             canvas = page.locator("canvas").first.bounding_box()
             x0, y0, x1, y1 = 560, 300, 720, 400
             page.mouse.move(x0, y0)
             page.mouse.down()
             page.mouse.move(x1, y1, steps=12)
             page.mouse.up()
-            wait_until(lambda: studio.selection.size > 0, 15, "a selection")
+            wait_until(
+                lambda: studio.selection.size > 0 and app.msg.content.startswith("rectangle:"),
+                WAIT,
+                "a selection",
+            )
             sel = studio.selection.copy()
             assert sel.size < n
             # the selected particles project into the dragged rectangle with the browser's camera
@@ -144,14 +225,26 @@ def test_viewer_end_to_end(tmp_path):
             assert np.all(uv[sel] >= lo - 0.01) and np.all(uv[sel] <= hi + 0.01)
             inside = np.flatnonzero(np.all((uv >= lo) & (uv <= hi), axis=1))
             assert z[sel].mean() < z[inside].mean()  # the visible (front) particles, not all behind
-            wait_until(lambda: page.evaluate(JS_VISIBLE, "/selection") is True, 10, "the selection overlay")
+            wait_until(lambda: page.evaluate(JS_VISIBLE, "/selection") is True, WAIT, "the selection overlay")
             shot(page, "paint")
 
-            fill(page, "New part name", "crust")
-            fill(page, "New part prompt", "a crisp caramel crust")
-            wait_until(lambda: app.new_prompt.value == "a crisp caramel crust", 15, "the prompt text")
+            fill(page, "New part name", "crust", lambda: app.new_name.value == "crust")
+            fill(
+                page,
+                "New part prompt",
+                "a crisp caramel crust",
+                lambda: app.new_prompt.value == "a crisp caramel crust",
+            )
+            wait_until(lambda: app.new_prompt.value == "a crisp caramel crust", WAIT, "the prompt text")
             page.get_by_role("button", name="New part from selection").click()
-            wait_until(lambda: "jelly/crust" in studio.part_names, 10, "the new part")
+            # the callback's last step is its message: by then the part is complete
+            wait_until(
+                lambda: (
+                    "jelly/crust" in studio.part_names and app.msg.content.startswith("new part jelly/crust")
+                ),
+                WAIT,
+                "the new part",
+            )
             assert studio.part_counts()["jelly/crust"] == sel.size
             assert studio.painted == {"jelly/crust": "a crisp caramel crust"}
             assert studio.stale_objects() == ["jelly"]
@@ -166,22 +259,32 @@ def test_viewer_end_to_end(tmp_path):
 
             # ---- Fields: colour by E (log legend)
             page.get_by_role("tab", name="Fields").click()
-            choose(page, "Colour by", "E")
-            wait_until(lambda: app.legend_data.title == "E", 10, "the E legend")
+            choose(page, "Colour by", "E", lambda: app.color_dd.value == "E", other="part")
+            wait_until(lambda: app.legend_data.title == "E", WAIT, "the E legend")
             assert app.legend_data.log and app.legend_data.lo > 0
             assert "jelly/crust" in app.summary_md.content
             shot(page, "fields", readme=True)
 
             # ---- Timeline: soften the crust from t = 0
             page.get_by_role("tab", name="Timeline").click()
-            choose(page, "Target", "jelly/crust")
-            fill(page, "E [Pa]", "2e4")
-            fill(page, "tau [s]", "0.02")
+            choose(page, "Target", "jelly/crust", lambda: app.kf_target.value == "jelly/crust", other="jelly")
+            fill(page, "E [Pa]", "2e4", lambda: app.kf_E.value == "2e4")
+            fill(page, "tau [s]", "0.02", lambda: abs(app.kf_tau.value - 0.02) < 1e-9)
             wait_until(
-                lambda: app.kf_E.value == "2e4" and abs(app.kf_tau.value - 0.02) < 1e-9, 15, "the form"
+                lambda: (
+                    app.kf_target.value == "jelly/crust"
+                    and app.kf_E.value == "2e4"
+                    and abs(app.kf_tau.value - 0.02) < 1e-9
+                ),
+                WAIT,
+                "the form",
             )
             page.get_by_role("button", name="Add at current time").click()
-            wait_until(lambda: len(studio.keyframes) == 1, 10, "the keyframe")
+            wait_until(
+                lambda: len(studio.keyframes) == 1 and app.msg.content.startswith("keyframe added"),
+                WAIT,
+                "the keyframe",
+            )
             assert studio.keyframes[0] == {
                 "t": 0.0,
                 "target": "jelly/crust",
@@ -189,7 +292,7 @@ def test_viewer_end_to_end(tmp_path):
                 "tau": 0.02,
             }
             # the schedule plot of the target follows: E(t) reaches the new value
-            wait_until(lambda: abs(app.plot_data["E"][-1] - 2e4) < 20, 10, "the schedule plot")
+            wait_until(lambda: abs(app.plot_data["E"][-1] - 2e4) < 20, WAIT, "the schedule plot")
             crust = studio.particles.part == studio.part_names.index("jelly/crust")
             assert app.plot_data["E"][0] == pytest.approx(float(studio.fields.E[crust].mean()), rel=1e-4)
             shot(page, "timeline", readme=True)
@@ -197,43 +300,46 @@ def test_viewer_end_to_end(tmp_path):
             # ---- Simulate
             page.get_by_role("tab", name="Simulate").click()
             page.get_by_role("button", name="Simulate", exact=True).click()
-            wait_until(
-                lambda: studio.sim_job.state not in ("idle", "running"), 400, "the simulation", step=0.5
-            )
+            wait_until(lambda: job_finished(studio.sim_job), 400, "the simulation", step=0.2)
             assert studio.sim_job.state == "done", studio.sim_job.message
             nf = studio.base_scene.sim.n_frames
             assert len(studio.result.times) == nf and len(app.frame_nodes) == nf
             wait_until(
-                lambda: page.evaluate(JS_VISIBLE, f"/frames/f{nf - 1:04d}") is not None, 30, "frame nodes"
+                lambda: page.evaluate(JS_VISIBLE, f"/frames/f{nf - 1:04d}") is not None, WAIT, "frame nodes"
             )
             first = studio.result.positions.copy()
 
             # ---- scrub to frame 3 (the slider's number box)
-            fill(page, "Frame", "3")
-            wait_until(lambda: page.evaluate(JS_VISIBLE, "/frames/f0003") is True, 10, "frame 3 shown")
+            fill(page, "Frame", "3", lambda: app.frame_slider.value == 3)
+            wait_until(lambda: page.evaluate(JS_VISIBLE, "/frames/f0003") is True, WAIT, "frame 3 shown")
+            wait_until(lambda: app.frame_shown == 3, WAIT, "the app's frame 3")
             assert page.evaluate(JS_VISIBLE, "/frames/f0000") is False
             assert app.frame_shown == 3 and app.current_time() == pytest.approx(3 / 24)
             shot(page, "simulate", readme=True)
 
             # ---- an edit after frame 3 re-simulates from the checkpoint of frame 3
             page.get_by_role("tab", name="Timeline").click()
-            choose(page, "Kind", "impulse")
-            choose(page, "Target", "jelly")
-            fill(page, "Vector x, y, z", "0, 0, 1")
+            choose(page, "Kind", "impulse", lambda: app.kf_kind.value == "impulse", other="set")
+            choose(page, "Target", "jelly", lambda: app.kf_target.value == "jelly", other="jelly/crust")
+            fill(page, "Vector x, y, z", "0, 0, 1", lambda: app.kf_vec.value == "0, 0, 1")
             wait_until(
-                lambda: app.kf_vec.value == "0, 0, 1" and app.kf_kind.value == "impulse", 15, "the form"
+                lambda: (
+                    app.kf_vec.value == "0, 0, 1"
+                    and app.kf_kind.value == "impulse"
+                    and app.kf_target.value == "jelly"
+                ),
+                WAIT,
+                "the form",
             )
             page.get_by_role("button", name="Add at current time").click()
-            wait_until(lambda: len(studio.keyframes) == 2, 10, "the second keyframe")
+            wait_until(lambda: len(studio.keyframes) == 2, WAIT, "the second keyframe")
             assert studio.keyframes[1] == {"t": 0.125, "target": "jelly", "impulse": [0.0, 0.0, 1.0]}
             wait_until(
                 lambda: studio.sim_job.state == "running" or studio.last_resim_frame == 3,
-                10,
+                WAIT,
                 "re-simulation start",
             )
-            wait_until(
-                lambda: studio.sim_job.state not in ("idle", "running"), 300, "the re-simulation", step=0.5
-            )
+            wait_until(lambda: job_finished(studio.sim_job), 300, "the re-simulation", step=0.2)
             assert studio.sim_job.state == "done", studio.sim_job.message
             assert studio.last_resim_frame == 3
             pos = studio.result.positions
@@ -243,37 +349,42 @@ def test_viewer_end_to_end(tmp_path):
             # ---- play a little, then pause
             page.get_by_role("tab", name="Simulate").click()
             page.get_by_role("button", name="Play").click()
-            wait_until(lambda: app.frame_shown != 3, 10, "playback")
+            wait_until(lambda: app.frame_shown != 3, WAIT, "playback")
             page.get_by_role("button", name="Pause").click()
-            wait_until(lambda: not app._play_thread.is_alive(), 15, "pause")
+            wait_until(lambda: not app._play_thread.is_alive(), WAIT, "pause")
 
             # ---- Export: a path outside the scene's folder is refused, then a real export
             page.get_by_role("tab", name="Export").click()
-            fill(page, "Folder", "../outside")
-            wait_until(lambda: app.exp_folder.value == "../outside", 15, "the folder text")
+            fill(page, "Folder", "../outside", lambda: app.exp_folder.value == "../outside")
+            wait_until(lambda: app.exp_folder.value == "../outside", WAIT, "the folder text")
             page.get_by_role("button", name="Export", exact=True).click()
-            wait_until(lambda: "refused" in app.last_error, 10, "the refusal")
+            wait_until(lambda: "refused" in app.last_error, WAIT, "the refusal")
             assert not (tmp_path / "outside").exists()
-            fill(page, "Folder", "exports")
-            fill(page, "Video frames (4k+1)", "9")
-            fill(page, "Size WxH", "160x96")
+            fill(page, "Folder", "exports", lambda: app.exp_folder.value == "exports")
+            fill(page, "Video frames (4k+1)", "9", lambda: app.exp_frames.value == 9)
+            fill(page, "Size WxH", "160x96", lambda: app.exp_size.value == "160x96")
             wait_until(
-                lambda: app.exp_size.value == "160x96" and app.exp_frames.value == 9,
-                15,
-                lambda: f"the export form (size {app.exp_size.value!r}, frames {app.exp_frames.value!r})",
+                lambda: (
+                    app.exp_folder.value == "exports"
+                    and app.exp_size.value == "160x96"
+                    and app.exp_frames.value == 9
+                ),
+                WAIT,
+                lambda: (
+                    f"the export form (folder {app.exp_folder.value!r}, size {app.exp_size.value!r}, "
+                    f"frames {app.exp_frames.value!r})"
+                ),
             )
             page.get_by_role("button", name="Export", exact=True).click()
-            wait_until(
-                lambda: studio.export_job.state not in ("idle", "running"), 240, "the export", step=0.5
-            )
+            wait_until(lambda: job_finished(studio.export_job), 240, "the export", step=0.2)
             assert studio.export_job.state == "done", studio.export_job.message
             out = scene_path.parent / "exports"
             for f in ("control.mp4", "control_depth.mp4", "rollout.rrd"):
                 assert (out / f).stat().st_size > 0, f
             assert len(list((out / "ply").glob("*.ply"))) == nf
             btn = page.get_by_role("button", name="Download rrd")
-            btn.wait_for(state="visible", timeout=10_000)
-            with page.expect_download(timeout=30_000) as dl:
+            btn.wait_for(state="visible", timeout=WAIT * 1000)
+            with page.expect_download(timeout=WAIT * 1000) as dl:
                 btn.click()
             d = dl.value
             assert d.suggested_filename == "rollout.rrd"
@@ -281,8 +392,14 @@ def test_viewer_end_to_end(tmp_path):
             shot(page, "export", readme=True)
 
             # ---- reload the page: the app shows the same state
-            page.reload()
+            page.reload(timeout=WAIT * 1000)
             connect(page, port)
+            # the panel's texts may render a little after the scene: wait for them, then assert
+            page.wait_for_function(
+                "() => document.body.innerText.includes('jelly/crust')"
+                " && document.body.innerText.includes('2 keyframes')",
+                timeout=WAIT * 1000,
+            )
             assert "jelly/crust" in page.inner_text("body")
             assert "2 keyframes" in page.inner_text("body")
             browser.close()
