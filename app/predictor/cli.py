@@ -115,7 +115,8 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also train and score the Table 4-5 ablations on a reduced budget",
     )
-    p.add_argument("--ablation-minutes", type=float, default=3.0, help="training budget per ablation")
+    p.add_argument("--ablation-epochs", type=int, default=20, help="epochs (x 320 samples) per ablation")
+    p.add_argument("--ablation-minutes", type=float, default=6.0, help="wall-clock cap per ablation")
     p.add_argument("--seed", type=int, default=0)
 
 
@@ -135,6 +136,7 @@ def run_eval(args) -> int:
         max_samples=args.max_samples,
         ablations=args.ablations,
         ablation_minutes=args.ablation_minutes,
+        ablation_epochs=args.ablation_epochs,
         seed=args.seed,
     )
     return 0

@@ -163,7 +163,9 @@ def markdown(res: dict) -> str:
     if "ablations" in res:
         a = res["ablations"]
         lines += [
-            f"## Ablations (reduced budget: {a['minutes']} min of training each, same data and seed; "
+            f"## Ablations (reduced budget: {a.get('epochs')} epochs x 320 samples "
+            f"= {a.get('epochs', 0) * 10} "
+            f"steps each, capped at {a['minutes']} min; same data, seed and frozen seg prior; "
             "no region given: the assignment alone decides)",
             "",
             "| variant | split | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ "
@@ -175,7 +177,7 @@ def markdown(res: dict) -> str:
                 m = r[split]
                 lines.append(
                     f"| {name} | {split} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | "
-                    f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} |"
+                    f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} ({r['stop_reason']}) |"
                 )
         lines.append("")
     return "\n".join(lines)
@@ -208,6 +210,8 @@ def run_ablations(
     log=print,
     tmp_dir: Path | None = None,
     eval_samples: int = 200,
+    epochs: int = 20,
+    on_run=None,
 ) -> dict:
     tmp_dir = tmp_dir or cache_dir() / "ablations"
     tmp_dir.mkdir(parents=True, exist_ok=True)
@@ -219,8 +223,8 @@ def run_ablations(
             seed=seed,
             model=mc,
             weights=w,
-            max_minutes=minutes,
-            max_epochs=100,
+            max_minutes=minutes,  # a safety cap only: the budget is the fixed number of epochs
+            max_epochs=epochs,
             patience=10,
             samples_per_epoch=320,
             val_samples=128,
@@ -235,7 +239,9 @@ def run_ablations(
             r[split] = eval_model(model, seg, norm, data, i, region="none", prompts="part")
         log(f"ablation {name}: test {r['test']} heldout_cat {r['heldout_cat']}")
         runs[name] = r
-    return {"minutes": minutes, "runs": runs}
+        if on_run is not None:
+            on_run({"minutes": minutes, "epochs": epochs, "runs": runs})
+    return {"minutes": minutes, "epochs": epochs, "runs": runs}
 
 
 def run_evaluation(
@@ -243,7 +249,8 @@ def run_evaluation(
     out_dir: Path,
     max_samples: int = 400,
     ablations: bool = False,
-    ablation_minutes: float = 3.0,
+    ablation_minutes: float = 6.0,
+    ablation_epochs: int = 20,
     seed: int = 0,
     log=print,
 ) -> dict:
@@ -262,7 +269,7 @@ def run_evaluation(
     res = {
         "checkpoint": str(checkpoint),
         "command": f"physchoreo eval --max-samples {max_samples}"
-        + (f" --ablations --ablation-minutes {ablation_minutes}" if ablations else ""),
+        + (f" --ablations --ablation-epochs {ablation_epochs}" if ablations else ""),
         "paper": PAPER,
         "splits": {},
         "splits_sizes": {s: int(len(ds.indices(s))) for s in SPLITS},
@@ -285,7 +292,14 @@ def run_evaluation(
     res["wall_s"] = time.time() - t0
     _write(res, Path(out_dir))
     if ablations:
-        res["ablations"] = run_ablations(ds, data, seg, model.cfg, ablation_minutes, idx, seed, log)
+
+        def partial(a):
+            res["ablations"] = a
+            _write(res, Path(out_dir))
+
+        res["ablations"] = run_ablations(
+            ds, data, seg, model.cfg, ablation_minutes, idx, seed, log, epochs=ablation_epochs, on_run=partial
+        )
         res["wall_s"] = time.time() - t0
         _write(res, Path(out_dir))
     print(markdown(res))
