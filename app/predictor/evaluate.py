@@ -162,22 +162,25 @@ def markdown(res: dict) -> str:
     lines += ["Paper (Table 1, their data): Mat.Acc 0.789, log E 0.661, nu 0.061, log rho 0.249.", ""]
     if "ablations" in res:
         a = res["ablations"]
+        budget = a.get("budget") or (
+            f"{a.get('epochs')} epochs x 320 samples = {(a.get('epochs') or 0) * 10} steps each, "
+            f"capped at {a['minutes']} min"
+        )
         lines += [
-            f"## Ablations (reduced budget: {a.get('epochs')} epochs x 320 samples "
-            f"= {a.get('epochs', 0) * 10} "
-            f"steps each, capped at {a['minutes']} min; same data, seed and frozen seg prior; "
+            f"## Ablations (reduced budget: {budget}; same data, seed and frozen seg prior; "
             "no region given: the assignment alone decides)",
             "",
             "| variant | split | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ "
-            "| best epoch |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| best epoch | steps run |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for name, r in a["runs"].items():
             for split in ("test", "heldout_cat"):
                 m = r[split]
                 lines.append(
                     f"| {name} | {split} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | "
-                    f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} ({r['stop_reason']}) |"
+                    f"{m['logrho']:.3f} | {m['total']:.3f} | {r['best_epoch']} ({r['stop_reason']}) "
+                    f"| {r.get('steps', '')} |"
                 )
         lines.append("")
     return "\n".join(lines)
@@ -233,7 +236,12 @@ def run_ablations(
         t0 = time.time()
         hist = train(tc, path, dataset=ds, data=data, seg=seg, log=lambda m, n=name: log(f"[{n}] {m}"))
         model, _, norm, _ = load_checkpoint(path)
-        r = {"best_epoch": hist["best_epoch"], "stop_reason": hist["stop_reason"], "wall_s": time.time() - t0}
+        r = {
+            "best_epoch": hist["best_epoch"],
+            "stop_reason": hist["stop_reason"],
+            "wall_s": time.time() - t0,
+            "steps": len(hist["epochs"]) * (tc.samples_per_epoch // tc.batch),
+        }
         for split in ("test", "heldout_cat"):
             i = idx[split][:eval_samples]
             r[split] = eval_model(model, seg, norm, data, i, region="none", prompts="part")

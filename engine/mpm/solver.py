@@ -96,16 +96,19 @@ def _origin(geo: ti.template()):
 
 @ti.func
 def _speed2(vp, Cp, dx):
-    """Squared speed bound of the particle's APIC velocity field v + C (x - x_p) over a cell:
-    (|v| + dx |C|_F)^2. A CFL dt on it keeps dt |C| <= cfl, so that the deformation update
-    I + dt C can neither invert F nor flip its sign (with a particle speed alone, a layer of
-    particles at rest on the ground can keep an impact's large C and take dt |C| > 1)."""
+    """The squared speed the CFL dt uses for one particle: max(|v|, dx |C|_F)^2, the larger of
+    its speed and the velocity difference its APIC field v + C (x - x_p) makes across a cell.
+    dt = cfl dx / (c + that) keeps both |v| dt <= cfl dx and dt |C| <= cfl, so that the
+    deformation update F <- (I + dt C) F can neither invert F nor flip its sign. (With the
+    particle speed alone, particles stopped by the ground right after an impact keep the
+    impact's large C while their speed, and so the CFL, relaxes: dt |C| > 1 turned F inside out
+    every step, with a growing |det F|, until the state blew up.)"""
     cn = ti.sqrt(
         Cp[0, 0] * Cp[0, 0] + Cp[0, 1] * Cp[0, 1] + Cp[0, 2] * Cp[0, 2]
         + Cp[1, 0] * Cp[1, 0] + Cp[1, 1] * Cp[1, 1] + Cp[1, 2] * Cp[1, 2]
         + Cp[2, 0] * Cp[2, 0] + Cp[2, 1] * Cp[2, 1] + Cp[2, 2] * Cp[2, 2]
     )
-    s = ti.sqrt(vp.dot(vp)) + dx * cn
+    s = ti.max(ti.sqrt(vp.dot(vp)), dx * cn)
     return s * s
 
 

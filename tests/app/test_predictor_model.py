@@ -98,7 +98,7 @@ def test_region_bias_makes_known_points_follow_their_prompt():
     out = model(pts, seg, T, mask, t0, region)
     A = out["assignment"]
     assert (A.argmax(-1)[:, known] == want[known]).all()
-    assert float(A[:, known].max(-1).values.min()) > 0.99
+    assert float(A[:, known].max(-1).values.min().detach()) > 0.99
     # the unbiased logits (supervised by L_assign) do not include the bias
     free = model(pts, seg, T, mask, t0, torch.full((B, N), -1))
     torch.testing.assert_close(free["assign_logits"], out["assign_logits"])
@@ -145,12 +145,12 @@ def test_loss_terms_finite_and_each_decreases():
         opt = torch.optim.Adam(m.parameters(), lr=3e-3)
         model_ref = model
         model = m
-        start = float(terms()[name])
+        start = terms()[name].item()
         for _ in range(15):
             opt.zero_grad()
             terms()[name].backward()
             opt.step()
-        end = float(terms()[name])
+        end = terms()[name].item()
         model = model_ref
         assert end < start or end < 1e-6, (name, start, end)
 

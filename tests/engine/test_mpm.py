@@ -423,3 +423,112 @@ def test_rotation_extraction_matches_svd_stress():
     err = np.abs(a - b).max(axis=(1, 2)) / np.maximum(1.0, np.abs(b).max(axis=(1, 2)))
     print(f"rotation extraction vs SVD: largest relative stress difference {err.max():.2e}")
     assert err.max() < 1e-3, np.nonzero(err > 1e-3)
+
+
+def _impact_sim(E, nu, v):
+    """The stability bench's cube (0.15 m, 1,000 particles, grid 20) 3 cm above the ground,
+    moving down at v."""
+    h = 0.075
+    boxes = [
+        dict(name="cube", lo=(-h, -h, 0.03), hi=(h, h, 0.18), E=E, nu=nu, rho=1000.0, velocity=(0, 0, -v))
+    ]
+    return _sim(boxes, 0.6 / 20 / 2, grid=20, domain=((-0.3, -0.3, 0.0), (0.3, 0.3, 0.6)), ground=True)
+
+
+@pytest.mark.parametrize(
+    "E,nu", [(1e4, 0.2), (1e4, 0.3), (1e5, 0.2), (1e5, 0.3)], ids=["E1e4nu.2", "E1e4nu.3", "E1e5nu.2", "E1e5nu.3"]
+)
+def test_elastic_impact_far_above_wave_speed_stays_finite(E, nu):
+    """Regression: a soft elastic cube hitting the ground at 50 m/s (4 to 13 times its wave
+    speed) is crushed flat; it used to diverge (F turned inside out every step, the CFL dt
+    collapsing to ~1e-9 s). Now it ends finite, inside the domain and above the ground, and no
+    particle's F is ever inverted."""
+    p, f, sc, sim = _impact_sim(E, nu, 50.0)
+    min_J = []
+
+    def on_frame(i, t, s):
+        min_J.append(float(np.linalg.det(s.get_state()["F"].astype(np.float64)).min()))
+
+    r = rollout(sim, StaticController(p, f, sc), 0.15, 40, on_frame=on_frame)
+    assert r.diverged is None, r.diverged
+    assert sim.finite() and np.all(np.isfinite(r.positions))
+    assert all(_inside(sim, x) for x in r.positions)
+    assert r.positions[..., 2].min() >= 0.0
+    assert r.stats["dt_min"] > 1e-5, r.stats
+    assert min(min_J) > 0.0, min_J
+
+
+def test_cfl_bounds_velocity_gradient():
+    """max_dt keeps dt |C| <= cfl: particles at rest with a large velocity gradient C (as right
+    after an impact) get a step that cannot turn I + dt C, and so F, inside out."""
+    p, f, sc, sim = _impact_sim(1e5, 0.3, 0.0)
+    c = StaticController(p, f, sc).control(0.0, 0.0)
+    dt0 = sim.max_dt(c)
+    st = sim.get_state()
+    st["C"][:] = np.diag([0.0, 0.0, -2000.0]).astype(np.float32)
+    sim.set_state(st)
+    dt = sim.max_dt(c)
+    assert dt * 2000.0 <= sim.cfl * (1 + 1e-5), (dt0, dt)
+    sim.step(c, dt)
+    assert np.linalg.det(sim.get_state()["F"].astype(np.float64)).min() > 0.0
+
+
+def test_layer_on_ground_loses_compressive_gradient():
+    """A layer of particles pressed onto the ground (z = 0, at rest) with a compressive C_zz:
+    the nodes inside the ground take no normal velocity, so the gradient dies out within a few
+    steps instead of sustaining itself through the APIC transfer."""
+    p, f, sc, sim = _impact_sim(1e5, 0.3, 0.0)
+    st = sim.get_state()
+    st["x"][:, 2] = 0.0
+    st["C"][:] = np.diag([0.0, 0.0, -2000.0]).astype(np.float32)
+    sim.set_state(st)
+    c = dataclasses.replace(StaticController(p, f, sc).control(0.0, 0.0), gravity=np.zeros(3))
+    for _ in range(10):
+        sim.step(c, sim.max_dt(c))
+    czz = np.abs(sim.get_state()["C"][:, 2, 2]).max()
+    assert czz < 200.0, czz
+
+
+def test_elastic_update_keeps_f_away_from_flat_and_inverted():
+    """elastic.update: F with J > J_FAST_MIN comes back unchanged (stress as kirchhoff); a flat
+    or inverted F comes back with singular values >= SIG_FLOOR (det > 0)."""
+    import taichi as ti
+
+    from engine.mpm import elastic
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+    rng = np.random.default_rng(1)
+    n = 64
+    Fs = []
+    for i in range(n):
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        Q *= np.sign(np.linalg.det(Q))
+        S = rng.uniform(0.5, 1.5, 3)
+        if i % 2:
+            S[2] = rng.uniform(-0.5, 0.01)  # flat or inverted
+        Fs.append(Q @ np.diag(S) @ Q.T)
+    F = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    F.from_numpy(np.asarray(Fs, np.float32))
+    Fo = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    tau = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    ref = ti.Matrix.ndarray(3, 3, ti.f32, n)
+
+    @ti.kernel
+    def run(F: ti.types.ndarray(), Fo: ti.types.ndarray(), tau: ti.types.ndarray(), ref: ti.types.ndarray()):
+        for p in range(F.shape[0]):
+            q0 = ti.Vector([1.0, 0.0, 0.0, 0.0])
+            a, t, _q = elastic.update(F[p], 1.0, 1.0, q0)
+            Fo[p] = a
+            tau[p] = t
+            ref[p] = elastic.kirchhoff_svd(a, 1.0, 1.0)
+
+    run(F, Fo, tau, ref)
+    Fin, Fout = np.asarray(Fs), Fo.to_numpy().astype(np.float64)
+    ok = np.linalg.det(Fin) > elastic.J_FAST_MIN
+    assert np.abs(Fout[ok] - Fin[ok]).max() < 1e-6
+    assert not ok.all()
+    sig = np.linalg.svd(Fout[~ok], compute_uv=False)
+    assert np.linalg.det(Fout[~ok]).min() > 0.0
+    assert sig.min() >= elastic.SIG_FLOOR * (1 - 1e-4), sig.min()
+    assert np.abs(tau.to_numpy() - ref.to_numpy()).max() < 1e-3
