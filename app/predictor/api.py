@@ -26,6 +26,83 @@ _LOCK = threading.Lock()
 _MODELS: dict[tuple[str, float], tuple] = {}
 NU_OUT_MAX = 0.499
 
+# Blend of the model with the text lookup (see ``lookup_experts`` / ``blend``). The two knobs were
+# tuned on the validation split only (`physchoreo eval --tune-blend`, grid in evaluate.py).
+BLEND_TEMP = 0.01  # softmax temperature over cosine similarities to material names/synonyms
+BLEND_ALPHA = 1.0  # weight of the lookup at full confidence
+DEFAULT_MODE = "blend"  # "blend" or "model"
+_LOOKUP: dict[int, tuple] = {}
+
+
+def _lookup_table(enc) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Name/synonym embeddings, their material index, per-material raw (log10 E, nu, log10 rho), tag id."""
+    from app.predictor.materials_table import TABLE, lookup_names
+
+    key = id(enc)
+    with _LOCK:
+        if key not in _LOOKUP:
+            names = lookup_names()
+            keys = enc.encode([n for n, _ in names]).astype(np.float32)
+            mat = np.array([i for _, i in names], dtype=np.int64)
+            vals = np.array(
+                [[math.log10(m.center()[0]), m.center()[1], math.log10(m.center()[2])] for m in TABLE]
+            )
+            tags = np.array([m.tag_id for m in TABLE], dtype=np.int64)
+            _LOOKUP.clear()
+            _LOOKUP[key] = (keys, mat, vals, tags)
+        return _LOOKUP[key]
+
+
+def lookup_experts(emb: np.ndarray, enc=None, temp: float = BLEND_TEMP) -> dict:
+    """The text lookup as a soft expert, per prompt embedding (P, Dt).
+
+    Similarity of a prompt to a material = its best cosine over the material's name and synonyms;
+    p(material) = softmax(sim / temp). Returns vals (P, 3) raw expected (log10 E, nu, log10 rho),
+    probs (P, 6) class probabilities (p summed per simulator material), conf (P,) max p(material).
+    """
+    keys, mat, vals, tags = _lookup_table(enc or default_text_encoder())
+    sims = np.asarray(emb, np.float32) @ keys.T  # (P, n_names)
+    nm = len(vals)
+    per_mat = np.full((len(sims), nm), -np.inf, np.float32)
+    for m in range(nm):
+        per_mat[:, m] = sims[:, mat == m].max(1)
+    z = per_mat / temp
+    z = z - z.max(1, keepdims=True)
+    p = np.exp(z)
+    p /= p.sum(1, keepdims=True)
+    probs = np.zeros((len(p), 6))
+    for t in range(6):
+        probs[:, t] = p[:, tags == t].sum(1)
+    return {"vals": p @ vals, "probs": probs, "conf": p.max(1)}
+
+
+def blend(
+    logits: np.ndarray,
+    val: np.ndarray,
+    assignment: np.ndarray,
+    lk: dict,
+    norm,
+    alpha: float = BLEND_ALPHA,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per point: mix the model with the lookup expert of the point's prompt(s), weighted by confidence.
+
+    logits (..., N, 6), val (..., N, 3) raw model values, assignment (..., N, K) (rows sum to 1);
+    lk: lookup_experts of the K prompts, arrays with a leading (..., K) shape. With w = alpha * conf
+    (carried to points through the assignment), values: z = (1 - w) z_model + w z_lookup in the
+    normalized space; classes: a weighted product of experts,
+    log p = (1 - w) log p_model + w log p_lookup. Returns (tag (..., N), val (..., N, 3)).
+    """
+    mean, std = np.asarray(norm.mean), np.asarray(norm.std)
+    w = alpha * (assignment @ lk["conf"][..., None])  # (..., N, 1)
+    zl = assignment @ ((lk["vals"] - mean) / std)
+    zm = (val - mean) / std
+    v = ((1 - w) * zm + w * zl) * std + mean
+    lp = logits - logits.max(-1, keepdims=True)
+    lp = lp - np.log(np.exp(lp).sum(-1, keepdims=True))
+    ll = np.log(np.clip(assignment @ lk["probs"], 1e-6, 1.0))
+    tag = ((1 - w) * lp + w * ll).argmax(-1)
+    return tag, v
+
 
 def _load(checkpoint) -> tuple:
     path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
@@ -59,6 +136,9 @@ def predict_object(
     global_prompt: str | None = None,
     checkpoint: str | Path | None = None,
     seed: int = 0,
+    mode: str | None = None,
+    blend_temp: float | None = None,
+    blend_alpha: float | None = None,
 ) -> dict:
     """Per-point physics of one object.
 
@@ -66,6 +146,9 @@ def predict_object(
     part_index: (N,) int32, the prompt index of each point's known part, -1 where unknown.
     part_prompts: K prompts (K >= 1; with K = 0 the global prompt describes the whole object).
     global_prompt: the object's description, or None.
+    mode: "blend" (the model mixed with the confidence-weighted text lookup of each point's prompt,
+    see ``blend``) or "model" (the network alone); None = DEFAULT_MODE. blend_temp / blend_alpha
+    override BLEND_TEMP / BLEND_ALPHA.
 
     Returns dict: material (N,) int8 (engine.materials.MATERIALS order), E (N,) float32 Pa,
     nu (N,) float32, rho (N,) float32 kg/m^3, assignment (N, K) float32 (rows sum to 1),
@@ -88,6 +171,9 @@ def predict_object(
     if pi.max(initial=-1) >= K or pi.min(initial=-1) < -1:
         raise ValueError(f"part_index values must lie in [-1, {K - 1}]")
     g = global_prompt if global_prompt else "; ".join(prompts)
+    mode = DEFAULT_MODE if mode is None else mode
+    if mode not in ("blend", "model"):
+        raise ValueError(f"mode must be 'blend' or 'model', got {mode!r}")
 
     model, seg, norm, _ = _load(checkpoint)
     enc = default_text_encoder()
@@ -106,9 +192,22 @@ def predict_object(
     with torch.no_grad():
         s = seg(xs) if (seg is not None and model.cfg.use_seg_prior) else None
         out = model(xs, s, T, mask, t0, region)
-        tag = out["logits"][0].argmax(-1).numpy().astype(np.int8)
+        logits = out["logits"][0].numpy().astype(np.float64)
         val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
         A = out["assignment"][0].numpy().astype(np.float32)
+    if mode == "blend":
+        lk = lookup_experts(emb[:K], enc, temp=BLEND_TEMP if blend_temp is None else blend_temp)
+        tag, val = blend(
+            logits,
+            val,
+            A.astype(np.float64),
+            lk,
+            norm,
+            alpha=BLEND_ALPHA if blend_alpha is None else blend_alpha,
+        )
+        tag = tag.astype(np.int8)
+    else:
+        tag = logits.argmax(-1).astype(np.int8)
     nn_idx = _propagate(xn[sub], pi[sub], xn, pi) if N > n else np.arange(N)
     logE, nu, logrho = val[nn_idx, 0], val[nn_idx, 1], val[nn_idx, 2]
     A = A[nn_idx]

@@ -118,6 +118,14 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ablation-epochs", type=int, default=20, help="epochs (x 320 samples) per ablation")
     p.add_argument("--ablation-minutes", type=float, default=6.0, help="wall-clock cap per ablation")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--val-samples", type=int, default=400, help="validation samples used to tune the lookup blend"
+    )
+    p.add_argument(
+        "--no-tune-blend",
+        action="store_true",
+        help="score the blend with the api.py defaults instead of tuning it on the validation split",
+    )
 
 
 def run_eval(args) -> int:
@@ -138,6 +146,8 @@ def run_eval(args) -> int:
         ablation_minutes=args.ablation_minutes,
         ablation_epochs=args.ablation_epochs,
         seed=args.seed,
+        tune=not args.no_tune_blend,
+        val_samples=args.val_samples,
     )
     return 0
 

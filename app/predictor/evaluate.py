@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from app.predictor.api import BLEND_ALPHA, BLEND_TEMP, blend, lookup_experts
 from app.predictor.dataset import CATEGORIES, SPLITS, cache_dir, load_or_generate
 from app.predictor.encoders import default_text_encoder
 from app.predictor.losses import LossWeights
@@ -56,21 +57,85 @@ def split_indices(ds, max_samples: int) -> dict[str, np.ndarray]:
 
 
 @torch.no_grad()
-def eval_model(
+def collect_model(
     model, seg, norm, data: Data, idx: np.ndarray, region: str, prompts: str, seed: int = 7
-) -> dict:
+) -> list[dict]:
+    """Raw model outputs per batch (logits, decoded values, assignment, prompt embeddings, truth)."""
     model.eval()
     rng = np.random.default_rng(seed)
-    rows = []
+    outs = []
     for s in range(0, len(idx), 64):
         b = make_batch(
             data, idx[s : s + 64], model.cfg.n_points, rng, None, mode={"region": region, "prompts": prompts}
         )
         out = run_model(model, seg, b, norm)
-        pt = out["logits"].argmax(-1).numpy()
-        pv = norm.decode(out["reg"]).numpy()
-        rows.append(_metric(pt, pv, b["labels"].numpy(), b["target_phys"].numpy()))
+        outs.append(
+            {
+                "logits": out["logits"].double().numpy(),
+                "val": norm.decode(out["reg"]).double().numpy(),
+                "A": out["assignment"].double().numpy(),
+                "T": b["T"].numpy(),
+                "labels": b["labels"].numpy(),
+                "target": b["target_phys"].numpy(),
+            }
+        )
+    return outs
+
+
+def score_collected(
+    outs: list[dict], norm, mode: str = "model", temp: float = 0.05, alpha: float = 0.75
+) -> dict:
+    """Table metrics of collected outputs: the model alone, or blended with the text lookup."""
+    rows = []
+    for o in outs:
+        if mode == "model":
+            pt, pv = o["logits"].argmax(-1), o["val"]
+        else:
+            B, K, D = o["T"].shape
+            lk = lookup_experts(o["T"].reshape(B * K, D), temp=temp)
+            lk = {k: v.reshape(B, K, *v.shape[1:]) for k, v in lk.items()}
+            pt, pv = blend(o["logits"], o["val"], o["A"], lk, norm, alpha=alpha)
+        rows.append(_metric(pt, pv, o["labels"], o["target"]))
     return _summ(rows)
+
+
+def selection_score(m: dict) -> float:
+    """The blend's selection metric: mean of the errors normalized by the target scales
+    (log10 E / 2.5, nu / 0.08, log10 rho / 0.5, the model's Normalizer) plus (1 - Mat.Acc);
+    lower is better."""
+    return (m["logE"] / 2.5 + m["nu"] / 0.08 + m["logrho"] / 0.5) / 3.0 + (1.0 - m["acc"])
+
+
+BLEND_TEMPS = (0.01, 0.02, 0.05, 0.1, 0.2)
+BLEND_ALPHAS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
+
+
+def tune_blend(model, seg, norm, data: Data, val_idx: np.ndarray, log=print) -> dict:
+    """Grid over (temperature, alpha) on the VALIDATION split, parts known; returns the best and the grid."""
+    outs = collect_model(model, seg, norm, data, val_idx, "full", "part")
+    grid = []
+    for t in BLEND_TEMPS:
+        for a in BLEND_ALPHAS:
+            m = score_collected(outs, norm, "blend", t, a)
+            grid.append({"temp": t, "alpha": a, "score": selection_score(m), **m})
+    best = min(grid, key=lambda g: g["score"])
+    log(
+        f"blend tuned on val ({len(val_idx)} samples): temp {best['temp']} alpha {best['alpha']} "
+        f"score {best['score']:.4f}"
+    )
+    return {
+        "temp": best["temp"],
+        "alpha": best["alpha"],
+        "split": "val",
+        "n": int(len(val_idx)),
+        "grid": grid,
+    }
+
+
+def eval_model(
+    model, seg, norm, data: Data, idx: np.ndarray, region: str, prompts: str, seed: int = 7
+) -> dict:
+    return score_collected(collect_model(model, seg, norm, data, idx, region, prompts, seed), norm)
 
 
 class PriorBaseline:
@@ -160,6 +225,70 @@ def markdown(res: dict) -> str:
             lines.append(_fmt_row(name, m))
         lines.append("")
     lines += ["Paper (Table 1, their data): Mat.Acc 0.789, log E 0.661, nu 0.061, log rho 0.249.", ""]
+    if "blend" in res:
+        b = res["blend"]
+        lines += [
+            "## Blend (ours + lookup)",
+            "",
+            "Per point, the model's normalized (log10 E, nu, log10 rho) is mixed with the text lookup of the "
+            "point's prompt: p(material) = softmax(cos(prompt, best name or synonym of each material) "
+            "/ temp), "
+            "lookup values = expected handbook typical values, w = alpha * max p (through the assignment); "
+            "z = (1 - w) z_model + w z_lookup; classes by a weighted product of experts "
+            "log p = (1 - w) log p_model + w log p_lookup. "
+            f"Tuned on the {b['split']} split ({b['n']} samples, parts known): temp {b['temp']}, "
+            f"alpha {b['alpha']}; selection metric: mean of the normalized errors (log10 E / 2.5, nu / 0.08, "
+            "log10 rho / 0.5) plus (1 - Mat.Acc), lower is better.",
+            "",
+        ]
+        if b.get("grid"):
+            lines += [
+                "| temp | alpha | score (val) | Mat.Acc | log10 E | nu | log10 rho |",
+                "| --- | --- | --- | --- | --- | --- | --- |",
+            ]
+            for gr in b["grid"]:
+                lines.append(
+                    f"| {gr['temp']} | {gr['alpha']} | {gr['score']:.4f} | {gr['acc']:.3f} | {gr['logE']:.3f} "
+                    f"| {gr['nu']:.4f} | {gr['logrho']:.3f} |"
+                )
+            lines.append("")
+        sel = []
+        for split in ("heldout_cat", "heldout_phrase"):
+            sp = res["splits"][split]
+            for a, c in (("ours, parts known (named mesh parts)", "ours + lookup blend, parts known"),):
+                if a in sp and c in sp:
+                    sel.append(
+                        f"{split}: model {selection_score(sp[a]):.4f}, blend {selection_score(sp[c]):.4f}"
+                    )
+        if sel:
+            lines += ["Selection metric on the held-out splits (parts known): " + "; ".join(sel) + ".", ""]
+    if res.get("user_prompts"):
+        lines += [
+            "## Realistic user prompts (`predict_object` on a unit box of 2000 points, the part prompt "
+            "covering "
+            "every point; blend at the tuned knobs above)",
+            "",
+            "| global prompt | part prompt | handbook (material: tag, E Pa, rho kg/m3) | blend: tag, E, rho "
+            "| model only: tag, E, rho |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for u in res["user_prompts"]:
+            cells = [f"{u[m]['tag']}, {u[m]['E']:.2g}, {u[m]['rho']:.0f}" for m in ("blend", "model")]
+            lines.append(
+                f"| {u['global']} | {u['part'] or '(none: global only)'} | {u['truth']}: {u['truth_tag']}, "
+                f"{u['truth_E']:.2g}, {u['truth_rho']:.0f} | {cells[0]} | {cells[1]} |"
+            )
+        lines.append("")
+    if "ablations" in res and res["ablations"].get("invalid"):
+        lines += [
+            "## Ablations: INVALID (under budget), kept only as a record",
+            "",
+            "These rows are from an earlier run and are not comparable: each variant trained for only 70-680 "
+            "steps on 2 shared CPU cores under varying load (a wall-clock budget), against ~520 for the "
+            "shipped "
+            "model. They were not rerun with this evaluation; do not read module or loss effects from them.",
+            "",
+        ]
     if "ablations" in res:
         a = res["ablations"]
         budget = a.get("budget") or (
@@ -252,6 +381,55 @@ def run_ablations(
     return {"minutes": minutes, "epochs": epochs, "runs": runs}
 
 
+# Realistic user prompts: (global prompt, part prompt or None, handbook material name).
+USER_PROMPTS = (
+    ("a kitchen knife", "a stainless steel kitchen knife", "stainless steel"),
+    ("a jar of honey", "honey", "honey"),
+    ("a bath toy", "a soft rubber duck", "rubber"),
+    ("a bath toy", "a stiff rubber duck", "rubber"),
+    ("a sandcastle", "wet sand", "wet sand"),
+    ("a dessert", "a wobbly gelatin jelly", "gelatin"),
+    ("a tool", "an oak handle", "oak"),
+    ("a bottle stopper", "cork", "cork"),
+    ("a golden flower", None, "gold"),
+)
+
+
+def user_prompt_checks(
+    checkpoint: Path | None = None,
+    n_points: int = 2000,
+    temp: float | None = None,
+    alpha: float | None = None,
+) -> list[dict]:
+    """Each prompt through predict_object (blend and model) on a unit box; handbook truth beside it."""
+    from app.predictor.api import predict_object
+    from app.predictor.materials_table import TABLE
+    from engine.materials import MATERIALS
+
+    by_name = {m.name: m for m in TABLE}
+    pts = np.random.default_rng(0).random((n_points, 3)).astype(np.float32)
+    rows = []
+    for g, part, truth in USER_PROMPTS:
+        m = by_name[truth]
+        E, nu, rho = m.center()
+        row = {"global": g, "part": part, "truth": truth, "truth_tag": m.tag, "truth_E": E, "truth_rho": rho}
+        kw = {"checkpoint": checkpoint, "blend_temp": temp, "blend_alpha": alpha}
+        for mode in ("blend", "model"):
+            if part is None:
+                r = predict_object(pts, None, [], g, mode=mode, **kw)
+            else:
+                r = predict_object(pts, np.zeros(n_points, np.int32), [part], g, mode=mode, **kw)
+            tag = int(np.bincount(r["material"].astype(np.int64), minlength=6).argmax())
+            row[mode] = {
+                "tag": MATERIALS[tag],
+                "E": float(np.median(r["E"])),
+                "nu": float(np.median(r["nu"])),
+                "rho": float(np.median(r["rho"])),
+            }
+        rows.append(row)
+    return rows
+
+
 def run_evaluation(
     checkpoint: Path,
     out_dir: Path,
@@ -261,6 +439,8 @@ def run_evaluation(
     ablation_epochs: int = 20,
     seed: int = 0,
     log=print,
+    tune: bool = True,
+    val_samples: int = 400,
 ) -> dict:
     torch.set_num_threads(2)
     t0 = time.time()
@@ -273,22 +453,45 @@ def run_evaluation(
         if ablations:
             need = np.concatenate([need, ds.indices("train"), ds.indices("val")])
         data.attach_seg(seg, log, indices=need)
+    val_idx = ds.indices("val")[:val_samples]
+    if seg is not None:
+        data.attach_seg(seg, log, indices=val_idx)
     prior, lookup = PriorBaseline(ds), TextLookupBaseline()
+    old = None
+    old_path = Path(out_dir) / "predictor_metrics.json"
+    if not ablations and old_path.exists():
+        try:
+            old = json.loads(old_path.read_text()).get("ablations")
+        except (OSError, ValueError):
+            old = None
+    if tune:
+        bl = tune_blend(model, seg, norm, data, val_idx, log)
+    else:
+        bl = {"temp": BLEND_TEMP, "alpha": BLEND_ALPHA, "split": "api defaults", "n": 0, "grid": []}
     res = {
         "checkpoint": str(checkpoint),
         "command": f"physchoreo eval --max-samples {max_samples}"
         + (f" --ablations --ablation-epochs {ablation_epochs}" if ablations else ""),
         "paper": PAPER,
+        "blend": bl,
         "splits": {},
         "splits_sizes": {s: int(len(ds.indices(s))) for s in SPLITS},
     }
     for split in EVAL_SPLITS:
         i = idx[split]
+        known = collect_model(model, seg, norm, data, i, "full", "part")
+        unknown = collect_model(model, seg, norm, data, i, "none", "part")
         r = {
-            "ours, parts known (named mesh parts)": eval_model(model, seg, norm, data, i, "full", "part"),
-            "ours, parts unknown (assignment alone)": eval_model(model, seg, norm, data, i, "none", "part"),
+            "ours, parts known (named mesh parts)": score_collected(known, norm),
+            "ours, parts unknown (assignment alone)": score_collected(unknown, norm),
             "global prompt alone (ours, no part prompts)": eval_model(
                 model, seg, norm, data, i, "none", "global"
+            ),
+            "ours + lookup blend, parts known": score_collected(
+                known, norm, "blend", bl["temp"], bl["alpha"]
+            ),
+            "ours + lookup blend, parts unknown": score_collected(
+                unknown, norm, "blend", bl["temp"], bl["alpha"]
             ),
         }
         r.update({"category+part prior (no text)": None, "text lookup (nearest material name)": None})
@@ -297,6 +500,11 @@ def run_evaluation(
         r["text lookup (nearest material name)"] = b["lookup"]
         res["splits"][split] = r
         log(f"{split}: " + json.dumps({k: {kk: round(vv, 4) for kk, vv in v.items()} for k, v in r.items()}))
+    res["user_prompts"] = user_prompt_checks(checkpoint, temp=bl["temp"], alpha=bl["alpha"])
+    if old is not None:
+        old = dict(old)
+        old["invalid"] = True
+        res["ablations"] = old
     res["wall_s"] = time.time() - t0
     _write(res, Path(out_dir))
     if ablations:

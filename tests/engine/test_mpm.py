@@ -436,7 +436,9 @@ def _impact_sim(E, nu, v):
 
 
 @pytest.mark.parametrize(
-    "E,nu", [(1e4, 0.2), (1e4, 0.3), (1e5, 0.2), (1e5, 0.3)], ids=["E1e4nu.2", "E1e4nu.3", "E1e5nu.2", "E1e5nu.3"]
+    "E,nu",
+    [(1e4, 0.2), (1e4, 0.3), (1e5, 0.2), (1e5, 0.3)],
+    ids=["E1e4nu.2", "E1e4nu.3", "E1e5nu.2", "E1e5nu.3"],
 )
 def test_elastic_impact_far_above_wave_speed_stays_finite(E, nu):
     """Regression: a soft elastic cube hitting the ground at 50 m/s (4 to 13 times its wave
