@@ -39,6 +39,19 @@ DEFAULT_PROPS: dict[str, tuple[float, float, float]] = {
 }
 
 
+def check_values(material=None, E=None, nu=None, rho=None) -> None:
+    """Raise ValueError unless each given value is allowed: material one of MATERIALS,
+    E > 0, -1 < nu < 0.5, rho > 0 (None: not given, not checked)."""
+    if material is not None and material not in MATERIALS:
+        raise ValueError(f"material must be one of {', '.join(MATERIALS)}")
+    if E is not None and not E > 0:
+        raise ValueError("E must be > 0")
+    if nu is not None and not -1.0 < nu < 0.5:
+        raise ValueError("nu must be in (-1, 0.5)")
+    if rho is not None and not rho > 0:
+        raise ValueError("rho must be > 0")
+
+
 def lame(E, nu):
     """Lamé parameters (mu, lambda) from Young's modulus E (Pa) and Poisson's ratio nu."""
     E = np.asarray(E, dtype=np.float64)

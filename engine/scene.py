@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .materials import DEFAULT_C_MAX, MATERIALS
+from .materials import DEFAULT_C_MAX, check_values
 
 #: Keys allowed in each block of the scene file.
 SCENE_KEYS = ("objects", "sim", "camera")
@@ -71,14 +71,7 @@ class PartSpec:
     hardening: float | None = None  #: dimensionless; metal (default 0.1)
 
     def __post_init__(self) -> None:
-        if self.material is not None and self.material not in MATERIALS:
-            raise ValueError(f"material must be one of {', '.join(MATERIALS)}")
-        if self.E is not None and not self.E > 0:
-            raise ValueError("E must be > 0")
-        if self.nu is not None and not -1.0 < self.nu < 0.5:
-            raise ValueError("nu must be in (-1, 0.5)")
-        if self.rho is not None and not self.rho > 0:
-            raise ValueError("rho must be > 0")
+        check_values(self.material, self.E, self.nu, self.rho)
 
     @property
     def explicit(self) -> bool:

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from engine.materials import MATERIALS
+from engine.materials import check_values
 
 #: Keys allowed in a timeline file and in each keyframe.
 TIMELINE_KEYS = ("keyframes",)
@@ -94,14 +94,7 @@ class Keyframe:
             raise ValueError("an interval must end after it starts")
         if self.region not in REGIONS:
             raise ValueError(f"region must be one of {', '.join(REGIONS)}")
-        if self.material is not None and self.material not in MATERIALS:
-            raise ValueError(f"material must be one of {', '.join(MATERIALS)}")
-        if self.E is not None and not self.E > 0:
-            raise ValueError("E must be > 0")
-        if self.nu is not None and not -1.0 < self.nu < 0.5:
-            raise ValueError("nu must be in (-1, 0.5)")
-        if self.rho is not None and not self.rho > 0:
-            raise ValueError("rho must be > 0")
+        check_values(self.material, self.E, self.nu, self.rho)
         if not self.tau >= 0:
             raise ValueError("tau must be >= 0")
 

@@ -248,7 +248,8 @@ def markdown(res: dict) -> str:
             ]
             for gr in b["grid"]:
                 lines.append(
-                    f"| {gr['temp']} | {gr['alpha']} | {gr['score']:.4f} | {gr['acc']:.3f} | {gr['logE']:.3f} "
+                    f"| {gr['temp']} | {gr['alpha']} | {gr['score']:.4f} | {gr['acc']:.3f} "
+                    f"| {gr['logE']:.3f} "
                     f"| {gr['nu']:.4f} | {gr['logrho']:.3f} |"
                 )
             lines.append("")

@@ -104,9 +104,15 @@ def _speed2(vp, Cp, dx):
     impact's large C while their speed, and so the CFL, relaxes: dt |C| > 1 turned F inside out
     every step, with a growing |det F|, until the state blew up.)"""
     cn = ti.sqrt(
-        Cp[0, 0] * Cp[0, 0] + Cp[0, 1] * Cp[0, 1] + Cp[0, 2] * Cp[0, 2]
-        + Cp[1, 0] * Cp[1, 0] + Cp[1, 1] * Cp[1, 1] + Cp[1, 2] * Cp[1, 2]
-        + Cp[2, 0] * Cp[2, 0] + Cp[2, 1] * Cp[2, 1] + Cp[2, 2] * Cp[2, 2]
+        Cp[0, 0] * Cp[0, 0]
+        + Cp[0, 1] * Cp[0, 1]
+        + Cp[0, 2] * Cp[0, 2]
+        + Cp[1, 0] * Cp[1, 0]
+        + Cp[1, 1] * Cp[1, 1]
+        + Cp[1, 2] * Cp[1, 2]
+        + Cp[2, 0] * Cp[2, 0]
+        + Cp[2, 1] * Cp[2, 1]
+        + Cp[2, 2] * Cp[2, 2]
     )
     s = ti.max(ti.sqrt(vp.dot(vp)), dx * cn)
     return s * s

@@ -107,3 +107,73 @@ def test_inference_time_10k_points():
     t = time.perf_counter()
     predict_object(pts, lab, prompts, "a chair")
     assert time.perf_counter() - t < 2.0
+
+
+# ---------------------------------------------------------------- model + text-lookup blend
+def test_blend_limits_and_product_of_experts():
+    from app.predictor.api import blend
+    from app.predictor.model import Normalizer
+
+    norm = Normalizer()
+    rng = np.random.default_rng(0)
+    N, K = 50, 2
+    logits = rng.normal(size=(N, 6))
+    val = np.stack([rng.uniform(4, 11, N), rng.uniform(0.2, 0.45, N), rng.uniform(2, 4, N)], 1)
+    A = np.zeros((N, K))
+    A[:25, 0] = 1.0
+    A[25:, 1] = 1.0
+    probs = np.zeros((K, 6))
+    probs[0, 1] = 1.0  # prompt 0: the lookup is sure of class 1
+    probs[1, 4] = 1.0
+    lk = {"vals": np.array([[11.3, 0.3, 3.9], [6.0, 0.45, 3.0]]), "probs": probs, "conf": np.ones(K)}
+    tag0, v0 = blend(logits, val, A, lk, norm, alpha=0.0)  # alpha 0: the model alone
+    np.testing.assert_array_equal(tag0, logits.argmax(-1))
+    np.testing.assert_allclose(v0, val, atol=1e-9)
+    tag1, v1 = blend(logits, val, A, lk, norm, alpha=1.0)  # full confidence, alpha 1: the lookup
+    assert (tag1[:25] == 1).all() and (tag1[25:] == 4).all()
+    np.testing.assert_allclose(v1[:25], np.broadcast_to(lk["vals"][0], (25, 3)), atol=1e-9)
+    # half weight lies in between (in the normalized space, i.e. linearly in log10 E)
+    _, vh = blend(logits, val, A, lk, norm, alpha=0.5)
+    np.testing.assert_allclose(vh[:25], 0.5 * (val[:25] + lk["vals"][0]), atol=1e-9)
+    # zero confidence leaves the model untouched whatever alpha
+    lk0 = dict(lk, conf=np.zeros(K))
+    tagz, vz = blend(logits, val, A, lk0, norm, alpha=1.0)
+    np.testing.assert_array_equal(tagz, logits.argmax(-1))
+    np.testing.assert_allclose(vz, val, atol=1e-9)
+
+
+def test_lookup_experts_confidence_and_temperature():
+    from app.predictor.api import lookup_experts
+    from app.predictor.encoders import default_text_encoder
+
+    enc = default_text_encoder()
+    emb = enc.encode(["stainless steel", "honey", "a thing"])
+    sharp = lookup_experts(emb, enc, temp=0.01)
+    soft = lookup_experts(emb, enc, temp=0.2)
+    for lk in (sharp, soft):
+        np.testing.assert_allclose(lk["probs"].sum(1), 1.0, atol=1e-9)
+        assert ((lk["conf"] > 0) & (lk["conf"] <= 1)).all()
+    assert (sharp["conf"] >= soft["conf"]).all()
+    assert sharp["probs"][0].argmax() == MATERIAL_ID["metal"] and sharp["probs"][1].argmax() == MATERIAL_ID["fluid"]
+    assert 11.0 < sharp["vals"][0, 0] < 11.6 and 3.85 < sharp["vals"][0, 2] < 3.95  # ~2e11 Pa, ~7900 kg/m3
+
+
+@needs_ckpt
+def test_predict_modes_and_realistic_prompts():
+    from app.predictor.api import DEFAULT_MODE, predict_object
+
+    pts = np.random.default_rng(1).random((1500, 3)).astype(np.float32)
+    one = np.zeros(len(pts), np.int32)
+    with pytest.raises(ValueError):
+        predict_object(pts, one, ["honey"], mode="lookup")
+    m = predict_object(pts, one, ["a wobbly gelatin jelly"], "a dessert", mode="model")
+    b = predict_object(pts, one, ["a wobbly gelatin jelly"], "a dessert", mode="blend")
+    d = predict_object(pts, one, ["a wobbly gelatin jelly"], "a dessert")
+    assert not np.allclose(m["E"], b["E"])  # the two modes really differ
+    np.testing.assert_array_equal(d["E"], (b if DEFAULT_MODE == "blend" else m)["E"])
+    assert _majority(b, one >= 0) == MATERIAL_ID["elastic"] and 1e3 < np.median(b["E"]) < 1e5
+    knife = predict_object(pts, one, ["a stainless steel kitchen knife"], "a kitchen knife", mode="blend")
+    assert _majority(knife, one >= 0) == MATERIAL_ID["metal"]
+    assert 1e11 < np.median(knife["E"]) < 4e11 and 6500 < np.median(knife["rho"]) < 9000
+    oak = predict_object(pts, one, ["an oak handle"], "a tool", mode="blend")
+    assert _majority(oak, one >= 0) == MATERIAL_ID["rigid"] and 500 < np.median(oak["rho"]) < 1000

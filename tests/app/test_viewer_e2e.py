@@ -28,22 +28,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.viewer.bench_scrub import ARGS as LAUNCH_ARGS
+from app.viewer.bench_scrub import CHROMIUM as CHROMIUM_PATH
 from tests.app.viewer_util import tiny_scene
 
-CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM = Path(CHROMIUM_PATH)
 ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = ROOT / "test-artifacts" / "viewer"
 SHOTS = ROOT / "docs" / "screenshots"
-LAUNCH_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 pytestmark = [
     pytest.mark.browser,
