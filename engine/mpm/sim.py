@@ -306,9 +306,11 @@ class MPMSimulation:
 
     # ------------------------------------------------------------------ API
     def max_dt(self, control: Control) -> float:
-        """CFL dt = cfl dx / (c + |v|max), c the largest P-wave speed of the control's effective
-        values (rigid particles carry no stress and are left out); also keeps the displacement
-        from gravity and accel within cfl dx per step and the viscous diffusion limit."""
+        """CFL dt = cfl dx / (c + vmax), c the largest P-wave speed of the control's effective
+        values (rigid particles carry no stress and are left out), vmax the largest over the
+        particles of max(|v|, dx |C|_F), so that dt |C| <= cfl too and the update
+        F <- (I + dt C) F never inverts F; also keeps the displacement from gravity and accel
+        within cfl dx per step and the viscous diffusion limit."""
         E, nu, rho = control.E, control.nu, control.rho
         same = all(
             (last := self._c_raw[k]) is not None and np.array_equal(getattr(control, k), last)
