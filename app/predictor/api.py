@@ -31,6 +31,7 @@ NU_OUT_MAX = 0.499
 BLEND_TEMP = 0.02  # softmax temperature over cosine similarities to material names/synonyms
 BLEND_ALPHA = 1.0  # weight of the lookup at full confidence
 DEFAULT_MODE = "blend"  # "blend" or "model"
+LOOKUP_ADJECTIVES = True  # the blend's lookup keys: names and noun synonyms, plus adjective forms
 _LOOKUP: dict[int, tuple] = {}
 
 
@@ -42,6 +43,8 @@ def _lookup_table(enc) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     with _LOCK:
         if key not in _LOOKUP:
             names = lookup_names()
+            if LOOKUP_ADJECTIVES:  # "golden", "wooden", "rubbery": material words too
+                names = names + [(a, i) for i, m in enumerate(TABLE) for a in m.adjectives]
             keys = enc.encode([n for n, _ in names]).astype(np.float32)
             mat = np.array([i for _, i in names], dtype=np.int64)
             vals = np.array(

@@ -231,8 +231,8 @@ def markdown(res: dict) -> str:
             "## Blend (ours + lookup)",
             "",
             "Per point, the model's normalized (log10 E, nu, log10 rho) is mixed with the text lookup of the "
-            "point's prompt: p(material) = softmax(cos(prompt, best name or synonym of each material) "
-            "/ temp), "
+            "point's prompt: p(material) = softmax(cos(prompt, best of the material's name, noun synonyms "
+            "and adjective forms such as 'golden') / temp), "
             "lookup values = expected handbook typical values, w = alpha * max p (through the assignment); "
             "z = (1 - w) z_model + w z_lookup; classes by a weighted product of experts "
             "log p = (1 - w) log p_model + w log p_lookup. "
@@ -287,7 +287,8 @@ def markdown(res: dict) -> str:
             "These rows are from an earlier run and are not comparable: each variant trained for only 70-680 "
             "steps on 2 shared CPU cores under varying load (a wall-clock budget), against ~520 for the "
             "shipped "
-            "model. They were not rerun with this evaluation; do not read module or loss effects from them.",
+            "model. They were not rerun with this evaluation; do not read module or loss effects from them. "
+            "(The text-lookup baseline row above uses names and noun synonyms only, as before.)",
             "",
         ]
     if "ablations" in res:

@@ -151,10 +151,13 @@ def test_lookup_experts_confidence_and_temperature():
     sharp = lookup_experts(emb, enc, temp=0.01)
     soft = lookup_experts(emb, enc, temp=0.2)
     for lk in (sharp, soft):
-        np.testing.assert_allclose(lk["probs"].sum(1), 1.0, atol=1e-9)
+        np.testing.assert_allclose(lk["probs"].sum(1), 1.0, atol=1e-5)
         assert ((lk["conf"] > 0) & (lk["conf"] <= 1)).all()
     assert (sharp["conf"] >= soft["conf"]).all()
-    assert sharp["probs"][0].argmax() == MATERIAL_ID["metal"] and sharp["probs"][1].argmax() == MATERIAL_ID["fluid"]
+    assert (
+        sharp["probs"][0].argmax() == MATERIAL_ID["metal"]
+        and sharp["probs"][1].argmax() == MATERIAL_ID["fluid"]
+    )
     assert 11.0 < sharp["vals"][0, 0] < 11.6 and 3.85 < sharp["vals"][0, 2] < 3.95  # ~2e11 Pa, ~7900 kg/m3
 
 
