@@ -41,10 +41,10 @@ def cmd_validate(args) -> int:
             problems = list(problems) + list(tl_problems)
             for w in tl_warnings:
                 print(f"warning: {w}", file=sys.stderr)
-    if problems:
+    if problems or scene is None:
         _print_problems(problems)
         return EXIT_INPUT
-    n_parts = sum(max(1, len(o.parts)) for o in scene.objects)
+    n_parts = sum(max(1, len(o.parts)) for o in scene.objects)  # type: int
     msg = f"{args.scene}: ok ({len(scene.objects)} objects, {n_parts} parts"
     print(msg + (f"; timeline {args.timeline}: ok)" if args.timeline else ")"))
     return EXIT_OK
@@ -71,11 +71,15 @@ def cmd_simulate(args) -> int:
     )
     d = report.get("diverged")
     if d:
-        print(f"diverged at step {d.get('step')} (t = {d.get('time', 0):.4f} s): {d.get('reason')}", file=sys.stderr)
+        print(
+            f"diverged at step {d.get('step')} (t = {d.get('time', 0):.4f} s): {d.get('reason')}",
+            file=sys.stderr,
+        )
         print(f"frames so far written to {args.out}", file=sys.stderr)
         return EXIT_DIVERGED
     print(
-        f"wrote {Path(args.out) / 'trajectory.npz'}: {report['frames']} frames, {report['particles']} particles, "
+        f"wrote {Path(args.out) / 'trajectory.npz'}: {report['frames']} frames, "
+        f"{report['particles']} particles, "
         f"{report['steps']} steps in {report['wall_s']:.1f} s ({report['backend']})"
     )
     return EXIT_OK
@@ -122,19 +126,25 @@ def _add_lazy(sub, name: str, help_: str, module: str, add: str, run: str):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="physchoreo",
-        description="PhysChoreo Studio: part-aware physics fields, editable simulation, conditioning video export.",
+        description=(
+            "PhysChoreo Studio: part-aware physics fields, editable simulation, conditioning video export."
+        ),
     )
     ap.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("view", help="browser viewer (viser)", description="Open the authoring app in a browser.")
+    p = sub.add_parser(
+        "view", help="browser viewer (viser)", description="Open the authoring app in a browser."
+    )
     p.add_argument("scene", nargs="?", help="scene YAML (default: the bundled default scene)")
     p.add_argument("--timeline", help="timeline YAML")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8080)
     p.set_defaults(func=cmd_view)
 
-    p = sub.add_parser("validate", help="check scene (and timeline) files", description="Check files only (fast).")
+    p = sub.add_parser(
+        "validate", help="check scene (and timeline) files", description="Check files only (fast)."
+    )
     p.add_argument("scene")
     p.add_argument("--timeline")
     p.set_defaults(func=cmd_validate)
@@ -144,17 +154,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="FIELDS.npz to write")
     p.set_defaults(func=cmd_predict)
 
-    p = sub.add_parser("simulate", help="fill, predict what is missing, simulate", description="Run a rollout.")
+    p = sub.add_parser(
+        "simulate", help="fill, predict what is missing, simulate", description="Run a rollout."
+    )
     p.add_argument("scene")
     p.add_argument("--timeline")
     p.add_argument("--fields", help="fields.npz from `physchoreo predict` (else predicted as needed)")
     p.add_argument("--out", required=True, help="output folder (trajectory.npz, report.json)")
-    p.add_argument("--arch", choices=("auto", "cpu", "cuda"), default=None, help="Taichi backend (default: sim.arch)")
+    p.add_argument(
+        "--arch", choices=("auto", "cpu", "cuda"), default=None, help="Taichi backend (default: sim.arch)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_simulate)
 
-    _add_lazy(sub, "export", "conditioning video, Rerun recording, PLY sequence", "app.export.cli", "add_export_args", "run_export")
-    _add_lazy(sub, "bench", "accuracy, stability and speed reports", "app.bench", "add_bench_args", "run_bench")
+    _add_lazy(
+        sub,
+        "export",
+        "conditioning video, Rerun recording, PLY sequence",
+        "app.export.cli",
+        "add_export_args",
+        "run_export",
+    )
+    _add_lazy(
+        sub, "bench", "accuracy, stability and speed reports", "app.bench", "add_bench_args", "run_bench"
+    )
     _add_lazy(sub, "train", "train the physics predictor", "app.predictor.cli", "add_train_args", "run_train")
     _add_lazy(sub, "eval", "evaluate the physics predictor", "app.predictor.cli", "add_eval_args", "run_eval")
     return ap

@@ -7,6 +7,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,7 +83,7 @@ def predict_particles(scene: Scene, particles: ParticleSet, checkpoint=None) -> 
 
     prompts = part_prompts(scene, particles)
     n = particles.n
-    out = {
+    out: dict[str, np.ndarray] = {
         "material": np.zeros(n, np.int8),
         "E": np.zeros(n, np.float32),
         "nu": np.zeros(n, np.float32),
@@ -115,7 +116,9 @@ def predict_particles(scene: Scene, particles: ParticleSet, checkpoint=None) -> 
     return out
 
 
-def fields_for(prep: Prepared, fields_path: str | Path | None = None, checkpoint=None) -> tuple[Fields, dict | None]:
+def fields_for(
+    prep: Prepared, fields_path: str | Path | None = None, checkpoint=None
+) -> tuple[Fields, dict | None]:
     """Fields for a prepared scene: from a fields.npz, else predicted where the scene leaves values open."""
     scene, ps = prep.scene, prep.particles
     predicted = None
@@ -166,7 +169,7 @@ def predict(scene_path: str | Path, out: str | Path, arch=None, checkpoint=None)
         assignment=pred["assignment"].astype(np.float32),
         prompts=pred["prompts"],
     )
-    write_npz_atomic(out, **arrays)
+    write_npz_atomic(out, **arrays)  # type: ignore[arg-type]  # keys never include 'compressed'
     return arrays
 
 
@@ -211,7 +214,7 @@ def write_last_good_state(path: Path, last_good) -> None:
     """The NaN guard's dump: the last finite solver state (arrays) and its frame index."""
     frame, sim_state, _ctrl_state = last_good
     arrays = {k: np.asarray(v) for k, v in sim_state.items() if isinstance(v, np.ndarray)}
-    write_npz_atomic(path, frame=np.int32(frame), **arrays)
+    write_npz_atomic(path, frame=np.int32(frame), **arrays)  # type: ignore[arg-type]  # state keys only
 
 
 def simulate(
@@ -245,10 +248,11 @@ def simulate(
 
     extra_materials = set()
     if timeline is not None:
-        extra_materials = set(getattr(timeline, "materials_used", lambda: set())())
+        extra_materials = set(timeline.materials_used())
     t0 = time.perf_counter()
     sim = make_simulation(ps, fields, scene, materials_used=extra_materials, arch=arch or scene.sim.arch)
     t_build = time.perf_counter() - t0
+    controller: Any
     if timeline is not None:
         from timeline.schedule import TimelineController
 

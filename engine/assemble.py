@@ -17,9 +17,12 @@ def part_specs(scene: Scene, particles: ParticleSet) -> list[PartSpec]:
         oname, pname = full.split("/", 1)
         obj = scene.object(oname)
         spec = obj.part(pname) if obj is not None else None
-        if spec is None and obj is not None and len(obj.parts) == 1 and sum(
-            1 for n in particles.part_names if n.startswith(oname + "/")
-        ) == 1:
+        if (
+            spec is None
+            and obj is not None
+            and len(obj.parts) == 1
+            and sum(1 for n in particles.part_names if n.startswith(oname + "/")) == 1
+        ):
             spec = obj.parts[0]
         out.append(spec if spec is not None else PartSpec(name=pname))
     return out
@@ -27,7 +30,8 @@ def part_specs(scene: Scene, particles: ParticleSet) -> list[PartSpec]:
 
 def needs_prediction(scene: Scene, particles: ParticleSet) -> list[str]:
     """Names "object/part" whose material or properties the scene leaves open."""
-    return [n for n, s in zip(particles.part_names, part_specs(scene, particles), strict=True) if not s.explicit]
+    specs = part_specs(scene, particles)
+    return [n for n, s in zip(particles.part_names, specs, strict=True) if not s.explicit]
 
 
 def part_prompts(scene: Scene, particles: ParticleSet) -> dict[str, list[str]]:
@@ -55,7 +59,8 @@ def assemble_fields(
     E = np.zeros(n, np.float32)
     nu = np.zeros(n, np.float32)
     rho = np.zeros(n, np.float32)
-    extras = {k: np.zeros(n, np.float32) for k in ("yield_stress", "friction_angle", "viscosity", "hardening")}
+    extra_keys = ("yield_stress", "friction_angle", "viscosity", "hardening")
+    extras = {k: np.zeros(n, np.float32) for k in extra_keys}
     missing = []
     for k, spec in enumerate(specs):
         sel = particles.part == k
@@ -67,6 +72,7 @@ def assemble_fields(
         if spec.material is not None:
             material[sel] = MATERIAL_ID[spec.material]
         else:
+            assert predicted is not None  # explicit parts never reach here without values
             material[sel] = predicted["material"][sel]
         for arr, val, key in ((E, spec.E, "E"), (nu, spec.nu, "nu"), (rho, spec.rho, "rho")):
             if val is not None:
@@ -78,7 +84,8 @@ def assemble_fields(
                 arr[sel] = {"E": d[0], "nu": d[1], "rho": d[2]}[key]
         # per-part extras: scene value, else the documented default from E, nu, rho of the part
         mat = MATERIALS[int(np.bincount(material[sel]).argmax())]
-        dflt = derived_defaults(mat, float(np.median(E[sel])), float(np.median(nu[sel])), float(np.median(rho[sel])))
+        med = [float(np.median(a[sel])) for a in (E, nu, rho)]
+        dflt = derived_defaults(mat, *med)
         for key, arr in extras.items():
             v = getattr(spec, key)
             arr[sel] = dflt[key] if v is None else v
@@ -89,7 +96,8 @@ def assemble_fields(
                     str(scene.path),
                     None,
                     f"objects.{m.split('/')[0]}.parts.{m.split('/', 1)[1]}",
-                    "needs a material and E, nu, rho (no prediction available); give them or run `physchoreo predict`",
+                    "needs a material and E, nu, rho (no prediction available); "
+                    "give them or run `physchoreo predict`",
                 )
                 for m in missing
             ]

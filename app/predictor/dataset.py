@@ -20,8 +20,10 @@ import hashlib
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +102,7 @@ class Category:
     name: str
     words: tuple[str, ...]
     parts: tuple[PartDef, ...]
-    build: object  # callable(rng) -> dict[part name, list of triangle arrays]
+    build: Callable[[Any], dict[str, list[Any]]]  # (rng) -> {part name: list of triangle arrays}
     same_material: tuple[tuple[str, ...], ...] = ()  # groups of parts often made of one material
 
 

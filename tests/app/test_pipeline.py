@@ -39,6 +39,7 @@ def test_simulate_writes_trajectory_and_report(tmp_path):
         capture_output=True,
         text=True,
         timeout=600,
+        check=False,
     )
     assert r.returncode == 0, r.stderr[-2000:]
     z = np.load(out / "trajectory.npz")
@@ -57,7 +58,19 @@ def test_simulate_writes_trajectory_and_report(tmp_path):
     # it fell under gravity
     assert z["positions"][-1, :, 2].mean() < z["positions"][0, :, 2].mean() - 0.05
     rep = json.loads((out / "report.json").read_text())
-    for k in ("wall_s", "compile_s", "steps", "dt_min", "dt_max", "particles", "grid", "c_max", "scale_min", "diverged", "backend"):
+    for k in (
+        "wall_s",
+        "compile_s",
+        "steps",
+        "dt_min",
+        "dt_max",
+        "particles",
+        "grid",
+        "c_max",
+        "scale_min",
+        "diverged",
+        "backend",
+    ):
         assert k in rep, k
     assert rep["diverged"] is False and rep["particles"] == N and rep["steps"] > 0
     assert 0 < rep["dt_min"] <= rep["dt_max"]
@@ -68,7 +81,9 @@ def test_parts_without_properties_need_the_predictor_or_values(tmp_path, monkeyp
     from engine.yamlio import InputError
 
     p = tmp_path / "s.yaml"
-    p.write_text(f"objects:\n  - name: c\n    mesh: {JELLY}\n    parts: {{body: a soft jelly}}\nsim: {{grid: 16}}\n")
+    p.write_text(
+        f"objects:\n  - name: c\n    mesh: {JELLY}\n    parts: {{body: a soft jelly}}\nsim: {{grid: 16}}\n"
+    )
     prep = pipeline.prepare(p)
     from engine.assemble import assemble_fields
 
@@ -126,7 +141,9 @@ def test_painted_parts_from_the_viewer_sidecar_are_parts_everywhere(tmp_path):
     top = ps.x[:, 2] > np.median(ps.x[:, 2])
     part = ps.part.copy()
     part[top] = len(ps.part_names)
-    save_paint(paint_path(scene), ps.x, part, [*ps.part_names, "cube/top"], {"cube/top": "a crust of hard candy"})
+    save_paint(
+        paint_path(scene), ps.x, part, [*ps.part_names, "cube/top"], {"cube/top": "a crust of hard candy"}
+    )
     prep2 = pipeline.prepare(scene)
     assert prep2.particles.part_names == ["cube/body", "cube/top"]
     assert np.array_equal(prep2.particles.part == 1, top)

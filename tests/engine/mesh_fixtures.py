@@ -20,8 +20,8 @@ def write_obj_groups(path: Path, parts: dict[str, trimesh.Trimesh], keyword: str
     lines, off = [], 1
     for name, m in parts.items():
         lines.append(f"{keyword} {name}")
-        lines += ["v %.6f %.6f %.6f" % tuple(v) for v in m.vertices]
-        lines += ["f %d %d %d" % tuple(f) for f in (m.faces + off)]
+        lines += [f"v {v[0]:.6f} {v[1]:.6f} {v[2]:.6f}" for v in m.vertices]
+        lines += [f"f {f[0]} {f[1]} {f[2]}" for f in m.faces + off]
         off += len(m.vertices)
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -47,7 +47,7 @@ def open_box(size: float = 0.2) -> trimesh.Trimesh:
 def holed_sphere(r: float = 0.1) -> trimesh.Trimesh:
     s = trimesh.creation.icosphere(subdivisions=3, radius=r)
     c = s.triangles_center
-    keep = ~((c[:, 2] > 0.8 * r))  # cut a cap: a hole at the top
+    keep = ~(c[:, 2] > 0.8 * r)  # cut a cap: a hole at the top
     m = trimesh.Trimesh(s.vertices, s.faces[keep], process=False)
     m.apply_translation([0, 0, r])
     return m

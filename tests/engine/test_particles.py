@@ -154,7 +154,9 @@ def test_every_particle_knows_object_part_and_surface(tmp_path):
 
 
 def test_transform_applied(tmp_path):
-    scene = scene_of(tmp_path, {"b": trimesh.creation.box((0.1, 0.1, 0.1))}, position=(0.3, 0.0, 0.5), scale=2.0)
+    scene = scene_of(
+        tmp_path, {"b": trimesh.creation.box((0.1, 0.1, 0.1))}, position=(0.3, 0.0, 0.5), scale=2.0
+    )
     ps, _ = fill(scene)
     assert np.allclose(ps.x.mean(axis=0), [0.3, 0, 0.5], atol=0.01)
     assert ps.x[:, 0].max() - ps.x[:, 0].min() == pytest.approx(0.2, abs=0.01)
