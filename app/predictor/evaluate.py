@@ -12,6 +12,7 @@ import math
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -188,7 +189,8 @@ class TextLookupBaseline:
 
 
 def eval_baselines(ds, data: Data, idx: np.ndarray, prior: PriorBaseline, lookup: TextLookupBaseline) -> dict:
-    rows_p, rows_t = [], []
+    rows_p: list[np.ndarray] = []
+    rows_t: list[np.ndarray] = []
     for i in idx:
         cat = CATEGORIES[ds.category[i]]
         part = data.part[i].numpy()
@@ -317,7 +319,7 @@ def markdown(res: dict) -> str:
     return "\n".join(lines)
 
 
-ABLATIONS = {
+ABLATIONS: dict[str, dict[str, dict[str, Any]]] = {
     # Table 4 (one module removed from the full model) and (a): no text at all
     "full (reduced budget)": {},
     "(a) no text": {"model": {"use_text": False, "use_cross_attn": False, "use_assignment": False}},
@@ -414,13 +416,24 @@ def user_prompt_checks(
     for g, part, truth in USER_PROMPTS:
         m = by_name[truth]
         E, nu, rho = m.center()
-        row = {"global": g, "part": part, "truth": truth, "truth_tag": m.tag, "truth_E": E, "truth_rho": rho}
-        kw = {"checkpoint": checkpoint, "blend_temp": temp, "blend_alpha": alpha}
+        row: dict[str, Any] = {
+            "global": g,
+            "part": part,
+            "truth": truth,
+            "truth_tag": m.tag,
+            "truth_E": E,
+            "truth_rho": rho,
+        }
         for mode in ("blend", "model"):
             if part is None:
-                r = predict_object(pts, None, [], g, mode=mode, **kw)
+                # predict_object takes part_index None (every point unknown); its annotation says ndarray
+                pi = cast(np.ndarray, None)
+                prompts: list[str] = []
             else:
-                r = predict_object(pts, np.zeros(n_points, np.int32), [part], g, mode=mode, **kw)
+                pi, prompts = np.zeros(n_points, np.int32), [part]
+            r = predict_object(
+                pts, pi, prompts, g, checkpoint=checkpoint, mode=mode, blend_temp=temp, blend_alpha=alpha
+            )
             tag = int(np.bincount(r["material"].astype(np.int64), minlength=6).argmax())
             row[mode] = {
                 "tag": MATERIALS[tag],
@@ -470,7 +483,7 @@ def run_evaluation(
         bl = tune_blend(model, seg, norm, data, val_idx, log)
     else:
         bl = {"temp": BLEND_TEMP, "alpha": BLEND_ALPHA, "split": "api defaults", "n": 0, "grid": []}
-    res = {
+    res: dict[str, Any] = {
         "checkpoint": str(checkpoint),
         "command": f"physchoreo eval --max-samples {max_samples}"
         + (f" --ablations --ablation-epochs {ablation_epochs}" if ablations else ""),
@@ -483,7 +496,7 @@ def run_evaluation(
         i = idx[split]
         known = collect_model(model, seg, norm, data, i, "full", "part")
         unknown = collect_model(model, seg, norm, data, i, "none", "part")
-        r = {
+        r: dict[str, Any] = {
             "ours, parts known (named mesh parts)": score_collected(known, norm),
             "ours, parts unknown (assignment alone)": score_collected(unknown, norm),
             "global prompt alone (ours, no part prompts)": eval_model(

@@ -185,6 +185,10 @@ class PhysPredictor(nn.Module):
             assignment (B,N,K) with it).
     """
 
+    # buffers registered in __init__ when cfg.use_retrieval (declared here for the type checker)
+    ret_keys: torch.Tensor
+    ret_vals: torch.Tensor
+
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         self.cfg = cfg

@@ -12,6 +12,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -157,6 +158,7 @@ def make_batch(
     assign_valid = torch.ones(B, n_points, dtype=torch.bool)
     for b in range(B):
         if mode is None:
+            assert tc is not None, "make_batch: tc is required when mode is None"
             gl = rng.random() < tc.p_global_only
             r = rng.random()
             reg = (
@@ -203,6 +205,7 @@ def to_device(batch: dict, device) -> dict:
 def run_model(model: PhysPredictor, seg: SegPriorEncoder | None, batch: dict, norm: Normalizer) -> dict:
     s = batch.get("seg")
     if model.cfg.use_seg_prior and s is None:
+        assert seg is not None, "run_model: the model uses a segmentation prior but seg is None"
         with torch.no_grad():
             s = seg(batch["points"])
     return model(batch["points"], s, batch["T"], batch["prompt_mask"], batch["t0"], batch["region"])
@@ -278,6 +281,7 @@ def train(
     if seg is not None:
         seg = seg.to(tc.device)
     if mc.use_seg_prior and data.seg is None:
+        assert seg is not None  # pre-trained above when missing
         data.attach_seg(seg, log)
     if mc.use_retrieval:
         keys, vals = retrieval_table(default_text_encoder())
@@ -301,7 +305,7 @@ def train(
     tr = ds.indices("train")
     val = ds.indices("val")[: tc.val_samples]
     best, best_epoch, bad = float("inf"), -1, 0
-    hist = {
+    hist: dict[str, Any] = {
         "epochs": [],
         "config": {
             "train": {k: v for k, v in asdict(tc).items() if k not in ("model", "weights")},
