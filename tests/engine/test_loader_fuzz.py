@@ -21,45 +21,27 @@ from engine.scene import Scene
 from engine.yamlio import load_yaml
 
 from .mesh_fixtures import knife_parts, write_glb, write_obj_groups
+from .test_loader import GOOD as BASE_GOOD
 
 ROOT = Path(__file__).resolve().parents[2]
 
-GOOD = """\
-objects:
-  - name: knife
-    mesh: meshes/knife.glb
-    prompt: a kitchen knife
-    parts:
-      blade: a stainless steel blade
-      handle: {prompt: an oak handle, material: rigid, E: 1.1e10, nu: 0.35, rho: 750}
-    position: [0, 0, 0.2]
-    rotation: [0, 0, 90]
-    scale: 1.0
-    velocity: [0, 0, 0]
-    pinned: [handle]
-    friction: 0.5
-    restitution: 0.1
-  - name: cube
-    mesh: meshes/cube.stl
-    parts:
-      body: {material: elastic, E: 2.0E+5, nu: 0.3, rho: 1_000}
-    scale: [1, 1, 2]
-  - name: duck
-    mesh: meshes/knife.obj
-sim:
-  duration: 1.0
-  fps: 24
-  grid: 32
-  domain: [[-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]]
-  gravity: [0, 0, -9.81]
-  ground: true
-  c_max: 30.0
-  seed: 0
-camera:
-  position: [1.5, -1.5, 1.0]
-  look_at: [0, 0, 0.2]
-  fov: 45
-"""
+# The loader tests' good scene plus a second mesh kind, a user-style number and a fixed domain.
+GOOD = (
+    BASE_GOOD.lstrip("\n")
+    .replace(
+        "sim:\n",
+        "  - name: cube\n"
+        "    mesh: meshes/cube.stl\n"
+        "    parts:\n"
+        "      body: {material: elastic, E: 2.0E+5, nu: 0.3, rho: 1_000}\n"
+        "    scale: [1, 1, 2]\n"
+        "  - name: duck\n"
+        "    mesh: meshes/knife.obj\n"
+        "sim:\n",
+        1,
+    )
+    .replace("  grid: 32\n", "  grid: 32\n  domain: [[-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]]\n", 1)
+)
 
 AWKWARD = [
     "null",
