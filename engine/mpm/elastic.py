@@ -99,6 +99,13 @@ def mat_to_quat(R):
 
 
 @ti.func
+def corotated_tau(F, R, J, mu, la):
+    """Fixed-corotated Kirchhoff stress tau = 2 mu (F - R) F^T + lambda J (J - 1) I (Pa), given the
+    rotation R of F and J = det F."""
+    return 2.0 * mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
+
+
+@ti.func
 def kirchhoff(F, mu, la, q0):
     """F: 3x3 deformation gradient; mu, lambda: Lamé parameters (Pa); q0: the particle's rotation
     quaternion of the previous step. Returns (tau 3x3 Pa, the rotation quaternion of F)."""
@@ -112,8 +119,7 @@ def kirchhoff(F, mu, la, q0):
         U, _sig, V = ti.svd(F)
         R = U @ V.transpose()
         q = mat_to_quat(R)
-    tau = 2.0 * mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
-    return tau, q
+    return corotated_tau(F, R, J, mu, la), q
 
 
 @ti.func
@@ -122,7 +128,7 @@ def kirchhoff_svd(F, mu, la):
     U, sig, V = ti.svd(F)
     R = U @ V.transpose()
     J = sig[0, 0] * sig[1, 1] * sig[2, 2]
-    return 2.0 * mu * (F - R) @ F.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
+    return corotated_tau(F, R, J, mu, la)
 
 
 @ti.func
@@ -145,5 +151,4 @@ def update(F, mu, la, q0):
         J = sig[0, 0] * sig[1, 1] * sig[2, 2]
         R = U @ V.transpose()
         q = mat_to_quat(R)
-    tau = 2.0 * mu * (Fo - R) @ Fo.transpose() + ti.Matrix.identity(ti.f32, 3) * (la * J * (J - 1.0))
-    return Fo, tau, q
+    return Fo, corotated_tau(Fo, R, J, mu, la), q
