@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import threading
 from pathlib import Path
 
@@ -56,15 +57,16 @@ def _lookup_table(enc) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return _LOOKUP[key]
 
 
-def lookup_experts(emb: np.ndarray, enc=None, temp: float = BLEND_TEMP) -> dict:
+def lookup_experts(emb: np.ndarray | None, enc=None, temp: float = BLEND_TEMP, sims=None) -> dict:
     """The text lookup as a soft expert, per prompt embedding (P, Dt).
 
     Similarity of a prompt to a material = its best cosine over the material's name and synonyms;
     p(material) = softmax(sim / temp). Returns vals (P, 3) raw expected (log10 E, nu, log10 rho),
-    probs (P, 6) class probabilities (p summed per simulator material), conf (P,) max p(material).
+    probs (P, 6) class probabilities (p summed per simulator material), conf (P,) max p(material),
+    p (P, n_materials). ``sims`` (P, n_names) replaces ``emb @ keys.T`` when given.
     """
     keys, mat, vals, tags = _lookup_table(enc or default_text_encoder())
-    sims = np.asarray(emb, np.float32) @ keys.T  # (P, n_names)
+    sims = np.asarray(emb, np.float32) @ keys.T if sims is None else sims  # (P, n_names)
     nm = len(vals)
     per_mat = np.full((len(sims), nm), -np.inf, np.float32)
     for m in range(nm):
@@ -76,7 +78,144 @@ def lookup_experts(emb: np.ndarray, enc=None, temp: float = BLEND_TEMP) -> dict:
     probs = np.zeros((len(p), 6))
     for t in range(6):
         probs[:, t] = p[:, tags == t].sum(1)
-    return {"vals": p @ vals, "probs": probs, "conf": p.max(1)}
+    return {"vals": p @ vals, "probs": probs, "conf": p.max(1), "p": p}
+
+
+# ---- vague physical words in a prompt ("soft", "heavy"): what they mean for a known material
+#: The words the lookup reads as a shift inside the named material's range: (quantity index in
+#: (log10 E, nu, log10 rho), side). Built from the dataset's training vocabulary plus comparative
+#: forms; the dataset's held-out vague words are deliberately not listed, so the heldout_phrase
+#: split still measures how the encoder alone handles words it has not seen.
+VAGUE_SHIFT = 0.375  # a vague word moves the quantity to 1/8 or 7/8 of the material's log range
+
+
+def _vague_lexicon() -> list[tuple[str, int, int]]:
+    from app.predictor.dataset import MODIFIERS
+
+    qty = {"E": 0, "rho": 2}
+    extra = {
+        "soft": ("softer", "flexible", "very soft"),
+        "stiff": ("stiffer", "harder", "rigid"),
+        "heavy": ("heavier", "very heavy"),
+        "light": ("lighter", "very light"),
+    }
+    out = []
+    for key, (q, side, words) in MODIFIERS.items():
+        for w in (*words, *extra.get(key, ())):
+            out.append((w.lower(), qty[q], side))
+    return sorted(set(out), key=lambda t: -len(t[0]))  # longest phrase first
+
+
+_VAGUE: list[tuple[str, int, int]] = []
+
+
+def split_vague(prompt: str) -> tuple[str, list[tuple[int, int]]]:
+    """(the prompt without its vague words, [(quantity index, side), ...]).
+
+    A word that is part of a material's own name ("soft silicone", "hard rubber", "rigid pvc")
+    is left in place and is not a shift: the name already says which material it is.
+    """
+    from app.predictor.materials_table import lookup_names
+
+    if not _VAGUE:
+        _VAGUE.extend(_vague_lexicon())
+    names = {n.lower() for n, _ in lookup_names()}
+    text = " " + " ".join(prompt.lower().replace(",", " , ").split()) + " "
+    shifts: list[tuple[int, int]] = []
+    for word, q, side in _VAGUE:
+        while f" {word} " in text:
+            i = text.index(f" {word} ")
+            rest = text[i + 1 :]
+            if any(rest.startswith(n + " ") for n in names if n.startswith(word + " ")):
+                break  # part of a material name
+            text = text[:i] + " " + text[i + len(word) + 2 :]
+            if (q, side) not in shifts:
+                shifts.append((q, side))
+    stripped = " ".join(text.split())
+    stripped = re.sub(r"\b(a|an|the) ,", r"\1", stripped)  # "a very soft, light foam" -> "a foam"
+    stripped = re.sub(r"(, )+,", ",", stripped).replace(" ,", ",").strip(" ,")
+    return (stripped or prompt), shifts
+
+
+_PROMPT_LOOKUP: dict[tuple[int, str, float], tuple] = {}
+_PHRASE_EMB: dict[tuple[int, str], np.ndarray] = {}
+#: Words a phrase of a prompt may not start or end with (it would only dilute the phrase).
+STOP_WORDS = frozenset(
+    "a an the of is are was be to it its this that my our your made out from with and or in on "
+    "for by as at i we want has have had like looks look used consists part whose which".split()
+)
+
+
+PHRASE_CLOSE = 0.9  # a phrase this close (cosine) to a material name counts as naming it
+PHRASE_BONUS = 0.06  # per extra word of such a phrase
+
+
+def prompt_phrases(prompt: str, max_words: int = 3) -> list[str]:
+    """The prompt itself and its contiguous phrases of 1..max_words words without stop words at
+    either end ("a lump of lead" -> "lump", "lead", "lump of lead", ...)."""
+    words = re.findall(r"[a-z0-9][a-z0-9'\-]*", prompt.lower())
+    out = [prompt]
+    for n in range(1, max_words + 1):
+        for i in range(len(words) - n + 1):
+            w = words[i : i + n]
+            if w[0] in STOP_WORDS or w[-1] in STOP_WORDS:
+                continue
+            out.append(" ".join(w))
+    return list(dict.fromkeys(out))
+
+
+def _phrase_embeddings(enc, phrases: list[str]) -> np.ndarray:
+    todo = [p for p in dict.fromkeys(phrases) if (id(enc), p) not in _PHRASE_EMB]
+    if todo:
+        emb = enc.encode(todo).astype(np.float32)
+        with _LOCK:
+            for p, e in zip(todo, emb, strict=True):
+                _PHRASE_EMB[(id(enc), p)] = e
+    return np.stack([_PHRASE_EMB[(id(enc), p)] for p in phrases])
+
+
+def lookup_prompts(prompts: list[str], enc=None, temp: float = BLEND_TEMP) -> dict:
+    """The text lookup of each prompt string: material from its best phrase, vague words as shifts.
+
+    The prompt's vague words are removed first (so "a soft rubber duck" is looked up as "a rubber
+    duck"); a material's similarity is then the best cosine between any of the prompt's phrases
+    (``prompt_phrases``, the whole prompt included) and the material's name, noun synonyms and
+    adjective forms, so a material named inside a long sentence ("the blade is forged carbon
+    steel") is found as surely as alone. Each vague word moves its quantity to the matching end of
+    every candidate material's range (``VAGUE_SHIFT``). Same return as ``lookup_experts``.
+    """
+    from app.predictor.materials_table import TABLE
+
+    enc = enc or default_text_encoder()
+    keys, mat, vals, tags = _lookup_table(enc)
+    todo = [p for p in dict.fromkeys(prompts) if (id(enc), p, temp) not in _PROMPT_LOOKUP]
+    if todo:
+        lo = np.array([[math.log10(m.E[0]), m.nu[0], math.log10(m.rho[0])] for m in TABLE])
+        hi = np.array([[math.log10(m.E[1]), m.nu[1], math.log10(m.rho[1])] for m in TABLE])
+        split = [split_vague(p) for p in todo]
+        phrases = [prompt_phrases(st) for st, _ in split]
+        emb = _phrase_embeddings(enc, [q for ph in phrases for q in ph])
+        sims, at = np.empty((len(todo), len(keys)), np.float32), 0
+        for j, ph in enumerate(phrases):
+            c = emb[at : at + len(ph)] @ keys.T  # (phrases, names)
+            # a close match of a longer phrase wins over the shorter ones inside it: "stainless
+            # steel" over "steel", "maple syrup" over "maple", "wet sand" over "sand"
+            nw = np.array([len(q.split()) for q in ph], np.float32)[:, None]
+            sims[j] = (c + PHRASE_BONUS * (nw - 1) * (c >= PHRASE_CLOSE)).max(0)
+            at += len(ph)
+        lk = lookup_experts(None, enc, temp=temp, sims=sims)
+        for j, (p, (_, shifts)) in enumerate(zip(todo, split, strict=True)):
+            v = lk["vals"][j]
+            if shifts:
+                # the expected shifted values: each candidate material moves inside its own range
+                mv = vals.copy()
+                for q, side in shifts:
+                    mv[:, q] = 0.5 * (lo[:, q] + hi[:, q]) + side * VAGUE_SHIFT * (hi[:, q] - lo[:, q])
+                v = lk["p"][j] @ mv
+            with _LOCK:
+                _PROMPT_LOOKUP[(id(enc), p, temp)] = (v, lk["probs"][j], lk["conf"][j], lk["p"][j])
+    got = [_PROMPT_LOOKUP[(id(enc), p, temp)] for p in prompts]
+    return {k: np.asarray([g[i] for g in got]) for i, k in enumerate(("vals", "probs", "conf", "p"))}
 
 
 def blend(
@@ -199,7 +338,7 @@ def predict_object(
         val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
         A = out["assignment"][0].numpy().astype(np.float32)
     if mode == "blend":
-        lk = lookup_experts(emb[:K], enc, temp=BLEND_TEMP if blend_temp is None else blend_temp)
+        lk = lookup_prompts(prompts, enc, temp=BLEND_TEMP if blend_temp is None else blend_temp)
         tag, val = blend(
             logits,
             val,

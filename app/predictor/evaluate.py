@@ -12,18 +12,19 @@ import math
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import torch
 
-from app.predictor.api import BLEND_ALPHA, BLEND_TEMP, blend, lookup_experts
+from app.predictor.api import BLEND_ALPHA, BLEND_TEMP, blend, lookup_experts, lookup_prompts
 from app.predictor.dataset import CATEGORIES, SPLITS, cache_dir, load_or_generate
 from app.predictor.encoders import default_text_encoder
 from app.predictor.losses import LossWeights
 from app.predictor.materials_table import TABLE, lookup_names
 from app.predictor.model import ModelConfig
 from app.predictor.train import Data, TrainConfig, load_checkpoint, make_batch, run_model, train, write_json
+from app.predictor.user_prompts import score_user_prompts
 
 PAPER = {"acc": 0.789, "logE": 0.661, "nu": 0.061, "logrho": 0.249}
 EVAL_SPLITS = ("test", "heldout_cat", "heldout_phrase", "counterfactual")
@@ -76,6 +77,7 @@ def collect_model(
                 "val": norm.decode(out["reg"]).double().numpy(),
                 "A": out["assignment"].double().numpy(),
                 "T": b["T"].numpy(),
+                "prompts": [data.ds.strings[i] for i in b["T_idx"].reshape(-1).tolist()],
                 "labels": b["labels"].numpy(),
                 "target": b["target_phys"].numpy(),
             }
@@ -93,7 +95,10 @@ def score_collected(
             pt, pv = o["logits"].argmax(-1), o["val"]
         else:
             B, K, D = o["T"].shape
-            lk = lookup_experts(o["T"].reshape(B * K, D), temp=temp)
+            if "prompts" in o:  # the API's lookup: phrases and vague words of the prompt strings
+                lk = lookup_prompts(o["prompts"], temp=temp)
+            else:
+                lk = lookup_experts(o["T"].reshape(B * K, D), temp=temp)
             lk = {k: v.reshape(B, K, *v.shape[1:]) for k, v in lk.items()}
             pt, pv = blend(o["logits"], o["val"], o["A"], lk, norm, alpha=alpha)
         rows.append(_metric(pt, pv, o["labels"], o["target"]))
@@ -233,9 +238,12 @@ def markdown(res: dict) -> str:
             "## Blend (ours + lookup)",
             "",
             "Per point, the model's normalized (log10 E, nu, log10 rho) is mixed with the text lookup of the "
-            "point's prompt: p(material) = softmax(cos(prompt, best of the material's name, noun synonyms "
-            "and adjective forms such as 'golden') / temp), "
-            "lookup values = expected handbook typical values, w = alpha * max p (through the assignment); "
+            "point's prompt (`api.lookup_prompts`): its vague words ('soft', 'heavy', ...) are set aside, "
+            "p(material) = softmax(best cosine between any phrase of the prompt (1-3 words, or the whole "
+            "prompt; a close match of a longer phrase ranks above the shorter ones inside it) and the "
+            "material's name, noun synonyms and adjective forms such as 'golden' / temp), "
+            "lookup values = expected handbook typical values, moved by each vague word to the matching "
+            "end of the material's range, w = alpha * max p (through the assignment); "
             "z = (1 - w) z_model + w z_lookup; classes by a weighted product of experts "
             "log p = (1 - w) log p_model + w log p_lookup. "
             f"Tuned on the {b['split']} split ({b['n']} samples, parts known): temp {b['temp']}, "
@@ -266,20 +274,38 @@ def markdown(res: dict) -> str:
         if sel:
             lines += ["Selection metric on the held-out splits (parts known): " + "; ".join(sel) + ".", ""]
     if res.get("user_prompts"):
+        up = res["user_prompts"]
         lines += [
-            "## Realistic user prompts (`predict_object` on a unit box of 2000 points, the part prompt "
-            "covering "
-            "every point; blend at the tuned knobs above)",
+            "## Realistic user prompts (`app/predictor/user_prompts.py`: sentences as users write them, "
+            "handbook values as truth; `predict_object` on a unit box of 2000 points, the part prompt "
+            "covering every point)",
+            "",
+            "A vague word moves the truth of its quantity to 1/8 or 7/8 of the material's log range. "
+            "in range: predicted E and rho both inside the material's handbook range.",
+            "",
+            "| mode | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | in range ↑ | prompts |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for mode, m in up["summary"].items():
+            lines.append(
+                f"| {mode} | {m['acc']:.3f} | {m['logE']:.3f} | {m['nu']:.4f} | {m['logrho']:.3f} "
+                f"| {m['in_range']:.3f} | {m['n']} |"
+            )
+        lines += [
             "",
             "| global prompt | part prompt | handbook (material: tag, E Pa, rho kg/m3) | blend: tag, E, rho "
             "| model only: tag, E, rho |",
             "| --- | --- | --- | --- | --- |",
         ]
-        for u in res["user_prompts"]:
-            cells = [f"{u[m]['tag']}, {u[m]['E']:.2g}, {u[m]['rho']:.0f}" for m in ("blend", "model")]
+        for u in up["rows"]:
+            cells = [
+                f"{u[m]['tag']}, {u[m]['E']:.2g}, {u[m]['rho']:.0f}" + ("" if u[m]["in_range"] else " (out)")
+                for m in ("blend", "model")
+            ]
+            vague = f" ({u['vague']})" if u["vague"] else ""
             lines.append(
-                f"| {u['global']} | {u['part'] or '(none: global only)'} | {u['truth']}: {u['truth_tag']}, "
-                f"{u['truth_E']:.2g}, {u['truth_rho']:.0f} | {cells[0]} | {cells[1]} |"
+                f"| {u['global']} | {u['part'] or '(none: global only)'} | {u['truth']}{vague}: "
+                f"{u['truth_tag']}, {u['truth_E']:.2g}, {u['truth_rho']:.0f} | {cells[0]} | {cells[1]} |"
             )
         lines.append("")
     if "ablations" in res and res["ablations"].get("invalid"):
@@ -385,66 +411,6 @@ def run_ablations(
     return {"minutes": minutes, "epochs": epochs, "runs": runs}
 
 
-# Realistic user prompts: (global prompt, part prompt or None, handbook material name).
-USER_PROMPTS = (
-    ("a kitchen knife", "a stainless steel kitchen knife", "stainless steel"),
-    ("a jar of honey", "honey", "honey"),
-    ("a bath toy", "a soft rubber duck", "rubber"),
-    ("a bath toy", "a stiff rubber duck", "rubber"),
-    ("a sandcastle", "wet sand", "wet sand"),
-    ("a dessert", "a wobbly gelatin jelly", "gelatin"),
-    ("a tool", "an oak handle", "oak"),
-    ("a bottle stopper", "cork", "cork"),
-    ("a golden flower", None, "gold"),
-)
-
-
-def user_prompt_checks(
-    checkpoint: Path | None = None,
-    n_points: int = 2000,
-    temp: float | None = None,
-    alpha: float | None = None,
-) -> list[dict]:
-    """Each prompt through predict_object (blend and model) on a unit box; handbook truth beside it."""
-    from app.predictor.api import predict_object
-    from app.predictor.materials_table import TABLE
-    from engine.materials import MATERIALS
-
-    by_name = {m.name: m for m in TABLE}
-    pts = np.random.default_rng(0).random((n_points, 3)).astype(np.float32)
-    rows = []
-    for g, part, truth in USER_PROMPTS:
-        m = by_name[truth]
-        E, nu, rho = m.center()
-        row: dict[str, Any] = {
-            "global": g,
-            "part": part,
-            "truth": truth,
-            "truth_tag": m.tag,
-            "truth_E": E,
-            "truth_rho": rho,
-        }
-        for mode in ("blend", "model"):
-            if part is None:
-                # predict_object takes part_index None (every point unknown); its annotation says ndarray
-                pi = cast(np.ndarray, None)
-                prompts: list[str] = []
-            else:
-                pi, prompts = np.zeros(n_points, np.int32), [part]
-            r = predict_object(
-                pts, pi, prompts, g, checkpoint=checkpoint, mode=mode, blend_temp=temp, blend_alpha=alpha
-            )
-            tag = int(np.bincount(r["material"].astype(np.int64), minlength=6).argmax())
-            row[mode] = {
-                "tag": MATERIALS[tag],
-                "E": float(np.median(r["E"])),
-                "nu": float(np.median(r["nu"])),
-                "rho": float(np.median(r["rho"])),
-            }
-        rows.append(row)
-    return rows
-
-
 def run_evaluation(
     checkpoint: Path,
     out_dir: Path,
@@ -515,7 +481,7 @@ def run_evaluation(
         r["text lookup (nearest material name)"] = b["lookup"]
         res["splits"][split] = r
         log(f"{split}: " + json.dumps({k: {kk: round(vv, 4) for kk, vv in v.items()} for k, v in r.items()}))
-    res["user_prompts"] = user_prompt_checks(checkpoint, temp=bl["temp"], alpha=bl["alpha"])
+    res["user_prompts"] = score_user_prompts(checkpoint, blend_temp=bl["temp"], blend_alpha=bl["alpha"])
     if old is not None:
         old = dict(old)
         old["invalid"] = True

@@ -139,7 +139,7 @@ def make_batch(
 
     mode (evaluation): {"region": "full"|"partial"|"none", "prompts": "part"|"global"}; None draws
     the training mixture from tc. Returns points, labels, part, target_phys, T, prompt_mask, t0,
-    region, assign_valid.
+    region, assign_valid, knn, T_idx (the string index of each prompt slot).
     """
     B = len(idx)
     idx_t = torch.as_tensor(np.asarray(idx), dtype=torch.long)
@@ -152,6 +152,7 @@ def make_batch(
     k = data.n_parts[idx_t]
     pidx = data.prompt_idx[idx_t].clamp(min=0)
     T = data.emb[pidx]  # (B, MAXP, Dt)
+    t_idx = pidx.clone()  # the string index behind each prompt slot
     mask = torch.arange(MAX_PARTS).unsqueeze(0) < k.unsqueeze(1)
     t0 = data.emb[data.global_idx[idx_t]]
     region = torch.full((B, n_points), -1, dtype=torch.long)
@@ -171,6 +172,7 @@ def make_batch(
             reg = mode.get("region", "full")
         if gl:  # every part described by the global prompt (a mesh without part prompts)
             T[b, :] = t0[b]
+            t_idx[b, :] = data.global_idx[idx_t[b]]
         if reg == "full":
             region[b] = part[b]
         elif reg == "partial":
@@ -192,6 +194,7 @@ def make_batch(
         "region": region,
         "assign_valid": assign_valid,
         "knn": data.knn[idx_t].long(),
+        "T_idx": t_idx,
     }
     if data.seg is not None:
         out["seg"] = data.seg[idx_t].float()

@@ -27,10 +27,16 @@ from types import SimpleNamespace
 import numpy as np
 
 CHROMIUM = "/usr/bin/chromium"
+#: how Chromium draws WebGL here (no GPU): the default, and the alternatives tried (--gl NAME)
+GL_MODES = {
+    "disable-gpu": ["--disable-gpu"],  # WebGL falls back to SwiftShader in the browser process
+    "angle-swiftshader": ["--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+    "angle-gl-egl": ["--use-gl=angle", "--use-angle=gl-egl"],  # Mesa (llvmpipe) through ANGLE
+    "egl": ["--use-gl=egl"],  # Mesa's EGL directly
+}
 ARGS = [
     "--headless",
     "--no-sandbox",
-    "--disable-gpu",
     "--disable-quic",
     "--no-first-run",
     "--disable-background-networking",
@@ -54,7 +60,9 @@ sim:
 
 JS_LISTEN = """() => {
   window.__kd = null;
-  document.addEventListener('keydown', () => { window.__kd = performance.now(); }, true);
+  const info = () => window.__viserTestpoints.rendererInfo.render.frame;
+  document.addEventListener('keydown', () => {
+    window.__kd = performance.now(); window.__kf = info(); }, true);
 }"""
 
 JS_WAIT = """async ({name, timeout}) => {
@@ -64,9 +72,12 @@ JS_WAIT = """async ({name, timeout}) => {
     const poll = () => {
       const o = m && m.nodeRefFromName ? m.nodeRefFromName[name] : null;
       if (o && o.visible) {
+        // viser sets the flag in the render loop just before drawing, in the same task: seen
+        // from here, the frame that shows the new node has been drawn
         const tf = performance.now();
-        // the second animation frame callback runs after the frame showing the new node was drawn
-        const done = () => resolve({t0: t0, tf: tf, t1: performance.now()});
+        const renders = window.__viserTestpoints.rendererInfo.render.frame - window.__kf;
+        // and the frame after it (a conservative figure: one more render)
+        const done = () => resolve({t0: t0, tf: tf, t1: performance.now(), renders: renders});
         requestAnimationFrame(() => requestAnimationFrame(done));
         return;
       }
@@ -89,6 +100,13 @@ JS_RENDER_MS = """async () => {
   const n = info.render.frame - f0, dt = performance.now() - t0;
   return n > 0 ? dt / n : null;
 }"""
+
+JS_RENDERER = """() => { const c = document.createElement('canvas');
+  const g = c.getContext('webgl2') || c.getContext('webgl'); if (!g) return 'no WebGL';
+  const e = g.getExtension('WEBGL_debug_renderer_info');
+  return e ? g.getParameter(e.UNMASKED_RENDERER_WEBGL) : g.getParameter(g.RENDERER); }"""
+
+JS_FRAMES = """() => window.__viserTestpoints.rendererInfo.render.frame"""
 
 JS_HAS = """(name) => { const m = window.__viserMutable;
   return !!(m && m.nodeRefFromName && m.nodeRefFromName[name]); }"""
@@ -140,10 +158,20 @@ def run(
     switches: int = 60,
     timeout_ms: float = 10_000,
     viewport: tuple[int, int] = (1280, 800),
+    views: tuple[str, ...] = ("default", "zoomed", "surface"),
+    gl: str = "disable-gpu",
+    point_shape: str | None = None,
+    point_shading: str | None = None,
 ) -> dict:
     from playwright.sync_api import sync_playwright
 
+    import app.viewer.app as viewer_app
     from app.viewer.app import make_app
+
+    if point_shape:  # an experiment: draw the points another way than the app does
+        viewer_app.POINT_SHAPE = point_shape
+    if point_shading:
+        viewer_app.POINT_SHADING = point_shading
     from app.viewer.studio import Studio
 
     tmp = Path(tempfile.mkdtemp(prefix="physchoreo-bench-"))
@@ -157,12 +185,13 @@ def run(
         app = make_app(studio, port=port)
         studio.result = synthetic_rollout(studio.particles.x, studio.fields, frames)
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS + GL_MODES[gl])
             page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
             page.goto(f"http://127.0.0.1:{port}")
             page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
             page.wait_for_function(JS_HAS, arg="/particles", timeout=60_000)
             page.add_style_tag(content="[class*='Notification'] { display: none !important; }")
+            renderer = page.evaluate(JS_RENDERER)
             t0 = time.perf_counter()
             app._upload_frames()
             last = f"/frames/f{frames - 1:04d}"
@@ -179,14 +208,15 @@ def run(
                 .last
             )
             client = next(iter(app.server.get_clients().values()))
-            views = {}
+            results = {}
             c = client.camera
             home = (np.asarray(c.position).copy(), np.asarray(c.look_at).copy())
-            for view, zoom, surface in (
-                ("default view", 1.0, False),
-                ("zoomed out x4", 4.0, False),
-                ("default view, surface particles only", 1.0, True),
-            ):
+            all_views = {
+                "default": ("default view", 1.0, False),
+                "zoomed": ("zoomed out x4", 4.0, False),
+                "surface": ("default view, surface particles only", 1.0, True),
+            }
+            for view, zoom, surface in (all_views[v] for v in views):
                 la, pos = home[1], home[0]
                 c.position = tuple(la + (pos - la) * zoom)
                 if surface != app.surface_only.value:
@@ -207,7 +237,7 @@ def run(
                     box.focus()
                     k = 0
                     app.frame_switches.clear()
-                    lat, flag, missed = [], [], 0
+                    lat, flag, renders, missed = [], [], [], 0
                     for _ in range(n_sw):
                         if gap_ms:
                             page.wait_for_timeout(gap_ms)  # let the previous switch's renders finish
@@ -219,9 +249,10 @@ def run(
                             continue
                         lat.append(r["t1"] - r["t0"])
                         flag.append(r["tf"] - r["t0"])
-                    res_view[mode] = _stats(lat, flag, missed, app.frame_switches)
+                        renders.append(r["renders"])
+                    res_view[mode] = _stats(lat, flag, renders, missed, app.frame_switches)
                 res_view["render_ms"] = page.evaluate(JS_RENDER_MS)
-                views[view] = res_view
+                results[view] = res_view
             version = browser.version
             browser.close()
         import os
@@ -229,12 +260,16 @@ def run(
         return {
             "particles": int(studio.particles.n),
             "frames": frames,
-            "views": views,
+            "views": results,
             "surface_particles": int(studio.particles.surface.sum()),
             "upload_s": upload_s,
             "upload_mb": float(frames * studio.particles.n * 15 / 1e6),
             "prepare_s": prep_s,
-            "browser": f"chromium {version} headless, --disable-gpu (software WebGL)",
+            "browser": f"chromium {version} headless, {' '.join(GL_MODES[gl])}",
+            "gl": gl,
+            "webgl_renderer": renderer,
+            "point_shape": viewer_app.POINT_SHAPE,
+            "point_shading": viewer_app.POINT_SHADING,
             "viewport": list(viewport),
             "load_average": os.getloadavg(),
             "cpus": os.cpu_count(),
@@ -247,7 +282,7 @@ def run(
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _stats(lat, flag, missed, server_s) -> dict:
+def _stats(lat, flag, renders, missed, server_s) -> dict:
     def q(a):
         a = np.asarray(a, float) if len(a) else np.array([np.nan])
         return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(np.max(a))}
@@ -255,8 +290,11 @@ def _stats(lat, flag, missed, server_s) -> dict:
     return {
         "switches": len(lat),
         "missed": missed,
-        "switch_ms": q(lat),  # keydown -> the frame with the new node drawn
-        "flag_ms": q(flag),  # keydown -> the new node's visible flag set in the page (message round trip)
+        # keydown -> the frame that shows the new node has been drawn (message round trip + render)
+        "shown_ms": q(flag),
+        # keydown -> the frame after that one (one more render: a conservative figure)
+        "next_frame_ms": q(lat),
+        "renders_median": float(np.median(renders)) if len(renders) else float("nan"),
         "server_ms_median": float(np.median(np.asarray(server_s) * 1000)) if len(server_s) else float("nan"),
     }
 
@@ -268,18 +306,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--particles", type=int, default=30_000)
     ap.add_argument("--frames", type=int, default=121)
     ap.add_argument("--switches", type=int, default=60)
+    ap.add_argument("--views", default="default,zoomed,surface", help="comma-separated subset")
+    ap.add_argument("--gl", default="disable-gpu", choices=sorted(GL_MODES), help="how Chromium draws WebGL")
+    ap.add_argument("--point-shape", help="experiment: another viser point_shape than the app's")
+    ap.add_argument("--point-shading", help="experiment: another viser point_shading than the app's")
     ap.add_argument("--out", default="test-artifacts/bench_scrub.json")
     a = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():
         print(f"{CHROMIUM} is missing", file=sys.stderr)
         return 1
-    res = run(a.particles, a.frames, a.switches)
+    res = run(
+        a.particles,
+        a.frames,
+        a.switches,
+        views=tuple(a.views.split(",")),
+        gl=a.gl,
+        point_shape=a.point_shape,
+        point_shading=a.point_shading,
+    )
     from app.io import write_json_atomic
 
     write_json_atomic(a.out, res)
     print(
         f"scrub: {res['particles']} particles x {res['frames']} frames ({res['upload_mb']:.0f} MB uploaded "
-        f"in {res['upload_s']:.1f} s); {res['browser']}, {res['viewport'][0]}x{res['viewport'][1]}; "
+        f"in {res['upload_s']:.1f} s); {res['browser']} ({res['webgl_renderer']}), "
+        f"{res['viewport'][0]}x{res['viewport'][1]}, points {res['point_shape']}/{res['point_shading']}; "
         f"load average {res['load_average'][0]:.1f} "
         f"on {res['cpus']} cpus"
     )
@@ -287,12 +338,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {view}: one render of the scene ~{vv['render_ms'] or float('nan'):.0f} ms")
         for mode in ("back-to-back", "isolated"):
             v = vv[mode]
-            s, f = v["switch_ms"], v["flag_ms"]
+            s, f = v["shown_ms"], v["next_frame_ms"]
             print(
-                f"    {mode}: frame switch (keydown -> next drawn frame) median {s['median']:.0f} ms, "
-                f"p90 {s['p90']:.0f}, "
-                f"max {s['max']:.0f}; keydown -> visible flag median {f['median']:.0f} ms; "
-                f"server {v['server_ms_median']:.2f} ms; {v['switches']} switches, {v['missed']} missed"
+                f"    {mode}: keydown -> new frame drawn median {s['median']:.0f} ms, p90 {s['p90']:.0f}, "
+                f"max {s['max']:.0f} ({v['renders_median']:.0f} renders); the frame after it "
+                f"{f['median']:.0f} ms; server {v['server_ms_median']:.2f} ms; "
+                f"{v['switches']} switches, {v['missed']} missed"
             )
     print(f"wrote {a.out}")
     return 0

@@ -417,6 +417,22 @@ def p2g_scatter(
 
 
 # ---------------------------------------------------------------------- grid update
+@ti.func
+def _walls(I, v, hi_wall):
+    """Domain walls, slip: no outward motion on the wall nodes, no normal motion at all on the
+    padding nodes beyond them (for the same reason as below the ground)."""
+    for d in ti.static(range(3)):
+        if I[d] < PAD:
+            v[d] = 0.0
+        elif I[d] == PAD and v[d] < 0.0:
+            v[d] = 0.0
+        if I[d] > hi_wall[d]:
+            v[d] = 0.0
+        elif I[d] == hi_wall[d] and v[d] > 0.0:
+            v[d] = 0.0
+    return v
+
+
 @ti.kernel
 def grid_update(
     grid: nd,
@@ -449,38 +465,79 @@ def grid_update(
             if has_pin:
                 if gpin[I]:
                     v = ti.Vector([0.0, 0.0, 0.0])
-            # Ground plane z = 0, a band of nodes: those at and below it get no penetration and
-            # Coulomb friction |v_t| -= mu |v_n|; those strictly below it (inside the ground) keep
-            # no normal velocity out of it either. (A node inside the ground moving up would let a
-            # layer of particles pressed onto the ground keep a compressive APIC velocity field
-            # at zero particle velocity, step after step.)
+            band = False
             if ti.static(cfg & CFG_GROUND):
-                kf = ti.cast(k, ti.f32)
-                if kf <= ground_g + 1e-4:
-                    if v[2] < 0.0:
+                band = ti.cast(k, ti.f32) <= ground_g + 1e-4
+            if not band:  # the ground band gets its walls in the column pass below
+                v = _walls(I, v, hi_wall)
+            grid[I] = ti.Vector([v[0], v[1], v[2], m])
+    # Ground plane z = 0, a band of nodes per column (unilateral contact with Coulomb friction):
+    # nodes at and below it get no penetration, those strictly below it (inside the ground) keep
+    # no normal velocity out of it either (a node inside the ground moving up would let a layer
+    # of particles pressed onto the ground keep a compressive APIC velocity field at zero
+    # particle velocity, step after step). Per column, the push J+ = sum m max(-v_n, 0) of its
+    # band nodes and the pull J- = sum m max(v_n, 0) of those inside. Where the column's material
+    # as a whole moves off the ground (its total momentum over all its nodes points up) and
+    # J- > J+, the ground may not pull: the nodes inside keep the fraction 1 - J+/J- of their
+    # outward velocity and the column gets no friction. Elsewhere the tangential momentum P_t of
+    # the column's contact nodes drops by mu (J+ - J-), mu times the net normal impulse (to zero
+    # when |P_t| is smaller). (Friction from each node's own push, ignoring the pull, took 1.8 %
+    # more than mu times the normal force from a block sliding on the grid, and the pull held
+    # down the rear of the block, which a Coulomb contact lets lift: 3 % less travel in all.)
+    if ti.static(cfg & CFG_GROUND):
+        kb = ti.min(ti.cast(ti.floor(ground_g + 1e-4), ti.i32), h2 - 1)
+        for i, j in ti.ndrange((l0, h0), (l1, h1)):
+            push = 0.0  # sum mu m dv_n of the nodes moving into the ground
+            pull = 0.0  # the same of the nodes inside moving out
+            jp = 0.0  # sum m dv_n of the nodes moving into the ground
+            jm = 0.0  # the same of the nodes inside moving out
+            pt = ti.Vector([0.0, 0.0])  # tangential momentum of its contact nodes
+            for k in range(l2, kb + 1):
+                node = grid[i, j, k]
+                m = node[3]
+                if m > 0.0:
+                    vz = node[2]
+                    if vz < 0.0 or ti.cast(k, ti.f32) < ground_g - 1e-4:
                         mu_f = mu_uniform
                         if ti.static(cfg & CFG_PP_FRICTION):
-                            mu_f = gmu[I] / m
-                        vn = -v[2]
-                        vt = ti.sqrt(v[0] * v[0] + v[1] * v[1])
-                        s = 0.0
-                        if vt > mu_f * vn:
-                            s = 1.0 - mu_f * vn / vt
+                            mu_f = gmu[i, j, k] / m
+                        if vz < 0.0:
+                            jp += -m * vz
+                            push += -mu_f * m * vz
+                        else:
+                            jm += m * vz
+                            pull += mu_f * m * vz
+                        pt += m * ti.Vector([node[0], node[1]])
+            pc = 0.0  # the column's total normal momentum
+            for k in range(l2, h2):
+                node = grid[i, j, k]
+                pc += node[3] * node[2]
+            keep = 0.0  # fraction of the outward velocity the nodes inside keep
+            s = 1.0  # tangential velocity factor of the contact nodes
+            if pc > 0.0 and jm > jp:
+                keep = 1.0 - jp / jm
+            else:
+                budget = push - pull
+                if budget > 0.0:
+                    ptn = ti.sqrt(pt.dot(pt))
+                    s = 0.0
+                    if ptn > budget:
+                        s = 1.0 - budget / ptn
+            for k in range(l2, kb + 1):
+                I = ti.Vector([i, j, k])
+                node = grid[I]
+                m = node[3]
+                if m > 0.0:
+                    v = ti.Vector([node[0], node[1], node[2]])
+                    if v[2] < 0.0:
                         v = ti.Vector([v[0] * s, v[1] * s, 0.0])
-                    elif kf < ground_g - 1e-4:
-                        v[2] = 0.0
-            # Domain walls, slip: no outward motion on the wall nodes, no normal motion at all
-            # on the padding nodes beyond them (for the same reason as below the ground).
-            for d in ti.static(range(3)):
-                if I[d] < PAD:
-                    v[d] = 0.0
-                elif I[d] == PAD and v[d] < 0.0:
-                    v[d] = 0.0
-                if I[d] > hi_wall[d]:
-                    v[d] = 0.0
-                elif I[d] == hi_wall[d] and v[d] > 0.0:
-                    v[d] = 0.0
-            grid[I] = ti.Vector([v[0], v[1], v[2], m])
+                    elif ti.cast(k, ti.f32) < ground_g - 1e-4:
+                        v = ti.Vector([v[0] * s, v[1] * s, v[2] * keep])
+                    vz = v[2]
+                    v = _walls(I, v, hi_wall)
+                    if ground_g >= PAD - 1e-4:
+                        v[2] = vz  # the ground, not the padding below the domain, is the floor
+                    grid[I] = ti.Vector([v[0], v[1], v[2], m])
 
 
 # ---------------------------------------------------------------------- G2P

@@ -180,3 +180,60 @@ def test_predict_modes_and_realistic_prompts():
     assert 1e11 < np.median(knife["E"]) < 4e11 and 6500 < np.median(knife["rho"]) < 9000
     oak = predict_object(pts, one, ["an oak handle"], "a tool", mode="blend")
     assert _majority(oak, one >= 0) == MATERIAL_ID["rigid"] and 500 < np.median(oak["rho"]) < 1000
+
+
+# ---------------------------------------------------------------- vague words, phrases, user prompts
+@pytest.mark.parametrize(
+    "prompt, stripped, shifts",
+    [
+        ("a soft rubber duck", "a rubber duck", [(0, -1)]),
+        ("a heavy oak block", "a oak block", [(2, 1)]),
+        ("a very flexible, light foam", "a foam", [(0, -1), (2, -1)]),
+        ("soft silicone", "soft silicone", []),  # a material's own name, not a shift
+        ("hard rubber", "hard rubber", []),
+        ("honey", "honey", []),
+    ],
+)
+def test_split_vague(prompt, stripped, shifts):
+    from app.predictor.api import split_vague
+
+    assert split_vague(prompt) == (stripped, shifts)
+
+
+def test_prompt_phrases_skip_stop_words():
+    from app.predictor.api import prompt_phrases
+
+    ph = prompt_phrases("a lump of lead")
+    assert ph[0] == "a lump of lead" and "lead" in ph and "lump of lead" in ph
+    assert not any(q.split()[0] in ("a", "of") or q.split()[-1] in ("a", "of") for q in ph[1:])
+
+
+def test_lookup_prompts_longer_phrase_and_vague_shift():
+    from app.predictor.api import lookup_prompts
+    from app.predictor.materials_table import TABLE
+
+    names = [m.name for m in TABLE]
+    lk = lookup_prompts(
+        ["a stainless steel kitchen knife", "maple syrup", "a rubber duck", "a soft rubber duck"]
+    )
+    best = [names[int(i)] for i in lk["p"].argmax(1)]
+    assert best == ["stainless steel", "syrup", "rubber", "rubber"]
+    assert lk["conf"][0] > 0.8 and lk["conf"][1] > 0.8
+    rubber = TABLE[names.index("rubber")]
+    lo, hi = np.log10(rubber.E)
+    # "soft" moves log E to 1/8 of the range, the density stays typical
+    assert abs(lk["vals"][3, 0] - (lo + 0.125 * (hi - lo))) < 0.05
+    assert abs(lk["vals"][3, 2] - lk["vals"][2, 2]) < 1e-6
+
+
+@needs_ckpt
+def test_user_prompts_blend_inside_handbook_ranges():
+    from app.predictor.user_prompts import score_user_prompts
+
+    r = score_user_prompts(modes=("blend",), n_points=600)
+    s = r["summary"]["blend"]
+    bad = [
+        (x["part"], x["blend"]) for x in r["rows"] if not (x["blend"]["tag_ok"] and x["blend"]["in_range"])
+    ]
+    assert s["acc"] >= 0.95 and s["in_range"] >= 0.9, bad
+    assert s["logE"] < 0.15 and s["logrho"] < 0.05
