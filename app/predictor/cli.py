@@ -118,6 +118,14 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ablation-epochs", type=int, default=20, help="epochs (x 320 samples) per ablation")
     p.add_argument("--ablation-minutes", type=float, default=6.0, help="wall-clock cap per ablation")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (1 on a busy machine)")
+    p.add_argument(
+        "--ablations-from",
+        type=Path,
+        default=None,
+        help="take the ablation table from this predictor_metrics.json (an --ablations run on the same "
+        "data and segmentation prior) instead of training the variants again",
+    )
     p.add_argument(
         "--val-samples", type=int, default=400, help="validation samples used to tune the lookup blend"
     )
@@ -148,6 +156,8 @@ def run_eval(args) -> int:
         seed=args.seed,
         tune=not args.no_tune_blend,
         val_samples=args.val_samples,
+        threads=args.threads,
+        ablations_from=args.ablations_from,
     )
     return 0
 

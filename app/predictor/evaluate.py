@@ -321,9 +321,12 @@ def markdown(res: dict) -> str:
         ]
     if "ablations" in res:
         a = res["ablations"]
+        capped = [n for n, r in a["runs"].items() if r.get("stop_reason") == "time_budget"]
         budget = a.get("budget") or (
-            f"{a.get('epochs')} epochs x 320 samples = {(a.get('epochs') or 0) * 10} steps each, "
-            f"capped at {a['minutes']} min"
+            f"{a.get('epochs')} epochs x 320 samples = {(a.get('epochs') or 0) * 10} steps each, no early "
+            "stopping, the best validation epoch kept; a safety cap of "
+            f"{a['minutes']} min per variant, "
+            + (f"reached by {', '.join(capped)}: those rows are NOT comparable" if capped else "not reached")
         )
         lines += [
             f"## Ablations (reduced budget: {budget}; same data, seed and frozen seg prior; "
@@ -374,6 +377,7 @@ def run_ablations(
     eval_samples: int = 200,
     epochs: int = 20,
     on_run=None,
+    threads: int = 2,
 ) -> dict:
     tmp_dir = tmp_dir or cache_dir() / "ablations"
     tmp_dir.mkdir(parents=True, exist_ok=True)
@@ -387,9 +391,10 @@ def run_ablations(
             weights=w,
             max_minutes=minutes,  # a safety cap only: the budget is the fixed number of epochs
             max_epochs=epochs,
-            patience=10,
+            patience=epochs + 1,  # no early stopping: every variant runs the same steps
             samples_per_epoch=320,
             val_samples=128,
+            threads=threads,
         )
         path = tmp_dir / ("abl_" + "".join(c if c.isalnum() else "_" for c in name) + ".pt")
         t0 = time.time()
@@ -422,8 +427,10 @@ def run_evaluation(
     log=print,
     tune: bool = True,
     val_samples: int = 400,
+    threads: int = 2,
+    ablations_from: Path | None = None,
 ) -> dict:
-    torch.set_num_threads(2)
+    torch.set_num_threads(threads)
     t0 = time.time()
     model, seg, norm, ck = load_checkpoint(checkpoint)
     ds = load_or_generate(seed)
@@ -440,7 +447,9 @@ def run_evaluation(
     prior, lookup = PriorBaseline(ds), TextLookupBaseline()
     old = None
     old_path = Path(out_dir) / "predictor_metrics.json"
-    if not ablations and old_path.exists():
+    if ablations_from is not None:  # a finished ablation run of the same data and seg prior
+        old = json.loads(Path(ablations_from).read_text())["ablations"]
+    elif not ablations and old_path.exists():
         try:
             old = json.loads(old_path.read_text()).get("ablations")
         except (OSError, ValueError):
@@ -452,7 +461,8 @@ def run_evaluation(
     res: dict[str, Any] = {
         "checkpoint": str(checkpoint),
         "command": f"physchoreo eval --max-samples {max_samples}"
-        + (f" --ablations --ablation-epochs {ablation_epochs}" if ablations else ""),
+        + (f" --ablations --ablation-epochs {ablation_epochs}" if ablations else "")
+        + (f" --ablations-from {ablations_from}" if ablations_from else ""),
         "paper": PAPER,
         "blend": bl,
         "splits": {},
@@ -484,7 +494,10 @@ def run_evaluation(
     res["user_prompts"] = score_user_prompts(checkpoint, blend_temp=bl["temp"], blend_alpha=bl["alpha"])
     if old is not None:
         old = dict(old)
-        old["invalid"] = True
+        if ablations_from is None:
+            old["invalid"] = True  # kept from an earlier evaluation: not rerun with this one
+        else:
+            old["source"] = str(ablations_from)
         res["ablations"] = old
     res["wall_s"] = time.time() - t0
     _write(res, Path(out_dir))
@@ -495,7 +508,17 @@ def run_evaluation(
             _write(res, Path(out_dir))
 
         res["ablations"] = run_ablations(
-            ds, data, seg, model.cfg, ablation_minutes, idx, seed, log, epochs=ablation_epochs, on_run=partial
+            ds,
+            data,
+            seg,
+            model.cfg,
+            ablation_minutes,
+            idx,
+            seed,
+            log,
+            epochs=ablation_epochs,
+            on_run=partial,
+            threads=threads,
         )
         res["wall_s"] = time.time() - t0
         _write(res, Path(out_dir))
