@@ -1,4 +1,5 @@
-"""`export(...)`: conditioning videos, Rerun recording and PLY sequence from a rollout folder."""
+"""`export(...)`: conditioning videos, Rerun recording, PLY sequence and USD point cache from a
+rollout folder."""
 
 from __future__ import annotations
 
@@ -233,13 +234,15 @@ def export(
     scene_path: str | Path | None = None,
     stretch: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    usd: str | Path | None = None,
 ) -> dict[str, Any]:
     """Export a rollout folder (trajectory.npz + report.json).
 
     video: tracking video path (mp4). With render="both" (default) the depth video goes beside
     it as F_depth.mp4; render="depth" writes the depth video to `video` itself; "tracking"
     writes only the tracking video. rrd: Rerun recording path. ply: folder for the PLY sequence.
-    With none of the three given, the videos go to DIR/control.mp4 and DIR/control_depth.mp4.
+    usd: USD point cache (.usd/.usdc binary, .usda text; InputError for another suffix).
+    With none of the four given, the videos go to DIR/control.mp4 and DIR/control_depth.mp4.
     Video frame k shows the rollout at t = k / fps (linear interpolation of positions; past the
     end of a shorter rollout the last frame is held, with a warning); stretch=True instead spreads
     the whole rollout over the frames. Frames must be 4k+1, sizes multiples of 16 (InputError
@@ -247,11 +250,15 @@ def export(
     else a default framing. Returns a summary dict (also written to DIR/export.json).
     """
     check_video_settings(frames, fps, tuple(size), render)  # type: ignore[arg-type]
+    if usd is not None:
+        from ._usd import check_usd_path
+
+        check_usd_path(usd)
     size = (int(size[0]), int(size[1]))
     t_start = time.perf_counter()
     traj = load_trajectory(rollout_dir)
     folder = traj.folder or Path(rollout_dir)
-    if video is None and rrd is None and ply is None:
+    if video is None and rrd is None and ply is None and usd is None:
         video = folder / "control.mp4"
     summary: dict[str, Any] = {
         "rollout": str(folder),
@@ -324,6 +331,12 @@ def export(
         t0 = time.perf_counter()
         summary["ply"] = write_ply_sequence(traj, ply, part_palette(len(traj.part_names)))
         summary["ply"]["wall_s"] = time.perf_counter() - t0
+    if usd is not None:
+        from ._usd import write_usd
+
+        t0 = time.perf_counter()
+        summary["usd"] = write_usd(traj, usd, part_palette(len(traj.part_names)), spacing)
+        summary["usd"]["wall_s"] = time.perf_counter() - t0
     summary["wall_s"] = time.perf_counter() - t_start
     try:
         write_json_atomic(folder / "export.json", summary)

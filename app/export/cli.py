@@ -1,5 +1,5 @@
-"""`physchoreo export DIR [--video F.mp4] [--rrd F.rrd] [--ply FOLDER] [--frames 121] [--fps 24]
-[--size 1280x704] [--render both|tracking|depth] [--scene SCENE] [--stretch]`."""
+"""`physchoreo export DIR [--video F.mp4] [--rrd F.rrd] [--ply FOLDER] [--usd F.usdc] [--frames 121]
+[--fps 24] [--size 1280x704] [--render both|tracking|depth] [--scene SCENE] [--stretch]`."""
 
 from __future__ import annotations
 
@@ -28,6 +28,11 @@ def add_export_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     )
     parser.add_argument("--rrd", metavar="F.rrd", help="Rerun recording")
     parser.add_argument("--ply", metavar="FOLDER", help="PLY sequence, one file per rollout frame")
+    parser.add_argument(
+        "--usd",
+        metavar="F.usdc",
+        help="USD point cache, one time-sampled Points prim per object (.usd/.usdc binary, .usda text)",
+    )
     parser.add_argument("--frames", type=int, default=121, help="video frames, 4k+1 (default 121)")
     parser.add_argument("--fps", type=float, default=24.0, help="video frame rate (default 24)")
     parser.add_argument(
@@ -72,6 +77,7 @@ def run_export(args: argparse.Namespace) -> int:
                 video=args.video,
                 rrd=args.rrd,
                 ply=args.ply,
+                usd=getattr(args, "usd", None),
                 frames=args.frames,
                 fps=args.fps,
                 size=tuple(args.size),
@@ -108,6 +114,12 @@ def run_export(args: argparse.Namespace) -> int:
         )
     if "ply" in summary:
         print(f"ply: {summary['ply']['folder']}  {summary['ply']['files']} files")
+    if "usd" in summary:
+        u = summary["usd"]
+        print(
+            f"usd: {u['path']}  {u['frames']} frames (time codes {u['time_codes'][0]}..{u['time_codes'][1]} "
+            f"at {u['time_codes_per_second']:g}/s), {u['prims']} prims, {u['bytes']} bytes"
+        )
     print(f"export done in {summary['wall_s']:.1f} s ({summary['particles']} particles)")
     return 0
 
