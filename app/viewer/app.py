@@ -29,6 +29,11 @@ NEW_KEYFRAME = "(new keyframe)"
 POINT_SHAPE = "rounded"
 POINT_SHADING = "gradient"
 REGIONS = ("all", "surface", "interior")
+#: While the frame changes (scrubbing, playback) the surface particles of each frame are shown;
+#: the full cloud of the current frame replaces them once the frame has stayed this long (s).
+SCRUB_REST_S = 0.3
+#: The surface preview is used only when it draws at most this share of the particles.
+SCRUB_LOD_MAX_SHARE = 0.5
 
 
 def _err_text(exc: BaseException) -> str:
@@ -44,8 +49,15 @@ class ViewerApp:
         self.studio = studio
         self.server = server
         self.frame_nodes: list[Any] = []
+        #: per frame, its surface particles only: what scrubbing and playback show (cheap to draw)
+        self.lod_nodes: list[Any] = []
         self._frames_of: Any = None  # the rollout the frame nodes show
         self.frame_shown = -1
+        self._full_on = -1  # the frame whose full node is visible (-1: none)
+        self._lod_on = -1  # the frame whose surface node is visible (-1: none)
+        self._frame_lock = threading.RLock()
+        self._settle_at: tuple[float, int] | None = None  # (monotonic deadline, frame)
+        self._settle_cv = threading.Condition(self._frame_lock)
         self.playing = False
         self._play_thread: threading.Thread | None = None
         self._paint_cbs: list[Any] = []
@@ -59,6 +71,8 @@ class ViewerApp:
         self.refresh_keyframes()
         self._ticker = threading.Thread(target=self._tick, name="physchoreo-ticker", daemon=True)
         self._ticker.start()
+        self._settler = threading.Thread(target=self._settle_loop, name="physchoreo-settle", daemon=True)
+        self._settler.start()
 
     # ------------------------------------------------------------------ scene
     def _setup_scene(self) -> None:
@@ -619,29 +633,37 @@ class ViewerApp:
         sv = self.server
         nf = len(res.times)
         keep = min(max(self.frame_shown, 0), nf - 1)
-        idx = np.flatnonzero(st.particles.surface) if self.surface_only.value else slice(None)
-        with sv.atomic():
-            if self._frames_of is res and len(self.frame_nodes) == nf:
+        surf = np.flatnonzero(st.particles.surface)
+        idx = surf if self.surface_only.value else slice(None)
+        # the scrub preview: worth it when the surface is a small part of the particles
+        lod = not self.surface_only.value and 0 < len(surf) <= SCRUB_LOD_MAX_SHARE * st.particles.n
+        with self._frame_lock, sv.atomic():
+            if self._frames_of is res and len(self.frame_nodes) == nf and len(self.lod_nodes) == nf * lod:
                 for node, c in zip(self.frame_nodes, cols, strict=True):
                     node.colors = c[idx]
+                for node, c in zip(self.lod_nodes, cols, strict=True):
+                    node.colors = c[surf]
                 return
-            for node in self.frame_nodes[nf:]:
+            for node in self.frame_nodes[nf:] + self.lod_nodes[nf if lod else 0 :]:
                 node.remove()
-            nodes = []
-            for i in range(nf):
-                nodes.append(
-                    sv.scene.add_point_cloud(
-                        f"/frames/f{i:04d}",
-                        res.positions[i][idx],
-                        cols[i][idx],
-                        point_size=self.point_size,
-                        precision="float32",
-                        point_shape=POINT_SHAPE,
-                        point_shading=POINT_SHADING,
-                        visible=i == keep,
-                    )
+
+            def cloud(name: str, i: int, sub: Any, visible: bool) -> Any:
+                return sv.scene.add_point_cloud(
+                    name,
+                    res.positions[i][sub],
+                    cols[i][sub],
+                    point_size=self.point_size,
+                    precision="float32",
+                    point_shape=POINT_SHAPE,
+                    point_shading=POINT_SHADING,
+                    visible=visible,
                 )
-            self.frame_nodes = nodes
+
+            self.frame_nodes = [cloud(f"/frames/f{i:04d}", i, idx, i == keep) for i in range(nf)]
+            self.lod_nodes = (
+                [cloud(f"/frames_lod/f{i:04d}", i, surf, False) for i in range(nf)] if lod else []
+            )
+            self._full_on, self._lod_on = keep, -1
             self._frames_of = res
         self.frame_shown = keep
         self.frame_slider.max = max(nf - 1, 1)
@@ -649,13 +671,51 @@ class ViewerApp:
         self._update_rest_visibility()
 
     def _update_rest_visibility(self) -> None:
-        has_frames = bool(self.frame_nodes)
-        self.rest_node.visible = self.show_rest.value or not has_frames
-        if has_frames and self.frame_shown >= 0:
-            self.frame_nodes[self.frame_shown].visible = not self.show_rest.value
+        with self._frame_lock:
+            has_frames = bool(self.frame_nodes)
+            self.rest_node.visible = self.show_rest.value or not has_frames
+            if has_frames and self.frame_shown >= 0:
+                if self.show_rest.value:
+                    self._show_nodes(-1, -1)
+                else:
+                    self._show_nodes(self.frame_shown, -1)
+
+    def _show_nodes(self, full: int, lod: int) -> None:
+        """Make the full node of frame `full` and the surface node of frame `lod` the visible
+        ones (-1: none), in one message batch."""
+        with self._frame_lock, self.server.atomic():
+            if self._full_on != full:
+                if 0 <= self._full_on < len(self.frame_nodes):
+                    self.frame_nodes[self._full_on].visible = False
+                if 0 <= full < len(self.frame_nodes):
+                    self.frame_nodes[full].visible = True
+                self._full_on = full
+            if self._lod_on != lod:
+                if 0 <= self._lod_on < len(self.lod_nodes):
+                    self.lod_nodes[self._lod_on].visible = False
+                if 0 <= lod < len(self.lod_nodes):
+                    self.lod_nodes[lod].visible = True
+                self._lod_on = lod
+
+    def _settle_loop(self) -> None:
+        """Once the shown frame has stayed SCRUB_REST_S, its full cloud replaces the preview."""
+        with self._settle_cv:
+            while not self._stop.is_set():
+                if self._settle_at is None:
+                    self._settle_cv.wait(0.5)
+                    continue
+                deadline, i = self._settle_at
+                left = deadline - time.monotonic()
+                if left > 0:
+                    self._settle_cv.wait(left)
+                    continue
+                self._settle_at = None
+                if self.frame_shown == i and self._lod_on == i and not self.show_rest.value:
+                    self._show_nodes(i, -1)
 
     def show_frame(self, i: int) -> None:
-        """Switch the visible frame node (two visibility messages)."""
+        """Show frame `i`: its surface preview at once when the app has one (the full cloud follows
+        once the frame stays SCRUB_REST_S), else its full node (a few visibility flags, no points)."""
         t0 = time.perf_counter()
         fps = float(self.studio.base_scene.sim.fps)
         self.time_md.content = f"Current time: {i / fps:.3f} s (frame {i})"
@@ -665,11 +725,15 @@ class ViewerApp:
         if self.show_rest.value:  # scrubbing means looking at the rollout
             self.show_rest.value = False
             self.rest_node.visible = False
-        with self.server.atomic():
-            if 0 <= self.frame_shown < len(self.frame_nodes) and self.frame_shown != i:
-                self.frame_nodes[self.frame_shown].visible = False
-            self.frame_nodes[i].visible = True
-        self.frame_shown = i
+        with self._frame_lock:
+            if self.lod_nodes and len(self.lod_nodes) == len(self.frame_nodes):
+                if i != self._full_on:  # a new frame: its surface first, the full cloud once it stays
+                    self._show_nodes(-1, i)
+                    self._settle_at = (time.monotonic() + SCRUB_REST_S, i)
+                    self._settle_cv.notify()
+            else:
+                self._show_nodes(i, -1)
+            self.frame_shown = i
         self.frame_switches.append(time.perf_counter() - t0)
 
     def play(self) -> None:
@@ -735,6 +799,8 @@ class ViewerApp:
     def close(self) -> None:
         self.playing = False
         self._stop.set()
+        with self._settle_cv:
+            self._settle_cv.notify()
 
 
 def make_app(studio: Studio, host: str = "127.0.0.1", port: int = 8080) -> ViewerApp:

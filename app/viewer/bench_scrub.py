@@ -65,26 +65,30 @@ JS_LISTEN = """() => {
     window.__kd = performance.now(); window.__kf = info(); }, true);
 }"""
 
-JS_WAIT = """async ({name, timeout}) => {
+JS_WAIT = """async ({names, full, timeout}) => {
+  // resolves at the first animation frame after the render that drew one of `names` (the frame
+  // is on screen then: Chromium starts the next frame once the previous one is presented), and
+  // again for `full` (the full cloud that replaces the surface preview once the frame stays)
   const m = window.__viserMutable;
   const t0 = window.__kd;
+  const vis = (n) => { const o = m.nodeRefFromName[n]; return !!(o && o.visible); };
+  const sc = m.scene;
   return await new Promise((resolve) => {
-    const poll = () => {
-      const o = m && m.nodeRefFromName ? m.nodeRefFromName[name] : null;
-      if (o && o.visible) {
-        // viser sets the flag in the render loop just before drawing, in the same task: seen
-        // from here, the frame that shows the new node has been drawn
-        const tf = performance.now();
-        const renders = window.__viserTestpoints.rendererInfo.render.frame - window.__kf;
-        // and the frame after it (a conservative figure: one more render)
-        const done = () => resolve({t0: t0, tf: tf, t1: performance.now(), renders: renders});
-        requestAnimationFrame(() => requestAnimationFrame(done));
-        return;
+    const out = {t0: t0, renders: null, shown: null, full: null};
+    const prev = sc.onAfterRender;
+    const finish = () => { sc.onAfterRender = prev; resolve(out); };
+    sc.onAfterRender = (...a) => {
+      if (prev) prev(...a);
+      if (out.renders === null && names.some(vis)) {
+        out.renders = window.__viserTestpoints.rendererInfo.render.frame - window.__kf;
+        requestAnimationFrame(() => { out.shown = performance.now(); if (!full) finish(); });
       }
-      if (performance.now() - t0 > timeout) { resolve(null); return; }
-      setTimeout(poll, 1);
+      if (full && out.full === null && vis(full)) {
+        out.full = -1;
+        requestAnimationFrame(() => { out.full = performance.now(); if (out.shown !== null) finish(); });
+      }
     };
-    poll();
+    setTimeout(finish, timeout);
   });
 }"""
 
@@ -162,6 +166,7 @@ def run(
     gl: str = "disable-gpu",
     point_shape: str | None = None,
     point_shading: str | None = None,
+    preview: bool = True,
 ) -> dict:
     from playwright.sync_api import sync_playwright
 
@@ -172,6 +177,8 @@ def run(
         viewer_app.POINT_SHAPE = point_shape
     if point_shading:
         viewer_app.POINT_SHADING = point_shading
+    if not preview:  # for comparison: always switch the full clouds (no surface preview)
+        viewer_app.SCRUB_LOD_MAX_SHARE = 0.0
     from app.viewer.studio import Studio
 
     tmp = Path(tempfile.mkdtemp(prefix="physchoreo-bench-"))
@@ -237,20 +244,24 @@ def run(
                     box.focus()
                     k = 0
                     app.frame_switches.clear()
-                    lat, flag, renders, missed = [], [], [], 0
+                    flag, renders, missed = [], [], 0
+                    full_ms = []
                     for _ in range(n_sw):
                         if gap_ms:
                             page.wait_for_timeout(gap_ms)  # let the previous switch's renders finish
                         k += 1
                         page.keyboard.press("ArrowUp")
-                        r = page.evaluate(JS_WAIT, {"name": f"/frames/f{k:04d}", "timeout": timeout_ms})
-                        if r is None or r["t0"] is None:
+                        names = [f"/frames/f{k:04d}", f"/frames_lod/f{k:04d}"]
+                        arg = {"names": names, "full": names[0] if gap_ms else None, "timeout": timeout_ms}
+                        r = page.evaluate(JS_WAIT, arg)
+                        if r["shown"] is None or r["t0"] is None:
                             missed += 1
                             continue
-                        lat.append(r["t1"] - r["t0"])
-                        flag.append(r["tf"] - r["t0"])
+                        flag.append(r["shown"] - r["t0"])
                         renders.append(r["renders"])
-                    res_view[mode] = _stats(lat, flag, renders, missed, app.frame_switches)
+                        if r["full"] is not None and r["full"] > 0:
+                            full_ms.append(r["full"] - r["t0"])
+                    res_view[mode] = _stats(full_ms, flag, renders, missed, app.frame_switches)
                 res_view["render_ms"] = page.evaluate(JS_RENDER_MS)
                 results[view] = res_view
             version = browser.version
@@ -270,6 +281,7 @@ def run(
             "webgl_renderer": renderer,
             "point_shape": viewer_app.POINT_SHAPE,
             "point_shading": viewer_app.POINT_SHADING,
+            "scrub_preview": bool(app.lod_nodes),
             "viewport": list(viewport),
             "load_average": os.getloadavg(),
             "cpus": os.cpu_count(),
@@ -282,18 +294,19 @@ def run(
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _stats(lat, flag, renders, missed, server_s) -> dict:
+def _stats(full, flag, renders, missed, server_s) -> dict:
     def q(a):
         a = np.asarray(a, float) if len(a) else np.array([np.nan])
         return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(np.max(a))}
 
     return {
-        "switches": len(lat),
+        "switches": len(flag),
         "missed": missed,
-        # keydown -> the frame that shows the new node has been drawn (message round trip + render)
+        # keydown -> the new frame on screen (message round trip + render; the surface preview
+        # when the app uses one)
         "shown_ms": q(flag),
-        # keydown -> the frame after that one (one more render: a conservative figure)
-        "next_frame_ms": q(lat),
+        # keydown -> the full cloud on screen (isolated switches only; = shown_ms without preview)
+        "full_ms": q(full),
         "renders_median": float(np.median(renders)) if len(renders) else float("nan"),
         "server_ms_median": float(np.median(np.asarray(server_s) * 1000)) if len(server_s) else float("nan"),
     }
@@ -310,6 +323,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gl", default="disable-gpu", choices=sorted(GL_MODES), help="how Chromium draws WebGL")
     ap.add_argument("--point-shape", help="experiment: another viser point_shape than the app's")
     ap.add_argument("--point-shading", help="experiment: another viser point_shading than the app's")
+    ap.add_argument("--no-preview", action="store_true", help="for comparison: no surface preview")
     ap.add_argument("--out", default="test-artifacts/bench_scrub.json")
     a = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():
@@ -323,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
         gl=a.gl,
         point_shape=a.point_shape,
         point_shading=a.point_shading,
+        preview=not a.no_preview,
     )
     from app.io import write_json_atomic
 
@@ -338,12 +353,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {view}: one render of the scene ~{vv['render_ms'] or float('nan'):.0f} ms")
         for mode in ("back-to-back", "isolated"):
             v = vv[mode]
-            s, f = v["shown_ms"], v["next_frame_ms"]
+            s, f = v["shown_ms"], v["full_ms"]
+            full = f" full cloud after {f['median']:.0f} ms;" if f["median"] == f["median"] else ""
             print(
-                f"    {mode}: keydown -> new frame drawn median {s['median']:.0f} ms, p90 {s['p90']:.0f}, "
-                f"max {s['max']:.0f} ({v['renders_median']:.0f} renders); the frame after it "
-                f"{f['median']:.0f} ms; server {v['server_ms_median']:.2f} ms; "
-                f"{v['switches']} switches, {v['missed']} missed"
+                f"    {mode}: keydown -> new frame on screen median {s['median']:.0f} ms, "
+                f"p90 {s['p90']:.0f}, "
+                f"max {s['max']:.0f} ({v['renders_median']:.0f} renders before it);{full} "
+                f"server {v['server_ms_median']:.2f} ms; {v['switches']} switches, {v['missed']} missed"
             )
     print(f"wrote {a.out}")
     return 0
