@@ -11,16 +11,32 @@ around a base setting):
   error of the centre-of-mass drop.
 - ``sliding_block``: a block launched at v0 along the ground with Coulomb friction mu stops after
   v0^2 / (2 mu g). Error: relative error of the centre-of-mass travel. ``sliding_block`` is an
-  elastic block on the MPM grid; ``sliding_rigid_xpbd`` is the same block made rigid, which
+  elastic block on the MPM grid, stiff (E = 2 MPa) because the closed form is that of a rigid
+  block: a soft block's own dynamics (it settles from its unstressed start and rocks under the
+  friction moment, which changes the normal force's history) shorten the slide by an amount
+  that falls as 1/E, not with the grid (measured 0.65-0.87 % at E = 0.2 MPa on every grid from
+  12 to 48, 0.15-0.24 % at 2 MPa). ``sliding_rigid_xpbd`` is the same block made rigid, which
   make_simulation hands to the XPBD rigid solver: only its particle resolution is swept (rigid
   bodies are left out of the wave-speed bound, and XPBD takes its step from the motion, not
   from the CFL number).
-- ``dam_break``: a water column of width a and height 2a against a wall; front position
-  Z = x / a against T = t sqrt(2 g / a) from Martin & Moyce (1952) (REFERENCES.md, read as
-  (T, Z) pairs). Error: mean relative error of Z over the measured points. This one compares
-  with an experiment, not a closed form: refined grids give a front slightly ahead of Martin &
-  Moyce (as inviscid simulations generally are; the experiment's gate opening delays the
-  front), so its error does not fall to zero with resolution. Each row keeps the Z values.
+- ``dam_break``: a water column of width a and height 2a against a wall, released along a slip
+  floor; front position Z = x / a (the farthest particle) against T = t sqrt(2 g / a) at the
+  times of Martin & Moyce (1952) (REFERENCES.md, read as (T, Z) pairs). The error that must fall
+  with resolution is the discretisation error, so in the usual split of verification (against
+  a reference solution of the same equations) and validation (against an experiment) the row's
+  ``error`` is the mean relative deviation of Z from a reference run of the same scene on a grid
+  twice the finest of the sweep (base c_max and CFL number; it is run once per report and
+  reported in ``references``), and ``error_experiment`` is the mean relative deviation from
+  Martin & Moyce. The latter cannot fall to zero: the experiment's front lags an inviscid,
+  slip-floor front (the gate is pulled in a finite time, and the real floor and fluid have
+  friction and viscosity), and the simulated front, a thin tongue along the floor, converges
+  only slowly (first order) to one that runs ahead of the experiment (measured: 17 % behind on
+  the coarsest grid, a crossing near grid 56, 9 % ahead at grid 168). The farthest particle is
+  a fair front: it is a whole row of particles across the tank (the farthest and the n-th
+  farthest, n particles across, give Z within 0.3 % on every grid), not a few detached ones. A time
+  shift fitted to the experiment (for the gate) would add a fitted parameter and still leave
+  the drift with resolution. Each row keeps the Z values of the run, the experiment and the
+  reference.
 
 wall_s is the rollout's own time (kernel compilation and a short warm-up run excluded: they are
 reported once per layout as compile_s and warmup_s). On a shared machine wall times are noisy;
@@ -33,7 +49,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -57,6 +73,10 @@ class CaseDef:
     quick_c_maxes: tuple[float | None, ...]
     wave_speed: float  #: the unbounded P-wave speed of the case, m/s (for the report)
     sweeps: tuple[str, ...] = ("grid", "c_max", "cfl")  #: those that apply to the case's solver
+    #: reference(grid) -> dict: a reference solution run once per report on the grid
+    #: reference_factor x the finest grid of the sweep; measure then gets it as `reference`.
+    reference: Any = None
+    reference_factor: int = 2
 
 
 # ---------------------------------------------------------------- axial bar
@@ -119,6 +139,8 @@ FALL_T, FALL_Z0 = 0.15, 0.22
 SLIDE_D = V0 * V0 / (2 * MU * G)
 SLIDE_T = 1.4 * V0 / (MU * G)
 BLK_C = math.sqrt(BLK_E * (1 - 0.3) / ((1 + 0.3) * (1 - 0.6)) / BLK_RHO)
+SLIDE_E = 2.0e6  #: the sliding block's E (nearly rigid: see the module docstring)
+SLIDE_C = math.sqrt(SLIDE_E * (1 - 0.3) / ((1 + 0.3) * (1 - 0.6)) / BLK_RHO)
 
 
 def _block_layout(grid: int) -> tuple[list[Box], Any, float]:
@@ -140,9 +162,15 @@ def _block_layout(grid: int) -> tuple[list[Box], Any, float]:
     return boxes, cfg, 0.32 / grid / 2
 
 
+def _slide_layout(grid: int) -> tuple[list[Box], Any, float]:
+    """The block of _block_layout, stiffer (SLIDE_E), for the sliding case."""
+    boxes, cfg, spacing = _block_layout(grid)
+    return [replace(boxes[0], E=SLIDE_E)], cfg, spacing
+
+
 def _rigid_block_layout(grid: int) -> tuple[list[Box], Any, float]:
     """The sliding block made rigid: make_simulation gives it to the XPBD rigid solver."""
-    boxes, cfg, spacing = _block_layout(grid)
+    boxes, cfg, spacing = _slide_layout(grid)
     b = boxes[0]
     rigid = Box(b.name, b.lo, b.hi, "rigid", 1e10, 0.3, BLK_RHO, velocity=b.velocity, friction=b.friction)
     return [rigid], cfg, spacing
@@ -179,16 +207,61 @@ def _dam_layout(grid: int) -> tuple[list[Box], Any, float]:
     return boxes, cfg, 0.56 / grid / 2
 
 
-def dam_error(b: Built, c_max, cfl) -> tuple[float, Any]:
+def _dam_front(b: Built, c_max, cfl) -> tuple[list[float], Any]:
+    """Run the dam break; Z = x_front / a (the farthest particle) at the Martin & Moyce times
+    the run reaches."""
     scale = math.sqrt(2 * G / DAM_A)
     t_end = MARTIN_MOYCE[-1][0] / scale
     r = run(b, t_end * 1.02, 60.0, controller=_static(b, c_max), cfl=cfl)
     front = r.positions[:, :, 0].max(axis=1) / DAM_A
     T = r.times * scale
-    pts = [(Tm, Zm, float(np.interp(Tm, T, front))) for Tm, Zm in MARTIN_MOYCE if Tm <= T[-1] + 1e-9]
-    errs = [abs(z / Zm - 1.0) for _, Zm, z in pts]
-    r.detail = {"T_Z_martin_moyce_Z_sim": pts}
-    return float(np.mean(errs)) if errs else math.nan, r
+    z = [float(np.interp(Tm, T, front)) for Tm, _ in MARTIN_MOYCE if Tm <= T[-1] + 1e-9]
+    return z, r
+
+
+def dam_reference(grid: int) -> dict:
+    """The reference run of the dam break (base c_max and CFL number) on this grid."""
+    boxes, cfg, spacing = _dam_layout(grid)
+    b = build(boxes, cfg, spacing)
+    try:
+        z, r = _dam_front(b, None, BASE_CFL)
+    finally:
+        b.close()
+    return {
+        "case": "dam_break",
+        "setting": setting_name(grid, None, BASE_CFL),
+        "grid": grid,
+        "Z": z,
+        "T": [Tm for Tm, _ in MARTIN_MOYCE[: len(z)]],
+        "particles": r.particles,
+        "steps": r.steps,
+        "wall_s": r.wall_s,
+        "compile_s": b.compile_s,
+    }
+
+
+def dam_error(b: Built, c_max, cfl, reference: dict | None = None) -> tuple[float, Any]:
+    """Error against the reference run (mean |Z / Z_ref - 1|) when one is given, else against
+    Martin & Moyce; detail and error_experiment keep the comparison with the experiment."""
+    z, r = _dam_front(b, c_max, cfl)
+    mm = MARTIN_MOYCE[: len(z)]
+    err_exp = (
+        float(np.mean([abs(zi / Zm - 1.0) for zi, (_, Zm) in zip(z, mm, strict=True)])) if z else math.nan
+    )
+    detail: dict[str, Any] = {
+        "T": [Tm for Tm, _ in mm],
+        "Z": z,
+        "Z_martin_moyce": [Zm for _, Zm in mm],
+        "error_experiment": err_exp,
+    }
+    err = err_exp
+    if reference is not None:
+        zr = reference["Z"][: len(z)]
+        err = float(np.mean([abs(zi / zri - 1.0) for zi, zri in zip(z, zr, strict=True)])) if z else math.nan
+        detail.update({"Z_reference": zr, "reference_grid": reference["grid"]})
+    detail["error_against"] = "reference" if reference is not None else "martin_moyce"
+    r.detail = detail
+    return err, r
 
 
 def _static(b: Built, c_max):
@@ -209,8 +282,8 @@ CASES: dict[str, tuple[CaseDef, Any, Any]] = {
         fall_error,
     ),
     "sliding_block": (
-        CaseDef("sliding_block", (12, 24, 36), (12,), (None, 8.0, 4.0, 2.0), (None, 4.0), BLK_C),
-        _block_layout,
+        CaseDef("sliding_block", (12, 24, 36), (12,), (None, 30.0, 15.0, 8.0), (None, 15.0), SLIDE_C),
+        _slide_layout,
         slide_error,
     ),
     "sliding_rigid_xpbd": (
@@ -219,7 +292,15 @@ CASES: dict[str, tuple[CaseDef, Any, Any]] = {
         slide_error,
     ),
     "dam_break": (
-        CaseDef("dam_break", (28, 56, 84), (28,), (None, 8.0, 4.0, 2.0), (None, 4.0), DAM_C),
+        CaseDef(
+            "dam_break",
+            (28, 56, 84),
+            (28,),
+            (None, 8.0, 4.0, 2.0),
+            (None, 4.0),
+            DAM_C,
+            reference=dam_reference,
+        ),
         _dam_layout,
         dam_error,
     ),
@@ -255,7 +336,8 @@ def setting_name(grid: int, c_max, cfl: float) -> str:
 def run_accuracy(
     quick: bool = False, cases: tuple[str, ...] | None = None, log=print, repeats: int | None = None
 ) -> dict:
-    """Run the sweeps; returns {"rows": [...], "bound_price": [...], "layouts": [...]}.
+    """Run the sweeps; returns {"rows": [...], "bound_price": [...], "layouts": [...],
+    "references": [...]} (references: the reference runs of the cases that have one).
 
     repeats: runs per setting; wall_s is the fastest (default 2, quick mode 1)."""
     if repeats is None:
@@ -267,12 +349,27 @@ def run_accuracy(
     rows: list[dict] = []
     layouts: list[dict] = []
     built_cache: dict[tuple[str, int], Built] = {}
+    references: list[dict] = []
     t_start = time.perf_counter()
     for name in names:
-        cd, layout, measure = CASES[name]
+        cd, layout, measure_case = CASES[name]
         grids = cd.quick_grids if quick else cd.grids
         g0 = grids[len(grids) // 2]
         results: dict[tuple[int, Any, float], dict] = {}
+        extra: dict[str, Any] = {}
+        if cd.reference is not None:
+            g_ref = cd.reference_factor * max(grids)
+            ref = cd.reference(g_ref)
+            references.append(ref)
+            extra["reference"] = ref
+            log(
+                f"  {name:14s} reference {ref['setting']:26s} Z {' '.join(f'{z:.3f}' for z in ref['Z'])}  "
+                f"wall {ref['wall_s']:7.2f} s  {ref['steps']:6d} steps  {ref['particles']:6d} particles"
+            )
+
+        def measure(b, c_max, cfl, _m=measure_case, _x=extra):
+            return _m(b, c_max, cfl, **_x)
+
         for sweep, grid, c_max, cfl in _settings(cd, quick):
             key = (grid, c_max, cfl)
             if key in results:
@@ -320,13 +417,17 @@ def run_accuracy(
                 "dt_max": r.dt_max,
                 "scale_min": r.scale_min,
                 "diverged": r.diverged,
+                "error_experiment": (getattr(r, "detail", None) or {}).get("error_experiment"),
                 "detail": getattr(r, "detail", None),
             }
             results[key] = row
             rows.append({**row, "sweep": sweep})
+            exp = (
+                "" if row["error_experiment"] is None else f"  vs experiment {_pct(row['error_experiment'])}"
+            )
             log(
                 f"  {name:14s} {row['setting']:32s} error {_pct(row['error']):>9s}  wall {r.wall_s:7.2f} s  "
-                f"{r.steps:6d} steps  {r.particles:6d} particles"
+                f"{r.steps:6d} steps  {r.particles:6d} particles{exp}"
             )
         # free the layouts of this case that no later case shares
         for lk in [k for k in built_cache if k[0] == layout.__name__]:
@@ -341,6 +442,7 @@ def run_accuracy(
         "rows": rows,
         "bound_price": bound_price(rows),
         "layouts": layouts,
+        "references": references,
         "wave_speeds": {n: CASES[n][0].wave_speed for n in names},
         "total_s": time.perf_counter() - t_start,
         "repeats": repeats,
@@ -389,10 +491,30 @@ def table(report: dict) -> str:
         f"{'particles':>9s}"
     ]
     for r in report["rows"]:
+        exp = r.get("error_experiment")
         lines.append(
             f"{r['case']:18s} {r['sweep']:6s} {r['setting']:30s} {_pct(r['error']):>10s} "
             f"{r['wall_s']:8.2f} {r['steps']:7d} {r['particles']:9d}"
+            + ("" if exp is None else f"  (vs experiment {_pct(exp)})")
         )
+    for ref in report.get("references", []):
+        lines.append("")
+        lines.append(
+            f"{ref['case']}: error against the reference run {ref['setting']} ({ref['particles']} particles, "
+            f"{ref['steps']} steps, {ref['wall_s']:.1f} s); front Z at T = "
+            + " / ".join(f"{t:g}" for t in ref["T"])
+            + ":"
+        )
+        mm = [Zm for _, Zm in MARTIN_MOYCE[: len(ref["Z"])]]
+        lines.append(f"  {'Martin & Moyce':44s} " + " / ".join(f"{z:.3f}" for z in mm))
+        lines.append(f"  {'reference ' + ref['setting']:44s} " + " / ".join(f"{z:.3f}" for z in ref["Z"]))
+        seen = set()
+        for r in report["rows"]:
+            d = r.get("detail") or {}
+            if r["case"] != ref["case"] or r["setting"] in seen or "Z" not in d:
+                continue
+            seen.add(r["setting"])
+            lines.append(f"  {r['setting']:44s} " + " / ".join(f"{z:.3f}" for z in d["Z"]))
     if report["bound_price"]:
         lines.append("")
         lines.append("price of the wave-speed bound (against c_max = none, same grid and CFL):")
@@ -409,10 +531,15 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _has_reference(rows: list[dict]) -> bool:
+    return any((r.get("detail") or {}).get("error_against") == "reference" for r in rows)
+
+
 def plot(report: dict, path) -> None:
     """Log-log error against wall time (left) and against particle-steps (right, the machine-
     independent cost): one colour per case, marker per sweep; the grid sweep joined by a line,
-    c_max points labelled with their value."""
+    c_max points labelled with their value; a case's grid sweep against an experiment, where it
+    has one, dashed with open markers."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -440,7 +567,9 @@ def plot(report: dict, path) -> None:
                     marker=mk,
                     color=col,
                     linestyle="-" if sweep == "grid" else "none",
-                    label=case if sweep == "grid" else None,
+                    label=(case + (" vs reference run" if _has_reference(pts) else ""))
+                    if sweep == "grid"
+                    else None,
                     markerfacecolor=col if sweep != "c_max" else "white",
                 )
                 if sweep == "c_max":
@@ -453,6 +582,25 @@ def plot(report: dict, path) -> None:
                             textcoords="offset points",
                             color=col,
                         )
+            exp = [
+                r
+                for r in report["rows"]
+                if r["case"] == case and r["sweep"] == "grid" and r.get("error_experiment")
+            ]
+            if exp:  # the grid sweep's error against the experiment, dashed (validation, not verification)
+                xs = [
+                    max(r["wall_s"], 1e-3) if xkey == "wall" else max(r["steps"] * r["particles"], 1)
+                    for r in exp
+                ]
+                ax.plot(
+                    xs,
+                    [max(r["error_experiment"], 1e-6) for r in exp],
+                    marker="o",
+                    color=col,
+                    linestyle="--",
+                    markerfacecolor="white",
+                    label=f"{case} vs experiment",
+                )
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)

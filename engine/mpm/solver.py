@@ -6,7 +6,8 @@ One step (``MPMSimulation.step`` drives it):
 2. P2G, fused with the constitutive update: F <- (I + dt C) F, per-material return mapping and
    Kirchhoff stress tau, then scatter m w_ip and w_ip (m v_p + (m C_p - dt V0 4/dx^2 tau)(x_i - x_p));
 3. grid update on the active box: v_i = p_i / m_i + dt g, pinned nodes, ground plane with Coulomb
-   friction, slip domain walls (nodes beyond the ground or a wall keep no normal velocity);
+   friction per grid column (bounded by the column's net normal impulse), slip domain walls
+   (nodes beyond the ground or a wall keep no normal velocity);
 4. G2P: v_p = sum w v_i, C_p = 4/dx^2 sum w v_i (x_i - x_p)^T, x_p += dt v_p (clamped into the
    domain), with the reductions the host needs (active box, max speed max(|v|, dx |C|) for the
    CFL dt, non-finite flag);

@@ -41,6 +41,12 @@ def test_accuracy_quick(tmp_path, capsys):
     assert bar["error"] == pytest.approx(BAR_C / 15.0 - 1.0, abs=0.1)
     assert bar["steps"] < bar["steps_unbounded"]
     assert "price of the wave-speed bound" in out
+    # Coulomb friction at the grid's ground takes mu times the net normal force: the stiff block
+    # slides its closed-form distance (friction from each ground node's own push, which ignored
+    # the pull of the nodes inside the ground, made it 1 % short at this grid, 6 % at grid 36)
+    slide = next(r for r in rows if r["case"] == "sliding_block" and r["sweep"] == "grid")
+    assert slide["error"] < 0.005, slide["detail"]
+    assert all("error_experiment" in r for r in rows)
 
 
 def test_stability_quick_all_finite(tmp_path, capsys):
@@ -92,16 +98,43 @@ def test_bound_price_rows():
     assert p["speedup"] == 4.0 and p["error_added"] == pytest.approx(0.04)
 
 
+def test_table_lists_the_dam_break_fronts():
+    """The table gives the dam break's front Z per run beside Martin & Moyce and the reference."""
+    from app.bench.accuracy import MARTIN_MOYCE, table
+
+    T = [t for t, _ in MARTIN_MOYCE]
+    z = [1.1, 2.2, 4.2, 7.0, 10.0]
+    row = {
+        "case": "dam_break",
+        "sweep": "grid",
+        "setting": "grid=28 c_max=none cfl=0.4",
+        "error": 0.05,
+        "error_experiment": 0.02,
+        "wall_s": 1.0,
+        "steps": 10,
+        "particles": 100,
+        "c_max": None,
+        "detail": {"T": T, "Z": z},
+    }
+    ref = {"case": "dam_break", "setting": "grid=56 c_max=none cfl=0.4", "grid": 56, "T": T, "Z": z}
+    ref.update(particles=800, steps=20, wall_s=2.0)
+    text = table({"rows": [row], "bound_price": [], "references": [ref]})
+    assert "(vs experiment 2 %)" in text
+    assert "1.100 / 2.200 / 4.200 / 7.000 / 10.000" in text
+    assert "1.217 / 2.292 / 4.134 / 6.980 / 9.986" in text
+
+
 @pytest.mark.slow
 def test_accuracy_error_falls_with_run_time(tmp_path):
-    """Full sweep: along the grid sweep of every closed-form case the finest grid beats the
-    coarsest (the dam break compares with an experiment and is left out)."""
-    from app.bench.accuracy import run_accuracy
+    """Full sweep (about 2.5 minutes on 2 cores): along the grid sweep of every case the error
+    falls at every refinement (the dam break's error is against its fine-grid reference run)."""
+    from app.bench.accuracy import CASES, run_accuracy
 
-    closed_form = ("axial_bar", "free_fall", "sliding_block", "sliding_rigid_xpbd")
-    rep = run_accuracy(quick=False, cases=closed_form, log=lambda s: None)
-    for case in closed_form:
+    rep = run_accuracy(quick=False, log=lambda s: None, repeats=1)
+    assert {r["case"] for r in rep["rows"]} == set(CASES)
+    for case in CASES:
         g = sorted(
-            (r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["wall_s"]
+            (r for r in rep["rows"] if r["case"] == case and r["sweep"] == "grid"), key=lambda r: r["grid"]
         )
-        assert g[-1]["error"] < g[0]["error"], case
+        errs = [r["error"] for r in g]
+        assert len(errs) >= 3 and all(b < a for a, b in zip(errs, errs[1:], strict=False)), (case, errs)
