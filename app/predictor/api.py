@@ -29,7 +29,7 @@ NU_OUT_MAX = 0.499
 
 # Blend of the model with the text lookup (see ``lookup_experts`` / ``blend``). The two knobs were
 # tuned on the validation split only (`physchoreo eval --tune-blend`, grid in evaluate.py).
-BLEND_TEMP = 0.02  # softmax temperature over cosine similarities to material names/synonyms
+BLEND_TEMP = 0.05  # softmax temperature over cosine similarities to material names/synonyms
 BLEND_ALPHA = 1.0  # weight of the lookup at full confidence
 DEFAULT_MODE = "blend"  # "blend" or "model"
 LOOKUP_ADJECTIVES = True  # the blend's lookup keys: names and noun synonyms, plus adjective forms

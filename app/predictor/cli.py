@@ -24,7 +24,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
         "--config",
         choices=("cpu", "paper"),
         default="cpu",
-        help="model size: cpu (trains here in ~25 min) or paper (512-d, 6 layers, 8 heads; for a GPU)",
+        help="model size: cpu (trains here in ~35 min) or paper (512-d, 6 layers, 8 heads; for a GPU)",
     )
     p.add_argument(
         "--out", type=Path, default=DEFAULT_CHECKPOINT, help="checkpoint path (default: the shipped one)"
@@ -35,7 +35,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples-per-epoch", type=int, default=None)
     p.add_argument("--seg-steps", type=int, default=None, help="segmentation-prior pre-training steps")
     p.add_argument("--batch", type=int, default=None)
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default 2)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default 1)")
     p.add_argument(
         "--init-seg",
         type=Path,

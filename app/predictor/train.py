@@ -38,19 +38,19 @@ class TrainConfig:
     lr: float = 3e-4
     weight_decay: float = 0.01
     batch: int = 32
-    max_epochs: int = 30
-    samples_per_epoch: int = 1280  # a random subset of the train split each epoch
+    max_epochs: int = 80  # the shipped checkpoint's recipe: 80 x 80 = 6400 steps
+    samples_per_epoch: int = 2560  # a random subset of the train split each epoch
     patience: int = 10
     min_delta: float = 1e-4
-    max_minutes: float = 16.0  # wall-clock budget; stops early and keeps the best checkpoint
+    max_minutes: float = 45.0  # wall-clock budget; stops early and keeps the best checkpoint
     val_samples: int = 256
-    seg_steps: int = 250
+    seg_steps: int = 120
     seg_batch: int = 16
     p_global_only: float = 0.15  # part prompts replaced by the global prompt
     p_region_full: float = 0.45
     p_region_partial: float = 0.2  # the rest: no region (assignment alone decides)
     text_noise: float = 0.01
-    threads: int = 2
+    threads: int = 1  # one thread: on a shared machine two oversubscribe and run many times slower
     device: str = "cpu"  # "cuda" for the paper configuration on a GPU
     weights: LossWeights = field(default_factory=LossWeights)
     model: ModelConfig = field(default_factory=ModelConfig.cpu)
