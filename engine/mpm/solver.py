@@ -509,13 +509,16 @@ def grid_update(
                             jm += m * vz
                             pull += mu_f * m * vz
                         pt += m * ti.Vector([node[0], node[1]])
-            pc = 0.0  # the column's total normal momentum
-            for k in range(l2, h2):
-                node = grid[i, j, k]
-                pc += node[3] * node[2]
+            lifting = False
+            if jm > jp:  # only then is the column's total normal momentum needed (rare)
+                pc = 0.0
+                for k in range(l2, h2):
+                    node = grid[i, j, k]
+                    pc += node[3] * node[2]
+                lifting = pc > 0.0
             keep = 0.0  # fraction of the outward velocity the nodes inside keep
             s = 1.0  # tangential velocity factor of the contact nodes
-            if pc > 0.0 and jm > jp:
+            if lifting:
                 keep = 1.0 - jp / jm
             else:
                 budget = push - pull
