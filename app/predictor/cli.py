@@ -43,6 +43,16 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
         help="reuse the frozen segmentation prior of this checkpoint instead of pre-training one",
     )
     p.add_argument("--device", default=None, help="torch device: cpu (default) or cuda")
+    p.add_argument(
+        "--init-model", default=None, help="fine-tune from this checkpoint's weights (same model config)"
+    )
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 3e-4)")
+    p.add_argument(
+        "--p-region-full",
+        type=float,
+        default=None,
+        help="share of training samples whose part regions are all given (default 0.45; 0.2 more get some)",
+    )
 
 
 def train_config_from_args(args):
@@ -53,7 +63,18 @@ def train_config_from_args(args):
     if args.config == "paper":
         tc.model = ModelConfig.paper()
         tc.max_epochs, tc.samples_per_epoch, tc.max_minutes, tc.seg_steps = 100, 7600, 600.0, 2000
-    for name in ("max_minutes", "max_epochs", "samples_per_epoch", "seg_steps", "batch", "threads", "device"):
+    for name in (
+        "max_minutes",
+        "max_epochs",
+        "samples_per_epoch",
+        "seg_steps",
+        "batch",
+        "threads",
+        "device",
+        "init_model",
+        "lr",
+        "p_region_full",
+    ):
         v = getattr(args, name, None)
         if v is not None:
             setattr(tc, name, v)

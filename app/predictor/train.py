@@ -52,6 +52,7 @@ class TrainConfig:
     text_noise: float = 0.01
     threads: int = 1  # one thread: on a shared machine two oversubscribe and run many times slower
     device: str = "cpu"  # "cuda" for the paper configuration on a GPU
+    init_model: str | None = None  # fine-tune: start from this checkpoint's weights (same config)
     weights: LossWeights = field(default_factory=LossWeights)
     model: ModelConfig = field(default_factory=ModelConfig.cpu)
 
@@ -293,6 +294,10 @@ def train(
         model.set_retrieval(keys, vals)
     else:
         model = PhysPredictor(mc)
+    if tc.init_model:
+        ck = torch.load(Path(tc.init_model), map_location="cpu", weights_only=False)
+        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()})
+        log(f"weights taken from {tc.init_model}")
     model = model.to(tc.device)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     steps_per_epoch = max(1, tc.samples_per_epoch // tc.batch)
