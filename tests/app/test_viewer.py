@@ -414,3 +414,41 @@ def test_view_command_bad_scene_exits_2(tmp_path):
         text=True,
     )
     assert out.returncode == 2 and "missing.glb" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_scrub_shows_surface_preview_then_full_cloud(tmp_path):
+    """A new frame shows its surface cloud at once and its full cloud once it stays SCRUB_REST_S;
+    only one frame's nodes are visible at any time (a viser server, no browser)."""
+    import socket
+
+    import app.viewer.app as viewer_app
+    from app.viewer.bench_scrub import synthetic_rollout
+    from app.viewer.studio import Studio
+
+    studio = Studio(tiny_scene(tmp_path / "scene", grid=24, two_objects=False))
+    n, n_surf = studio.particles.n, int(studio.particles.surface.sum())
+    assert 0 < n_surf <= viewer_app.SCRUB_LOD_MAX_SHARE * n  # the preview applies to this object
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    app = viewer_app.make_app(studio, port=port)
+    try:
+        studio.result = synthetic_rollout(studio.particles.x, studio.fields, 6)
+        app._upload_frames()
+        assert len(app.frame_nodes) == len(app.lod_nodes) == 6
+
+        def shown():
+            return [i for i, f in enumerate(app.frame_nodes) if f.visible], [
+                i for i, f in enumerate(app.lod_nodes) if f.visible
+            ]
+
+        app.show_frame(3)
+        assert shown() == ([], [3])  # the preview first
+        app.show_frame(4)
+        assert shown() == ([], [4])
+        time.sleep(viewer_app.SCRUB_REST_S + 0.4)
+        assert shown() == ([4], [])  # the frame stayed: its full cloud replaced the preview
+        app.show_frame(4)  # the same frame again: nothing changes
+        assert shown() == ([4], [])
+    finally:
+        app.close()
