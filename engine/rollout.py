@@ -69,13 +69,14 @@ def rollout(
     duration: float,
     fps: float,
     progress: Callable[[int, int], None] | None = None,
-    checkpoint_every_frame: bool = False,
+    checkpoint_every_frame: bool | int = False,
     on_frame: Callable[[int, float, Any], None] | None = None,
     start_state: tuple | None = None,
 ) -> RolloutResult:
     """Run sim from t = 0 (or from start_state = (frame, sim state, controller state)) to
     duration, recording frames at 1/fps. progress(frame, n_frames) and on_frame(frame, t, sim)
-    are called after each recorded frame."""
+    are called after each recorded frame. checkpoint_every_frame: True (or 1) keeps a checkpoint
+    at every frame boundary, an integer k > 1 at the start frame and every frame divisible by k."""
     t_wall = time.perf_counter()
     n_frames = int(round(duration * fps)) + 1
     start = 0
@@ -121,7 +122,8 @@ def rollout(
     t = float(frame_t[start])
     positions[0] = sim.positions()
     last_good = snapshot(start)
-    if checkpoint_every_frame:
+    every = int(checkpoint_every_frame)
+    if every > 0:
         checkpoints.append(last_good)
     if progress is not None:
         progress(start, n_frames)
@@ -181,7 +183,7 @@ def rollout(
             record_fields(i, c)
         frames_done = i + 1
         last_good = snapshot(f)
-        if checkpoint_every_frame:
+        if every > 0 and f % every == 0:
             checkpoints.append(last_good)
         if progress is not None:
             progress(f, n_frames)

@@ -17,6 +17,7 @@ Numpy only; the simulation and the rollout are passed in (or imported lazily fro
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -49,6 +50,7 @@ class CheckpointStore:
     step_t: list[float] = field(default_factory=list)  #: start time of every step taken
     object_names: list[str] = field(default_factory=list)
     last_start_frame: int = 0  #: the frame the last (re-)simulation started from
+    every: int = 1  #: checkpoints at every k-th frame boundary (and at frame 0)
 
     def before(self, t: float) -> Checkpoint | None:
         """The last checkpoint at or before t (None when there is none)."""
@@ -66,16 +68,7 @@ class CheckpointStore:
     def nbytes(self) -> int:
         """Memory held by the checkpoints' arrays (bytes)."""
 
-        def size(v: Any) -> int:
-            if isinstance(v, np.ndarray):
-                return int(v.nbytes)
-            if isinstance(v, dict):
-                return sum(size(x) for x in v.values())
-            if isinstance(v, tuple | list):
-                return sum(size(x) for x in v)
-            return 0
-
-        return sum(size(c.sim_state) + size(c.controller_state) for c in self.checkpoints)
+        return sum(state_nbytes(c.sim_state) + state_nbytes(c.controller_state) for c in self.checkpoints)
 
 
 def _trigger_time(k: Keyframe, first_contact: dict, object_names: list[str]) -> float:
@@ -197,7 +190,29 @@ def replay_controller(
     return ctrl
 
 
-def _store_from(result: Any, ctrl: TimelineController, timeline: Timeline, fps: float) -> CheckpointStore:
+def checkpoint_stride(state_bytes: int, n_frames: int, budget_bytes: float) -> int:
+    """The smallest k such that checkpoints at frames 0, k, 2k, ... (ceil(n_frames / k) of them)
+    fit the memory budget; at least one (frame 0) is always kept."""
+    if state_bytes <= 0 or n_frames <= 0:
+        return 1
+    fit = max(1, math.floor(float(budget_bytes) / state_bytes))
+    return max(1, math.ceil(n_frames / fit))
+
+
+def state_nbytes(state: Any) -> int:
+    """Bytes held by the arrays of a state dict (nested dicts, lists and tuples included)."""
+    if isinstance(state, np.ndarray):
+        return int(state.nbytes)
+    if isinstance(state, dict):
+        return sum(state_nbytes(x) for x in state.values())
+    if isinstance(state, tuple | list):
+        return sum(state_nbytes(x) for x in state)
+    return 0
+
+
+def _store_from(
+    result: Any, ctrl: TimelineController, timeline: Timeline, fps: float, every: int = 1
+) -> CheckpointStore:
     cks = [
         Checkpoint(int(f), float(f) / float(fps), s, c) for (f, s, c) in getattr(result, "checkpoints", [])
     ]
@@ -209,6 +224,7 @@ def _store_from(result: Any, ctrl: TimelineController, timeline: Timeline, fps: 
         step_t=list(ctrl.step_t),
         object_names=list(ctrl.particles.object_names),
         last_start_frame=int(getattr(result, "start_frame", 0)),
+        every=max(1, int(every)),
     )
 
 
@@ -227,12 +243,21 @@ def run_with_checkpoints(
     *,
     rollout_fn: Callable | None = None,
     progress: Callable[[int, int], None] | None = None,
+    every: int = 1,
+    budget_bytes: float | None = None,
 ) -> tuple[Any, CheckpointStore]:
-    """A whole rollout that keeps a checkpoint at every frame. Returns (result, store)."""
+    """A whole rollout that keeps a checkpoint at frame 0 and every ``every``-th frame (every frame
+    by default). With ``budget_bytes`` the stride is the smallest that keeps all checkpoints
+    (simulation and controller state) within it. Returns (result, store)."""
     run = rollout_fn if rollout_fn is not None else _default_rollout()
     ctrl = TimelineController(timeline, particles, fields, scene, track_contacts=True)
-    res = run(sim, ctrl, scene.sim.duration, scene.sim.fps, progress=progress, checkpoint_every_frame=True)
-    return res, _store_from(res, ctrl, timeline, scene.sim.fps)
+    every = max(1, int(every))
+    if budget_bytes is not None:
+        n_frames = int(round(scene.sim.duration * scene.sim.fps)) + 1
+        per = state_nbytes(sim.get_state()) + state_nbytes(ctrl.get_state())
+        every = max(every, checkpoint_stride(per, n_frames, budget_bytes))
+    res = run(sim, ctrl, scene.sim.duration, scene.sim.fps, progress=progress, checkpoint_every_frame=every)
+    return res, _store_from(res, ctrl, timeline, scene.sim.fps, every)
 
 
 def _merge(old: Any, new: Any, frame: int) -> Any:
@@ -266,12 +291,14 @@ def resimulate_from(
     *,
     rollout_fn: Callable | None = None,
     progress: Callable[[int, int], None] | None = None,
+    every: int | None = None,
 ) -> tuple[Any, CheckpointStore, int]:
     """Re-simulate after an edit from the last checkpoint before the first change.
 
     Returns (merged result over all frames, the updated store, the frame simulation restarted
     from; -1 when nothing changed and the stored result is returned as it is)."""
     run = rollout_fn if rollout_fn is not None else _default_rollout()
+    every = max(1, int(store.every if every is None else every))
     t_change = change_time(store.timeline, new_timeline, store.first_contact, store.object_names)
     if t_change == float("inf"):
         store.timeline = new_timeline
@@ -290,10 +317,10 @@ def resimulate_from(
             scene.sim.duration,
             scene.sim.fps,
             progress=progress,
-            checkpoint_every_frame=True,
+            checkpoint_every_frame=every,
             start_state=start,
         )
-        new_store = _store_from(res, ctrl, new_timeline, scene.sim.fps)
+        new_store = _store_from(res, ctrl, new_timeline, scene.sim.fps, every)
         return res, new_store, 0
     replay_controller(ctrl, ck.t, store.step_t, store.first_contact)
     res = run(
@@ -302,10 +329,10 @@ def resimulate_from(
         scene.sim.duration,
         scene.sim.fps,
         progress=progress,
-        checkpoint_every_frame=True,
+        checkpoint_every_frame=every,
         start_state=(ck.frame, ck.sim_state, ctrl.get_state()),
     )
     merged = _merge(store.result, res, ck.frame)
-    new_store = _store_from(merged, ctrl, new_timeline, scene.sim.fps)
+    new_store = _store_from(merged, ctrl, new_timeline, scene.sim.fps, every)
     new_store.last_start_frame = ck.frame
     return merged, new_store, ck.frame

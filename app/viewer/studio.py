@@ -36,6 +36,19 @@ from .keyframes import make_keyframe, sort_keyframes
 from .selection import CameraView, brush_select, rect_select
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+#: Memory the re-simulation checkpoints may hold (MiB; PHYSCHOREO_CHECKPOINT_MB overrides): beyond
+#: it they are kept every k-th frame, and an edit re-simulates from the checkpoint before it.
+CHECKPOINT_BUDGET_MB = 1024.0
+
+
+def checkpoint_budget_bytes() -> float:
+    import os
+
+    try:
+        mb = float(os.environ.get("PHYSCHOREO_CHECKPOINT_MB", CHECKPOINT_BUDGET_MB))
+    except ValueError:
+        mb = CHECKPOINT_BUDGET_MB
+    return max(mb, 1e-3) * 2**20
 
 
 class Cancelled(Exception):
@@ -699,7 +712,9 @@ class Studio:
         else:
             job.message = "building the simulation (first time: compiling kernels)"
             sim = make_simulation(ps, fields, scene, materials_used=tl.materials_used(), arch=self.arch)
-            res, new_store = run_with_checkpoints(sim, tl, ps, fields, scene, progress=progress)
+            res, new_store = run_with_checkpoints(
+                sim, tl, ps, fields, scene, progress=progress, budget_bytes=checkpoint_budget_bytes()
+            )
         with self.lock:
             self.result, self.store, self._sim, self._sim_key = res, new_store, sim, key
             self.last_resim_frame = start_frame
@@ -737,6 +752,8 @@ class Studio:
                 "diverged": res.diverged or False,
                 "backend": getattr(sim, "built", {}).get("backend", "cpu"),
                 "resimulated_from_frame": start_frame,
+                "checkpoint_every": int(self.store.every) if self.store is not None else None,
+                "checkpoint_mb": float(self.store.nbytes()) / 2**20 if self.store is not None else None,
                 "source": "physchoreo view",
             },
         )

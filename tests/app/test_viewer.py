@@ -3,6 +3,7 @@ the Studio's edits, autosave and reopening, re-simulation from a checkpoint, can
 
 from __future__ import annotations
 
+import math
 import os
 import time
 
@@ -296,6 +297,40 @@ def test_simulate_resimulates_from_checkpoint_and_cancels(scene_path, monkeypatc
     st.cancel()
     job.thread.join(10)
     assert job.state == "cancelled"
+
+
+def test_checkpoint_budget_thins_checkpoints_and_resimulates_from_the_one_before(scene_path, monkeypatch):
+    import json
+
+    import engine.simulation
+    from app.viewer.studio import Studio
+
+    monkeypatch.setattr(engine.simulation, "make_simulation", lambda ps, f, s, **kw: FakeSim(ps, f, s))
+    st = Studio(scene_path, predictor=_counting_predictor([]))
+    n_frames = st.base_scene.sim.n_frames  # 7 at 24 fps for 0.25 s
+    from timeline.checkpoints import state_nbytes
+    from timeline.schedule import TimelineController
+
+    ctrl = TimelineController(st.timeline(), st.particles, st.fields, st.scene, track_contacts=True)
+    per = state_nbytes(FakeSim(st.particles, st.fields, st.base_scene).get_state()) + state_nbytes(
+        ctrl.get_state()
+    )
+    budget_mb = 3.5 * per / 2**20  # room for three and a half checkpoints
+    monkeypatch.setenv("PHYSCHOREO_CHECKPOINT_MB", str(budget_mb))
+    assert st.simulate(wait=True).state == "done"
+    every = st.store.every
+    assert every == math.ceil(n_frames / 3) == 3  # frames 0, 3, 6
+    assert st.store.frames == list(range(0, n_frames, every))
+    rep = json.loads((st.out_dir / "report.json").read_text())
+    assert rep["checkpoint_every"] == every and rep["checkpoint_mb"] <= budget_mb
+    z_before = st.result.positions.copy()
+    st.add_keyframe(kind="impulse", t=0.125, target="jelly", vector="0,0,2")  # frame 3
+    assert st.simulate(wait=True).state == "done"
+    assert st.last_resim_frame == 3  # frame 3 is a checkpoint (every 3rd)
+    st.add_keyframe(kind="impulse", t=0.2, target="block", vector="0,0,1")  # frame 4.8 -> from 3
+    assert st.simulate(wait=True).state == "done"
+    assert st.last_resim_frame == 3
+    assert np.array_equal(st.result.positions[:4], z_before[:4])
 
 
 def test_export_refuses_outside_and_downloads(scene_path, monkeypatch):

@@ -147,3 +147,30 @@ def test_event_edit_restarts_at_recorded_contact_and_zero_edit_restarts_clean(sc
     assert frame_c == 0
     np.testing.assert_array_equal(merged_c.positions[0], res_a.positions[0])
     assert np.allclose(merged_c.rho[:, jelly], 900.0)
+
+
+def test_checkpoint_stride_fits_the_budget():
+    from timeline.checkpoints import checkpoint_stride, state_nbytes
+
+    assert checkpoint_stride(100, 121, 1e9) == 1
+    assert checkpoint_stride(1000, 121, 30_000) == 5  # 30 checkpoints fit: 25 at every 5th frame
+    assert checkpoint_stride(1000, 121, 500) == 121  # none fits: frame 0 alone
+    assert checkpoint_stride(0, 121, 1.0) == 1
+    st = {"x": np.zeros((10, 3), np.float32), "n": {"v": np.zeros(4, np.float64)}, "k": 3}
+    assert state_nbytes(st) == 120 + 32
+
+
+def test_sparse_checkpoints_resimulate_from_the_one_before_the_edit(scene_sim, tmp_path):
+    p, f, s, sim, s0 = scene_sim
+    a = tl_of(tmp_path, BASE, s, p, "a.yaml")
+    sim.set_state(s0)
+    res_a, store = run_with_checkpoints(sim, a, p, f, s, every=4)
+    assert store.frames == [0, 4, 8] and store.every == 4  # 11 frames at 40 fps
+    b = tl_of(tmp_path, BASE.replace("impulse: [0, 0, 1.0]", "impulse: [0, 0, 2.0]"), s, p, "b.yaml")
+    merged, store_b, frame = resimulate_from(store, sim, b, p, f, s)
+    assert frame == 4  # the edit acts at 0.15 s = frame 6; the checkpoint before it is frame 4
+    assert store_b.every == 4 and store_b.frames == [0, 4, 8]
+    sim.set_state(s0)
+    full_b, _ = run_with_checkpoints(sim, b, p, f, s)
+    np.testing.assert_allclose(merged.positions, full_b.positions, atol=2e-4)
+    np.testing.assert_array_equal(merged.positions[:5], res_a.positions[:5])
