@@ -44,7 +44,7 @@ class TrainConfig:
     min_delta: float = 1e-4
     max_minutes: float = 45.0  # wall-clock budget; stops early and keeps the best checkpoint
     val_samples: int = 256
-    seg_steps: int = 120
+    seg_steps: int = 1500
     seg_batch: int = 16
     p_global_only: float = 0.15  # part prompts replaced by the global prompt
     p_region_full: float = 0.45

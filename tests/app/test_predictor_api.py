@@ -236,6 +236,6 @@ def test_user_prompts_blend_inside_handbook_ranges():
         (x["part"], x["blend"]) for x in r["rows"] if not (x["blend"]["tag_ok"] and x["blend"]["in_range"])
     ]
     # the shipped checkpoint at the validation-tuned temperature: acc 1.000, in range 0.828,
-    # log E 0.027, log rho 0.008 (narrow ranges such as mercury's 13500-13550 count as misses)
+    # log E 0.026, log rho 0.007 (narrow ranges such as mercury's 13500-13550 count as misses)
     assert s["acc"] >= 0.95 and s["in_range"] >= 0.75, bad
     assert s["logE"] < 0.1 and s["logrho"] < 0.03
