@@ -8,6 +8,7 @@ nearest neighbour, within the same known part where the part is known.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -90,9 +91,8 @@ VAGUE_SHIFT = 0.375  # a vague word moves the quantity to 1/8 or 7/8 of the mate
 
 
 def _vague_lexicon() -> list[tuple[str, int, int]]:
-    from app.predictor.dataset import MODIFIERS
+    from app.predictor.dataset import MODIFIERS, QTY_INDEX
 
-    qty = {"E": 0, "rho": 2}
     extra = {
         "soft": ("softer", "flexible", "very soft"),
         "stiff": ("stiffer", "harder", "rigid"),
@@ -102,11 +102,26 @@ def _vague_lexicon() -> list[tuple[str, int, int]]:
     out = []
     for key, (q, side, words) in MODIFIERS.items():
         for w in (*words, *extra.get(key, ())):
-            out.append((w.lower(), qty[q], side))
+            out.append((w.lower(), QTY_INDEX[q], side))
     return sorted(set(out), key=lambda t: -len(t[0]))  # longest phrase first
 
 
 _VAGUE: list[tuple[str, int, int]] = []
+
+
+@functools.cache
+def _material_names() -> frozenset[str]:
+    from app.predictor.materials_table import lookup_names
+
+    return frozenset(n.lower() for n, _ in lookup_names())
+
+
+@functools.cache
+def _log_ranges() -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi), each (n_materials, 3) of (log10 E, nu, log10 rho), in TABLE order."""
+    from app.predictor.materials_table import TABLE
+
+    return np.array([m.log_range()[0] for m in TABLE]), np.array([m.log_range()[1] for m in TABLE])
 
 
 def split_vague(prompt: str) -> tuple[str, list[tuple[int, int]]]:
@@ -115,11 +130,9 @@ def split_vague(prompt: str) -> tuple[str, list[tuple[int, int]]]:
     A word that is part of a material's own name ("soft silicone", "hard rubber", "rigid pvc")
     is left in place and is not a shift: the name already says which material it is.
     """
-    from app.predictor.materials_table import lookup_names
-
     if not _VAGUE:
         _VAGUE.extend(_vague_lexicon())
-    names = {n.lower() for n, _ in lookup_names()}
+    names = _material_names()
     text = " " + " ".join(prompt.lower().replace(",", " , ").split()) + " "
     shifts: list[tuple[int, int]] = []
     for word, q, side in _VAGUE:
@@ -184,14 +197,11 @@ def lookup_prompts(prompts: list[str], enc=None, temp: float = BLEND_TEMP) -> di
     steel") is found as surely as alone. Each vague word moves its quantity to the matching end of
     every candidate material's range (``VAGUE_SHIFT``). Same return as ``lookup_experts``.
     """
-    from app.predictor.materials_table import TABLE
-
     enc = enc or default_text_encoder()
     keys, mat, vals, tags = _lookup_table(enc)
     todo = [p for p in dict.fromkeys(prompts) if (id(enc), p, temp) not in _PROMPT_LOOKUP]
     if todo:
-        lo = np.array([[math.log10(m.E[0]), m.nu[0], math.log10(m.rho[0])] for m in TABLE])
-        hi = np.array([[math.log10(m.E[1]), m.nu[1], math.log10(m.rho[1])] for m in TABLE])
+        lo, hi = _log_ranges()
         split = [split_vague(p) for p in todo]
         phrases = [prompt_phrases(st) for st, _ in split]
         emb = _phrase_embeddings(enc, [q for ph in phrases for q in ph])

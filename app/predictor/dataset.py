@@ -1082,6 +1082,8 @@ CATEGORY_INDEX = {c.name: i for i, c in enumerate(CATEGORIES)}
 # Text: templates (train / held-out), vague physical words.
 # --------------------------------------------------------------------------------------------
 # Vague words: which quantity they move and which end of the material's range.
+#: Index of a modified quantity in the (log10 E, nu, log10 rho) value vectors.
+QTY_INDEX = {"E": 0, "nu": 1, "rho": 2}
 MODIFIERS = {
     "soft": ("E", -1, ("soft", "squishy", "pliable", "supple", "very flexible", "floppy", "tender")),
     "stiff": ("E", +1, ("stiff", "hard", "very rigid", "firm", "tough", "unyielding")),

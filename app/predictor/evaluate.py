@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from app.predictor.api import BLEND_ALPHA, BLEND_TEMP, blend, lookup_experts, lookup_prompts
+from app.predictor.api import BLEND_ALPHA, BLEND_TEMP, blend, lookup_prompts
 from app.predictor.dataset import CATEGORIES, SPLITS, cache_dir, load_or_generate
 from app.predictor.encoders import default_text_encoder
 from app.predictor.losses import LossWeights
@@ -94,11 +94,8 @@ def score_collected(
         if mode == "model":
             pt, pv = o["logits"].argmax(-1), o["val"]
         else:
-            B, K, D = o["T"].shape
-            if "prompts" in o:  # the API's lookup: phrases and vague words of the prompt strings
-                lk = lookup_prompts(o["prompts"], temp=temp)
-            else:
-                lk = lookup_experts(o["T"].reshape(B * K, D), temp=temp)
+            B, K, _ = o["T"].shape
+            lk = lookup_prompts(o["prompts"], temp=temp)  # the API's lookup of the prompt strings
             lk = {k: v.reshape(B, K, *v.shape[1:]) for k, v in lk.items()}
             pt, pv = blend(o["logits"], o["val"], o["A"], lk, norm, alpha=alpha)
         rows.append(_metric(pt, pv, o["labels"], o["target"]))

@@ -62,6 +62,13 @@ class Material:
     def all_names(self) -> tuple[str, ...]:
         return (self.name, *self.nouns)
 
+    def log_range(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(lo, hi) of (log10 E, nu, log10 rho)."""
+        return (
+            (math.log10(self.E[0]), self.nu[0], math.log10(self.rho[0])),
+            (math.log10(self.E[1]), self.nu[1], math.log10(self.rho[1])),
+        )
+
     def center(self) -> tuple[float, float, float]:
         """Typical values: geometric mean of the E and rho ranges, mean of nu."""
         return (

@@ -296,7 +296,7 @@ def train(
         model = PhysPredictor(mc)
     if tc.init_model:
         ck = torch.load(Path(tc.init_model), map_location="cpu", weights_only=False)
-        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()})
+        model.load_state_dict(_float32(ck["model"]))
         log(f"weights taken from {tc.init_model}")
     model = model.to(tc.device)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
@@ -395,6 +395,11 @@ def save_checkpoint(path: Path, model, seg, norm: Normalizer, center, hist) -> N
     _atomic_torch_save(ck, path)
 
 
+def _float32(state: dict) -> dict:
+    """A state dict with its floating-point tensors as float32."""
+    return {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
+
+
 def load_checkpoint(path: Path):
     """(model, seg, normalizer, checkpoint dict), models in eval mode, float32."""
     ck = torch.load(Path(path), map_location="cpu", weights_only=False)
@@ -402,7 +407,7 @@ def load_checkpoint(path: Path):
     cfg.setdefault("use_retrieval", False)  # checkpoints from before the retrieval feature
     mc = ModelConfig(**cfg)
     model = PhysPredictor(mc)
-    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()})
+    model.load_state_dict(_float32(ck["model"]))
     model.eval()
     seg = None
     if ck.get("seg") is not None:

@@ -78,19 +78,18 @@ USER_PROMPTS: tuple[tuple[str, str | None, str, str | None], ...] = (
     ("a skateboard", "a stiff maple deck", "wood", "stiff"),
 )
 
-VAGUE_QTY = {"soft": (0, -1), "stiff": (0, +1), "heavy": (2, +1), "light": (2, -1)}
-
 
 def truth_of(material: str, vague: str | None) -> dict[str, Any]:
     """Handbook truth of a row: tag, raw (log10 E, nu, log10 rho), and the log ranges."""
+    from app.predictor.dataset import MODIFIERS, QTY_INDEX
     from app.predictor.materials_table import TABLE
 
     m = next(x for x in TABLE if x.name == material)
-    lo = np.array([math.log10(m.E[0]), m.nu[0], math.log10(m.rho[0])])
-    hi = np.array([math.log10(m.E[1]), m.nu[1], math.log10(m.rho[1])])
+    lo, hi = (np.array(r) for r in m.log_range())
     t = 0.5 * (lo + hi)
-    if vague is not None:
-        q, side = VAGUE_QTY[vague]
+    if vague is not None:  # the dataset's convention: the vague word's end of the range
+        name, side, _ = MODIFIERS[vague]
+        q = QTY_INDEX[name]
         t[q] = lo[q] + (0.125 if side < 0 else 0.875) * (hi[q] - lo[q])
     return {"tag": m.tag, "val": t, "lo": lo, "hi": hi}
 

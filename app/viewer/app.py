@@ -683,19 +683,18 @@ class ViewerApp:
     def _show_nodes(self, full: int, lod: int) -> None:
         """Make the full node of frame `full` and the surface node of frame `lod` the visible
         ones (-1: none), in one message batch."""
+
+        def swap(nodes: list[Any], on: int, new: int) -> int:
+            if on != new:
+                if 0 <= on < len(nodes):
+                    nodes[on].visible = False
+                if 0 <= new < len(nodes):
+                    nodes[new].visible = True
+            return new
+
         with self._frame_lock, self.server.atomic():
-            if self._full_on != full:
-                if 0 <= self._full_on < len(self.frame_nodes):
-                    self.frame_nodes[self._full_on].visible = False
-                if 0 <= full < len(self.frame_nodes):
-                    self.frame_nodes[full].visible = True
-                self._full_on = full
-            if self._lod_on != lod:
-                if 0 <= self._lod_on < len(self.lod_nodes):
-                    self.lod_nodes[self._lod_on].visible = False
-                if 0 <= lod < len(self.lod_nodes):
-                    self.lod_nodes[lod].visible = True
-                self._lod_on = lod
+            self._full_on = swap(self.frame_nodes, self._full_on, full)
+            self._lod_on = swap(self.lod_nodes, self._lod_on, lod)
 
     def _settle_loop(self) -> None:
         """Once the shown frame has stayed SCRUB_REST_S, its full cloud replaces the preview."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
 import re
 import threading
 import time
@@ -42,8 +43,6 @@ CHECKPOINT_BUDGET_MB = 1024.0
 
 
 def checkpoint_budget_bytes() -> float:
-    import os
-
     try:
         mb = float(os.environ.get("PHYSCHOREO_CHECKPOINT_MB", CHECKPOINT_BUDGET_MB))
     except ValueError:
