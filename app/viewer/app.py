@@ -34,6 +34,11 @@ REGIONS = ("all", "surface", "interior")
 SCRUB_REST_S = 0.3
 #: The surface preview is used only when it draws at most this share of the particles.
 SCRUB_LOD_MAX_SHARE = 0.5
+#: Send a frame switch at once rather than in viser's next 60 Hz message window.
+SCRUB_FLUSH = True
+#: The time text of a switch is sent this much later, in its own message: a GUI update in the same
+#: batch as the visibility flags costs the page several ms before it draws the new frame.
+SCRUB_TEXT_DELAY_S = 0.05
 
 
 def _err_text(exc: BaseException) -> str:
@@ -57,6 +62,7 @@ class ViewerApp:
         self._lod_on = -1  # the frame whose surface node is visible (-1: none)
         self._frame_lock = threading.RLock()
         self._settle_at: tuple[float, int] | None = None  # (monotonic deadline, frame)
+        self._time_at: tuple[float, int] | None = None  # when to show frame's time in the text
         self._settle_cv = threading.Condition(self._frame_lock)
         self.playing = False
         self._play_thread: threading.Thread | None = None
@@ -383,7 +389,9 @@ class ViewerApp:
     # --- Timeline
     def _build_timeline(self, gui) -> None:
         st = self.studio
-        self.time_md = gui.add_markdown("Current time: 0 s (frame 0)")
+        # a read-only text field, not markdown: it changes on every frame switch, and a markdown
+        # update costs the page several ms of parsing before it draws the new frame
+        self.time_txt = gui.add_text("Current time", "0.000 s (frame 0)", disabled=True)
         self.kf_list_md = gui.add_markdown("")
         self.plot = gui.add_uplot(
             data=(np.zeros(2), np.ones(2), np.ones(2), np.ones(2)),
@@ -692,33 +700,48 @@ class ViewerApp:
                     nodes[new].visible = True
             return new
 
-        with self._frame_lock, self.server.atomic():
-            self._full_on = swap(self.frame_nodes, self._full_on, full)
-            self._lod_on = swap(self.lod_nodes, self._lod_on, lod)
+        with self._frame_lock:
+            with self.server.atomic():
+                self._full_on = swap(self.frame_nodes, self._full_on, full)
+                self._lod_on = swap(self.lod_nodes, self._lod_on, lod)
+            # send now: viser otherwise holds a batch up to one 60 Hz window (~17 ms)
+            if SCRUB_FLUSH:
+                self.server.flush()
 
     def _settle_loop(self) -> None:
-        """Once the shown frame has stayed SCRUB_REST_S, its full cloud replaces the preview."""
+        """Deferred work of a frame switch: the time text once the new frame is drawn
+        (SCRUB_TEXT_DELAY_S), and the full cloud in place of the preview once the shown frame has
+        stayed SCRUB_REST_S."""
         with self._settle_cv:
             while not self._stop.is_set():
-                if self._settle_at is None:
+                pending = [d for d in (self._settle_at, self._time_at) if d is not None]
+                if not pending:
                     self._settle_cv.wait(0.5)
                     continue
-                deadline, i = self._settle_at
-                left = deadline - time.monotonic()
+                left = min(d[0] for d in pending) - time.monotonic()
                 if left > 0:
                     self._settle_cv.wait(left)
                     continue
-                self._settle_at = None
-                if self.frame_shown == i and self._lod_on == i and not self.show_rest.value:
-                    self._show_nodes(i, -1)
+                now = time.monotonic()
+                if self._time_at is not None and self._time_at[0] <= now:
+                    i, self._time_at = self._time_at[1], None
+                    self._set_time_text(i)
+                if self._settle_at is not None and self._settle_at[0] <= now:
+                    i, self._settle_at = self._settle_at[1], None
+                    if self.frame_shown == i and self._lod_on == i and not self.show_rest.value:
+                        self._show_nodes(i, -1)
+
+    def _set_time_text(self, i: int) -> None:
+        fps = float(self.studio.base_scene.sim.fps)
+        self.time_txt.value = f"{i / fps:.3f} s (frame {i})"
 
     def show_frame(self, i: int) -> None:
         """Show frame `i`: its surface preview at once when the app has one (the full cloud follows
-        once the frame stays SCRUB_REST_S), else its full node (a few visibility flags, no points)."""
+        once the frame stays SCRUB_REST_S), else its full node (a few visibility flags, no points).
+        The time text follows a moment later, so that the page draws the frame first."""
         t0 = time.perf_counter()
-        fps = float(self.studio.base_scene.sim.fps)
-        self.time_md.content = f"Current time: {i / fps:.3f} s (frame {i})"
         if not self.frame_nodes:
+            self._set_time_text(i)
             return
         i = max(0, min(i, len(self.frame_nodes) - 1))
         if self.show_rest.value:  # scrubbing means looking at the rollout
@@ -729,10 +752,11 @@ class ViewerApp:
                 if i != self._full_on:  # a new frame: its surface first, the full cloud once it stays
                     self._show_nodes(-1, i)
                     self._settle_at = (time.monotonic() + SCRUB_REST_S, i)
-                    self._settle_cv.notify()
             else:
                 self._show_nodes(i, -1)
             self.frame_shown = i
+            self._time_at = (time.monotonic() + SCRUB_TEXT_DELAY_S, i)
+            self._settle_cv.notify()
         self.frame_switches.append(time.perf_counter() - t0)
 
     def play(self) -> None:

@@ -58,38 +58,62 @@ sim:
   domain: [[-0.3, -0.3, 0.0], [0.3, 0.3, 0.6]]
 """
 
+#: before the page loads: note when the page's main thread receives a message batch that flips
+#: scene-node visibility (viser decodes messages in a worker and posts them to the page)
+JS_INIT = """(() => {
+  const W = window.Worker; window.__visMsgs = [];
+  window.Worker = function (...a) {
+    const w = new W(...a);
+    w.addEventListener('message', (e) => {
+      const d = e.data;
+      if (d && d.messages && d.messages.some((m) => m.type === 'SetSceneNodeVisibilityMessage'))
+        window.__visMsgs.push(performance.now());
+    });
+    return w;
+  };
+  window.Worker.prototype = W.prototype;
+})();"""
+
+#: once, after the frames are uploaded: hooks that time each armed switch in the page itself
+#: (keydown, start and end of the render that first draws the new frame, the animation frame after
+#: it: the frame is on screen then, as Chromium starts a frame once the previous one is presented)
 JS_LISTEN = """() => {
-  window.__kd = null;
+  if (window.__arm !== undefined) return;
+  const m = window.__viserMutable, sc = m.scene;
   const info = () => window.__viserTestpoints.rendererInfo.render.frame;
+  const vis = (n) => { const o = m.nodeRefFromName[n]; return !!(o && o.visible); };
+  window.__arm = null;
   document.addEventListener('keydown', () => {
-    window.__kd = performance.now(); window.__kf = info(); }, true);
+    const a = window.__arm;
+    if (a && a.t0 === null) { a.t0 = performance.now(); a.kf = info(); }
+  }, true);
+  let start = null;
+  const pb = sc.onBeforeRender, pa = sc.onAfterRender;
+  sc.onBeforeRender = (...x) => { if (pb) pb(...x); start = performance.now(); };
+  sc.onAfterRender = (...x) => {
+    if (pa) pa(...x);
+    const a = window.__arm;
+    if (!a || a.t0 === null) return;
+    if (a.end === null && a.names.some(vis)) {
+      a.start = start; a.end = performance.now(); a.renders = info() - a.kf;
+      requestAnimationFrame(() => { a.shown = performance.now(); });
+    }
+    if (a.full && a.fullEnd === null && vis(a.full)) {
+      a.fullEnd = performance.now();
+      requestAnimationFrame(() => { a.fullShown = performance.now(); });
+    }
+  };
 }"""
 
-JS_WAIT = """async ({names, full, timeout}) => {
-  // resolves at the first animation frame after the render that drew one of `names` (the frame
-  // is on screen then: Chromium starts the next frame once the previous one is presented), and
-  // again for `full` (the full cloud that replaces the surface preview once the frame stays)
-  const m = window.__viserMutable;
-  const t0 = window.__kd;
-  const vis = (n) => { const o = m.nodeRefFromName[n]; return !!(o && o.visible); };
-  const sc = m.scene;
-  return await new Promise((resolve) => {
-    const out = {t0: t0, renders: null, shown: null, full: null};
-    const prev = sc.onAfterRender;
-    const finish = () => { sc.onAfterRender = prev; resolve(out); };
-    sc.onAfterRender = (...a) => {
-      if (prev) prev(...a);
-      if (out.renders === null && names.some(vis)) {
-        out.renders = window.__viserTestpoints.rendererInfo.render.frame - window.__kf;
-        requestAnimationFrame(() => { out.shown = performance.now(); if (!full) finish(); });
-      }
-      if (full && out.full === null && vis(full)) {
-        out.full = -1;
-        requestAnimationFrame(() => { out.full = performance.now(); if (out.shown !== null) finish(); });
-      }
-    };
-    setTimeout(finish, timeout);
-  });
+JS_ARM = """({names, full}) => { window.__arm = {names, full, t0: null, kf: 0, start: null, end: null,
+  shown: null, renders: null, fullEnd: null, fullShown: null}; }"""
+
+JS_RESULT = """async ({timeout}) => {
+  const a = window.__arm, until = performance.now() + timeout;
+  while (performance.now() < until && (a.shown === null || (a.full && a.fullShown === null)))
+    await new Promise((r) => setTimeout(r, 10));
+  const msg = a.t0 === null ? null : window.__visMsgs.find((t) => t >= a.t0);
+  return {...a, msg: msg === undefined ? null : msg, origin: performance.timeOrigin};
 }"""
 
 JS_RENDER_MS = """async () => {
@@ -167,6 +191,7 @@ def run(
     point_shape: str | None = None,
     point_shading: str | None = None,
     preview: bool = True,
+    flush: bool = True,
 ) -> dict:
     from playwright.sync_api import sync_playwright
 
@@ -179,6 +204,7 @@ def run(
         viewer_app.POINT_SHADING = point_shading
     if not preview:  # for comparison: always switch the full clouds (no surface preview)
         viewer_app.SCRUB_LOD_MAX_SHARE = 0.0
+    viewer_app.SCRUB_FLUSH = flush  # False, for comparison: switches wait for viser's message window
     from app.viewer.studio import Studio
 
     tmp = Path(tempfile.mkdtemp(prefix="physchoreo-bench-"))
@@ -194,6 +220,7 @@ def run(
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS + GL_MODES[gl])
             page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+            page.add_init_script(JS_INIT)
             page.goto(f"http://127.0.0.1:{port}")
             page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
             page.wait_for_function(JS_HAS, arg="/particles", timeout=60_000)
@@ -215,6 +242,16 @@ def run(
                 .last
             )
             client = next(iter(app.server.get_clients().values()))
+            # when the server's slider callback starts showing a frame (wall clock, as the page's
+            # performance.timeOrigin + now(); one machine, one clock)
+            server_at: list[float] = []
+            show_frame = app.show_frame
+
+            def timed_show_frame(i: int) -> None:
+                server_at.append(time.time() * 1000.0)
+                show_frame(i)
+
+            app.show_frame = timed_show_frame
             results = {}
             c = client.camera
             home = (np.asarray(c.position).copy(), np.asarray(c.look_at).copy())
@@ -239,31 +276,42 @@ def run(
                     ("isolated", min(max(5, switches // 3), frames - 1), 700),
                 ):
                     app.frame_slider.value = 0
-                    app.show_frame(0)
+                    show_frame(0)
                     page.wait_for_timeout(1000)
                     box.focus()
-                    k = 0
                     app.frame_switches.clear()
-                    flag, renders, missed = [], [], 0
-                    full_ms = []
-                    for _ in range(n_sw):
+                    rows, missed = [], 0
+                    for k in range(1, n_sw + 1):
                         if gap_ms:
                             page.wait_for_timeout(gap_ms)  # let the previous switch's renders finish
-                        k += 1
-                        page.keyboard.press("ArrowUp")
                         names = [f"/frames/f{k:04d}", f"/frames_lod/f{k:04d}"]
-                        arg = {"names": names, "full": names[0] if gap_ms else None, "timeout": timeout_ms}
-                        r = page.evaluate(JS_WAIT, arg)
+                        page.evaluate(JS_ARM, {"names": names, "full": names[0] if gap_ms else None})
+                        server_at.clear()
+                        page.keyboard.press("ArrowUp")
+                        r = page.evaluate(JS_RESULT, {"timeout": timeout_ms})
                         if r["shown"] is None or r["t0"] is None:
                             missed += 1
                             continue
-                        flag.append(r["shown"] - r["t0"])
-                        renders.append(r["renders"])
-                        if r["full"] is not None and r["full"] > 0:
-                            full_ms.append(r["full"] - r["t0"])
-                    res_view[mode] = _stats(full_ms, flag, renders, missed, app.frame_switches)
+                        t0 = r["t0"]
+                        srv = server_at[0] - r["origin"] - t0 if server_at else float("nan")
+                        rows.append(
+                            {
+                                "shown": r["shown"] - t0,
+                                "full": r["fullShown"] - t0 if r["fullShown"] is not None else float("nan"),
+                                "server": srv,
+                                "message": r["msg"] - t0 if r["msg"] is not None else float("nan"),
+                                "render_start": r["start"] - t0 if r["start"] is not None else float("nan"),
+                                "renders": r["renders"],
+                            }
+                        )
+                    res_view[mode] = _stats(rows, missed, app.frame_switches)
                 res_view["render_ms"] = page.evaluate(JS_RENDER_MS)
                 results[view] = res_view
+            app.show_frame = show_frame
+            # the floor: one render with no particles drawn (the grid, lights, clear and present)
+            for node in [*app.frame_nodes, *app.lod_nodes, app.rest_node]:
+                node.visible = False
+            empty_ms = page.evaluate(JS_RENDER_MS)
             version = browser.version
             browser.close()
         import os
@@ -282,6 +330,8 @@ def run(
             "point_shape": viewer_app.POINT_SHAPE,
             "point_shading": viewer_app.POINT_SHADING,
             "scrub_preview": bool(app.lod_nodes),
+            "scrub_flush": flush,
+            "empty_scene_render_ms": empty_ms,
             "viewport": list(viewport),
             "load_average": os.getloadavg(),
             "cpus": os.cpu_count(),
@@ -294,20 +344,28 @@ def run(
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _stats(full, flag, renders, missed, server_s) -> dict:
-    def q(a):
-        a = np.asarray(a, float) if len(a) else np.array([np.nan])
+def _stats(rows: list[dict], missed: int, server_s) -> dict:
+    def q(key):
+        a = np.asarray([r[key] for r in rows], float)
+        a = a[np.isfinite(a)]
+        if not len(a):
+            return {"median": None, "p90": None, "max": None}
         return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(np.max(a))}
 
     return {
-        "switches": len(flag),
+        "switches": len(rows),
         "missed": missed,
         # keydown -> the new frame on screen (message round trip + render; the surface preview
         # when the app uses one)
-        "shown_ms": q(flag),
+        "shown_ms": q("shown"),
         # keydown -> the full cloud on screen (isolated switches only; = shown_ms without preview)
-        "full_ms": q(full),
-        "renders_median": float(np.median(renders)) if len(renders) else float("nan"),
+        "full_ms": q("full"),
+        # where the time goes, each from the keydown: the server's slider callback starts; the
+        # page receives the visibility batch; the render that draws the new frame starts
+        "server_ms": q("server"),
+        "message_ms": q("message"),
+        "render_start_ms": q("render_start"),
+        "renders_median": float(np.median([r["renders"] for r in rows])) if rows else float("nan"),
         "server_ms_median": float(np.median(np.asarray(server_s) * 1000)) if len(server_s) else float("nan"),
     }
 
@@ -324,6 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--point-shape", help="experiment: another viser point_shape than the app's")
     ap.add_argument("--point-shading", help="experiment: another viser point_shading than the app's")
     ap.add_argument("--no-preview", action="store_true", help="for comparison: no surface preview")
+    ap.add_argument("--no-flush", action="store_true", help="for comparison: no immediate send")
     ap.add_argument("--out", default="test-artifacts/bench_scrub.json")
     a = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():
@@ -338,6 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         point_shape=a.point_shape,
         point_shading=a.point_shading,
         preview=not a.no_preview,
+        flush=not a.no_flush,
     )
     from app.io import write_json_atomic
 
@@ -349,18 +409,31 @@ def main(argv: list[str] | None = None) -> int:
         f"load average {res['load_average'][0]:.1f} "
         f"on {res['cpus']} cpus"
     )
+    print(
+        f"  an empty scene (no particles) renders in ~{res['empty_scene_render_ms'] or float('nan'):.0f} ms"
+    )
     for view, vv in res["views"].items():
         print(f"  {view}: one render of the scene ~{vv['render_ms'] or float('nan'):.0f} ms")
         for mode in ("back-to-back", "isolated"):
             v = vv[mode]
             s, f = v["shown_ms"], v["full_ms"]
-            full = f" full cloud after {f['median']:.0f} ms;" if f["median"] == f["median"] else ""
+            full = f" full cloud after {f['median']:.0f} ms;" if f["median"] is not None else ""
+            parts = "; ".join(
+                f"{label} {v[key]['median']:.0f}"
+                for label, key in (
+                    ("server", "server_ms"),
+                    ("page has it", "message_ms"),
+                    ("render starts", "render_start_ms"),
+                )
+                if v[key]["median"] is not None
+            )
             print(
                 f"    {mode}: keydown -> new frame on screen median {s['median']:.0f} ms, "
                 f"p90 {s['p90']:.0f}, "
                 f"max {s['max']:.0f} ({v['renders_median']:.0f} renders before it);{full} "
                 f"server {v['server_ms_median']:.2f} ms; {v['switches']} switches, {v['missed']} missed"
             )
+            print(f"      medians from keydown, ms: {parts}")
     print(f"wrote {a.out}")
     return 0
 

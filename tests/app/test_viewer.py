@@ -453,7 +453,8 @@ def test_view_command_bad_scene_exits_2(tmp_path):
 
 def test_scrub_shows_surface_preview_then_full_cloud(tmp_path):
     """A new frame shows its surface cloud at once and its full cloud once it stays SCRUB_REST_S;
-    only one frame's nodes are visible at any time (a viser server, no browser)."""
+    only one frame's nodes are visible at any time; the switch is flushed and the time text follows
+    (a viser server, no browser)."""
     import socket
 
     import app.viewer.app as viewer_app
@@ -477,10 +478,17 @@ def test_scrub_shows_surface_preview_then_full_cloud(tmp_path):
                 i for i, f in enumerate(app.lod_nodes) if f.visible
             ]
 
+        flushes = []
+        flush = app.server.flush
+        app.server.flush = lambda: (flushes.append(1), flush())[1]
         app.show_frame(3)
         assert shown() == ([], [3])  # the preview first
+        assert flushes  # sent at once, not in viser's next message window
         app.show_frame(4)
         assert shown() == ([], [4])
+        # the time text follows the frame, in its own later message
+        time.sleep(viewer_app.SCRUB_TEXT_DELAY_S + 0.15)
+        assert app.time_txt.value == f"{4 / studio.base_scene.sim.fps:.3f} s (frame 4)"
         time.sleep(viewer_app.SCRUB_REST_S + 0.4)
         assert shown() == ([4], [])  # the frame stayed: its full cloud replaced the preview
         app.show_frame(4)  # the same frame again: nothing changes
