@@ -34,10 +34,11 @@ as both the static and the dynamic friction.
 Time step: `max_dt` keeps every body point within half a particle spacing per step (so
 nothing tunnels through a surface one spacing thick) and at most DT_CAP = 1/240 s.
 
-Known limits: one Gauss-Seidel pass per substep converges slowly for a light body pressed
-between a heavy one and the ground (a 10:1 stack creeps about 2 mm/s sideways with friction 0.5;
-more `substeps` or `iterations` reduce it); no joints (a pinned part pins its whole body); no
-rolling or spinning resistance beyond what the facets of the particle hull give.
+Known limits: Gauss-Seidel passes converge slowly for a light body pressed between a heavy one
+and the ground: with STACK_ITERATIONS passes a 10:1 stack creeps about 0.1 mm/s sideways with
+friction 0.5, a 100:1 stack about 2 mm/s (more `iterations` reduce it); no joints (a pinned
+part pins its whole body); no rolling or spinning resistance beyond what the facets of the
+particle hull give.
 """
 
 from __future__ import annotations
@@ -74,6 +75,11 @@ from ._quat import (
 
 #: Default substeps per step (the paper prefers substeps over iterations).
 DEFAULT_SUBSTEPS = 10
+#: Position passes per substep while two bodies touch (a stack): one Gauss-Seidel pass carries a
+#: heavy body's load to the ground only over several substeps, and the light body between them
+#: creeps sideways meanwhile (10:1: 2 mm/s with one pass, 0.1 mm/s with 8); a body alone on the
+#: ground or against walls takes one pass.
+STACK_ITERATIONS = 8
 #: Largest step, s.
 DT_CAP = 1.0 / 240.0
 #: max_dt keeps every body point moving at most this many particle spacings per step.
@@ -121,8 +127,9 @@ class RigidSimulation:
     particles: the scene's ParticleSet (every particle's material must be rigid).
     fields: its Fields (rho gives the masses). scene: the Scene (gravity, ground, domain, and per
     object friction, restitution, pinned, velocity).
-    substeps: XPBD substeps per step. iterations: position passes per substep (the paper
-    prefers substeps; 1 is its choice). domain: (2, 3) box whose faces are walls; default the
+    substeps: XPBD substeps per step. iterations: position passes per substep; None (default):
+    one (the paper's choice, as it prefers substeps) unless two bodies touch, then
+    STACK_ITERATIONS. domain: (2, 3) box whose faces are walls; default the
     scene's `sim.domain`, else the box `engine.mpm.sim.fit_domain` would fit (the same rule).
     walls: False to drop the domain walls (the ground stays if the scene has it).
 
@@ -144,7 +151,7 @@ class RigidSimulation:
         scene: Scene,
         *,
         substeps: int = DEFAULT_SUBSTEPS,
-        iterations: int = 1,
+        iterations: int | None = None,
         domain: np.ndarray | None = None,
         walls: bool = True,
     ) -> None:
@@ -155,7 +162,8 @@ class RigidSimulation:
         if substeps < 1:
             raise ValueError("substeps must be >= 1")
         self.substeps = int(substeps)
-        self.iterations = max(1, int(iterations))  #: position passes per substep
+        #: position passes per substep (None: 1, or STACK_ITERATIONS while two bodies touch)
+        self.iterations = None if iterations is None else max(1, int(iterations))
         self.scene = scene
         self._n = particles.n
         self.spacing = float(particles.spacing)
@@ -660,7 +668,11 @@ class RigidSimulation:
             Iinv_w = np.einsum("bij,bjk,blk->bil", Rn, self.inertia_body_inv, Rn)
             Iinv_w[~np.asarray(dyn)] = 0.0
             II = Iinv_w.tolist()
-            lam = _solve_positions(contacts, X, Q, Xp, Qp, self._IM, II, self.iterations)
+            passes = self.iterations
+            if passes is None:
+                stacked = any(grp[0][7] == BODY for _cen, grp in contacts)
+                passes = STACK_ITERATIONS if stacked else 1
+            lam = _solve_positions(contacts, X, Q, Xp, Qp, self._IM, II, passes)
 
         # ---- velocities from positions -----------------------------------------------------
         inv_h = 1.0 / h

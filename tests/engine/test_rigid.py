@@ -330,26 +330,33 @@ def test_stacked_boxes_stay_stacked(footprints, h, duration):
     assert info.touches(0, 1) and info.touches(1, 2)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("ratio, tol_mm", [(3.0, 1.0), (10.0, 5.0)])
+@pytest.mark.parametrize("ratio, tol_mm", [(3.0, 0.1), (10.0, 0.5), (100.0, 6.0)])
 def test_heavy_box_on_light_box(ratio, tol_mm):
-    """Known weakness of one Gauss-Seidel pass: a light body squeezed between a heavy one and the
-    ground creeps sideways (about 0.3 mm/s at 3:1, 2 mm/s at 10:1, 20 mm/s at 100:1 here)."""
+    """A light box squeezed between a heavy one (its centre 1 cm off) and the ground: one
+    Gauss-Seidel pass per substep lets it creep sideways (0.3 mm/s at 3:1, 2 mm/s at 10:1,
+    26 mm/s at 100:1 here); the STACK_ITERATIONS passes while bodies touch hold it to
+    about 0.01, 0.1 and 2.3 mm/s."""
     h = 0.05
     shapes = [
         ("light", box_points((0.3, 0.3, 0.1), (0, 0, 0.05), h), {"friction": 0.5}),
         ("heavy", box_points((0.3, 0.3, 0.1), (0.01, 0, 0.15), h), {"friction": 0.5}),
     ]
-    sim, control, p = make_world(shapes, h)
-    rho = np.array(control.rho)
-    rho[p.object == 1] *= ratio
-    control.rho = rho
-    x0 = sim.body_x.copy()
-    run(sim, control, 1.0)
-    moved = float(np.abs(sim.body_x - x0).max())
-    print(f"heavy on light {ratio}:1: largest centre-of-mass displacement over 1 s {moved * 1000:.3f} mm")
-    assert sim.finite()
-    assert moved < tol_mm * 1e-3
+    moved = {}
+    for passes in (1, None):
+        sim, control, p = make_world(shapes, h, iterations=passes)
+        rho = np.array(control.rho)
+        rho[p.object == 1] *= ratio
+        control.rho = rho
+        x0 = sim.body_x.copy()
+        run(sim, control, 1.0)
+        assert sim.finite()
+        moved[passes] = float(np.abs(sim.body_x - x0).max())
+    print(
+        f"heavy on light {ratio}:1: largest centre-of-mass displacement over 1 s "
+        f"{moved[None] * 1000:.3f} mm (one pass per substep: {moved[1] * 1000:.3f} mm)"
+    )
+    assert moved[None] < tol_mm * 1e-3
+    assert moved[None] < 0.5 * moved[1]  # the stack passes are what holds it
 
 
 def test_50_m_per_s_impact_into_ground_stays_finite_and_above():
