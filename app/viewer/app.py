@@ -755,7 +755,10 @@ class ViewerApp:
             else:
                 self._show_nodes(i, -1)
             self.frame_shown = i
-            self._time_at = (time.monotonic() + SCRUB_TEXT_DELAY_S, i)
+            # throttled, not debounced: a burst of switches shows its latest frame's time every
+            # SCRUB_TEXT_DELAY_S
+            due = time.monotonic() + SCRUB_TEXT_DELAY_S if self._time_at is None else self._time_at[0]
+            self._time_at = (due, i)
             self._settle_cv.notify()
         self.frame_switches.append(time.perf_counter() - t0)
 
