@@ -278,6 +278,7 @@ def simulate(
         "particles": int(ps.n),
         "grid": int(scene.sim.grid),
         "c_max": scene.sim.c_max,
+        "bound": scene.sim.bound,
         "cfl": scene.sim.cfl,
         "spacing": float(ps.spacing),
         "domain": ps.domain.tolist() if ps.domain is not None else None,

@@ -19,6 +19,7 @@ from .materials import (
     RHO_SAFE_MIN,
     RIGID,
     bound_scale,
+    clamp_scales,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -107,6 +108,23 @@ def wave_bound_scale(E, nu, rho, material, c_max: float | None) -> float:
     return bound_scale(np.asarray(E)[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max)
 
 
+def bounded_E(E, nu, rho, material, c_max: float | None, mode: str = "shared") -> tuple[np.ndarray, float]:
+    """E' (float32) under the wave-speed bound, and the scale to report (the shared s; for
+    "clamp", the smallest per-particle s_p). Rigid particles are never scaled (see
+    `wave_bound_scale`)."""
+    E = np.asarray(E, dtype=np.float32)
+    if c_max is None:
+        return E.copy(), 1.0
+    if mode == "clamp":
+        keep = np.asarray(material) != RIGID
+        sp = np.ones(E.shape, dtype=np.float64)
+        if np.any(keep):
+            sp[keep] = clamp_scales(E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max)
+        return (E * sp).astype(np.float32), float(sp.min(initial=1.0))
+    s = wave_bound_scale(E, nu, rho, material, c_max)
+    return (E * np.float32(s)).astype(np.float32), s
+
+
 def pinned_mask(particles: ParticleSet, scene: Scene) -> np.ndarray:
     """(N,) bool from ObjectSpec.pinned: True (whole object) or a tuple of part names."""
     pinned = np.zeros(particles.n, dtype=bool)
@@ -128,17 +146,18 @@ def pinned_mask(particles: ParticleSet, scene: Scene) -> np.ndarray:
 
 
 class StaticController:
-    """No edits: constant fields with the wave-speed bound s = bound_scale(E, nu, rho, c_max)
-    (E' = s E for every particle), the scene's gravity and pinned parts. Initial velocities are
+    """No edits: constant fields with the wave-speed bound (`bounded_E`: E' = s E with the shared
+    s = bound_scale(E, nu, rho, c_max), or each particle clamped with sim.bound: clamp), the
+    scene's gravity and pinned parts. Initial velocities are
     not a control: the simulation sets them when it is built."""
 
     def __init__(self, particles: ParticleSet, fields: Fields, scene: Scene):
         E, nu, rho = safe_values(fields.E, fields.nu, fields.rho)
         material = np.asarray(fields.material, dtype=np.int8).copy()
-        s = wave_bound_scale(E, nu, rho, material, scene.sim.c_max)
+        Eb, s = bounded_E(E, nu, rho, material, scene.sim.c_max, scene.sim.bound)
         n = particles.n
         self._control = Control(
-            E=(E * np.float32(s)).astype(np.float32),
+            E=Eb,
             nu=nu,
             rho=rho,
             material=material,

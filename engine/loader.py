@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from .materials import MATERIALS
+from .materials import BOUND_MODES, MATERIALS
 from .meshes import MeshError, part_names
 from .scene import (
     CAMERA_KEYS,
@@ -372,6 +372,16 @@ def _sim(ck: Checker, raw: Any) -> SimConfig | None:
         )
         if raw["c_max"] is not None and kw["c_max"] is None:
             pass
+    if "bound" in raw:
+        b = raw["bound"]
+        if b not in BOUND_MODES:
+            ck.add(
+                p + ("bound",),
+                f"must be one of {', '.join(BOUND_MODES)} (how c_max bounds stiffness: one shared "
+                f"scale, or each particle clamped){suggest(str(b), BOUND_MODES)}, got {show(b)}",
+            )
+        else:
+            kw["bound"] = b
     if "seed" in raw:
         kw["seed"] = ck.number(raw["seed"], p + ("seed",), ge=0, le=MAX_SEED, integer=True)
     if "cfl" in raw:

@@ -25,6 +25,10 @@ E_SAFE_MIN = 1e-3
 
 #: Default c_max (m/s) of the wave-speed bound. See README "Wave-speed bound".
 DEFAULT_C_MAX = 30.0
+#: How c_max bounds the stiffness (`sim.bound`): "shared", one scale s for every deformable
+#: particle (the paper's rule: every ratio of stiffnesses kept); "clamp", each particle scaled
+#: only as far as its own wave speed needs (soft materials keep their E next to stiff ones).
+BOUND_MODES = ("shared", "clamp")
 #: Small epsilon of the bound formula.
 BOUND_EPS = 1e-12
 
@@ -65,6 +69,12 @@ def wave_speed_sq(E, nu, rho):
     """P-wave speed squared c^2 = (lambda + 2 mu) / rho, in m^2/s^2 (elementwise)."""
     mu, lam = lame(E, nu)
     return (lam + 2.0 * mu) / np.asarray(rho, dtype=np.float64)
+
+
+def clamp_scales(E, nu, rho, c_max: float) -> np.ndarray:
+    """Per-particle scales s_p = min(1, c_max^2 / (c_p^2 + eps)) of the "clamp" bound (float64)."""
+    c2 = wave_speed_sq(np.asarray(E, dtype=np.float64), np.asarray(nu, dtype=np.float64), rho)
+    return np.minimum(1.0, c_max * c_max / (c2 + BOUND_EPS))
 
 
 def bound_scale(E, nu, rho, c_max: float | None) -> float:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .materials import DEFAULT_C_MAX, check_values
+from .materials import BOUND_MODES, DEFAULT_C_MAX, check_values
 
 #: Keys allowed in each block of the scene file.
 SCENE_KEYS = ("objects", "sim", "camera")
@@ -45,6 +45,7 @@ SIM_KEYS = (
     "gravity",
     "ground",
     "c_max",
+    "bound",
     "seed",
     "cfl",
     "particles_per_cell",
@@ -117,6 +118,7 @@ class SimConfig:
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)  #: m/s^2
     ground: bool = True  #: the plane z = 0 is a floor
     c_max: float | None = DEFAULT_C_MAX  #: wave-speed bound in m/s; None: no bound
+    bound: str = "shared"  #: how c_max bounds stiffness: shared | clamp (BOUND_MODES)
     seed: int = 0
     cfl: float = 0.4  #: CFL number: dt <= cfl * dx / (c + |v|max)
     particles_per_cell: int = 2  #: particles per cell along each axis
@@ -132,6 +134,8 @@ class SimConfig:
             raise ValueError("grid must be >= 4")
         if self.c_max is not None and not self.c_max > 0:
             raise ValueError("c_max must be > 0 or null")
+        if self.bound not in BOUND_MODES:
+            raise ValueError(f"bound must be one of {', '.join(BOUND_MODES)}")
 
     @property
     def n_frames(self) -> int:

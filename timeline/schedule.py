@@ -92,6 +92,7 @@ class TimelineController:
         self.particles = particles
         self.scene = scene
         self.c_max = scene.sim.c_max if c_max == "scene" else c_max
+        self.bound = scene.sim.bound  #: shared | clamp (engine.materials.BOUND_MODES)
         self.track_contacts = track_contacts
         n = particles.n
         self.n = n
@@ -442,6 +443,13 @@ class TimelineController:
         rho = self._out32["rho"] if "rho" in self._out32 else st["rho"].astype(np.float32)
         if self.c_max is None:
             s = 1.0
+        elif self.bound == "clamp":  # each particle scaled only as far as its own wave speed needs
+            f = self._fnu if self._fnu is not None else _stiff_factor(nu)
+            r = self._rho64 if self._rho64 is not None and rho is self._out32.get("rho") else rho
+            c2 = np.asarray(E, dtype=np.float64) * f / np.asarray(r, dtype=np.float64)
+            sp = np.where(self._nonrigid, np.minimum(1.0, self.c_max * self.c_max / (c2 + BOUND_EPS)), 1.0)
+            s = float(sp.min(initial=1.0))
+            return self._control_of((E * sp).astype(np.float32), nu, rho, st, accel, s)
         else:
             if self._union.size == 0:
                 c2 = self._c2_static
@@ -452,6 +460,9 @@ class TimelineController:
                 c2 = max(self._c2_static, self._c2(E, nu, rho, u, self._fnu))
             s = float(min(1.0, self.c_max * self.c_max / (c2 + BOUND_EPS)))
         Eout = (E * s).astype(np.float32) if s != 1.0 else E.astype(np.float32)
+        return self._control_of(Eout, nu, rho, st, accel, s)
+
+    def _control_of(self, Eout, nu, rho, st: dict, accel: np.ndarray, s: float) -> Control:
         return Control(
             E=Eout,
             nu=nu,

@@ -251,7 +251,8 @@ def run(
                 server_at.append(time.time() * 1000.0)
                 show_frame(i)
 
-            app.show_frame = timed_show_frame
+            # the slider callback looks the method up per call
+            app.show_frame = timed_show_frame  # type: ignore[method-assign]
             results = {}
             c = client.camera
             home = (np.asarray(c.position).copy(), np.asarray(c.look_at).copy())
@@ -307,7 +308,7 @@ def run(
                     res_view[mode] = _stats(rows, missed, app.frame_switches)
                 res_view["render_ms"] = page.evaluate(JS_RENDER_MS)
                 results[view] = res_view
-            app.show_frame = show_frame
+            del app.show_frame  # the class's method again
             # the floor: one render with no particles drawn (the grid, lights, clear and present)
             for node in [*app.frame_nodes, *app.lod_nodes, app.rest_node]:
                 node.visible = False

@@ -239,7 +239,8 @@ def schedule_series(
     substeps: int = 4,
 ) -> dict[str, np.ndarray]:
     """The schedule preview for the plot: t, the user's E(t) (mean over the target's particles,
-    before the bound), the solver's E'(t) = s(t) E(t) and the bound's s(t), with fixed steps of
+    before the bound), the solver's E'(t) (= s(t) E(t); with sim.bound: clamp, the target's own
+    bounded E) and the bound's s(t) (clamp: the smallest particle scale), with fixed steps of
     1 / (fps * substeps) and no contacts (event keyframes do not fire in the preview)."""
     from timeline.schedule import TimelineController
 

@@ -741,6 +741,7 @@ class Studio:
                 "particles": int(self.particles.n),
                 "grid": int(self.base_scene.sim.grid),
                 "c_max": self.base_scene.sim.c_max,
+                "bound": self.base_scene.sim.bound,
                 "spacing": float(self.particles.spacing),
                 "wall_s": float(st.get("wall_s", 0.0)),
                 "compile_s": float(st.get("compile_s", 0.0)),

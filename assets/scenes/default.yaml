@@ -3,7 +3,8 @@
 # give E (and the duck nu) and leave material and density to the predictor: their handbook
 # stiffness (rubber ~1e7 Pa at nu 0.48, sand ~1e8 Pa) has wave speeds of 250-450 m/s, and the
 # shared wave-speed bound at c_max = 30 m/s would then scale every E, the jelly's too, by ~0.004.
-# Remove those E/nu values and raise sim.c_max to simulate handbook stiffness (slower).
+# Remove those E/nu values and set sim.bound: clamp (each particle bounded on its own: the jelly
+# keeps its E), or raise sim.c_max (slower), to simulate handbook stiffness.
 objects:
   - name: knife
     mesh: ../meshes/knife.glb

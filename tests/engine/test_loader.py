@@ -89,6 +89,12 @@ def test_c_max_null_means_no_bound(folder):
     assert s.sim.c_max is None
 
 
+def test_bound_mode_defaults_to_shared(folder):
+    assert load_scene(write(folder, GOOD)).sim.bound == "shared"
+    s = load_scene(write(folder, GOOD.replace("c_max: 30.0", "c_max: 30.0\n  bound: clamp")))
+    assert s.sim.bound == "clamp"
+
+
 @pytest.mark.parametrize(
     "edit, expect",
     [
@@ -112,6 +118,10 @@ def test_c_max_null_means_no_bound(folder):
         (("pinned: [handle]", "pinned: 3"), ["pinned", "true, false or a list"]),
         (("  ground: true", "  ground: maybe"), ["sim.ground", "true or false"]),
         (("  c_max: 30.0", "  c_max: -3"), ["sim.c_max", "> 0"]),
+        (
+            ("  c_max: 30.0", "  c_max: 30.0\n  bound: clmp"),
+            ["sim.bound", "shared, clamp", "did you mean 'clamp'"],
+        ),
         (("  fov: 45", "  fov: 200"), ["camera.fov", "< 180"]),
         (("mesh: meshes/knife.glb", "mesh: meshes/missing.glb"), ["objects[0].mesh", "not found"]),
         (("mesh: meshes/knife.glb", "mesh: meshes/broken.glb"), ["objects[0].mesh", "cannot read mesh"]),

@@ -313,3 +313,60 @@ def test_random_timelines_follow_the_law_and_the_bound(tmp_path_factory, kfs, dt
         assert th[idx] == pytest.approx(want, rel=1e-6), idx
     c = ctrl.current()
     np.testing.assert_allclose(c.E, th * c.scale, rtol=2e-6)
+
+
+@SETTINGS
+@given(
+    E=log_E,
+    E2=log_E,
+    nu=st.floats(-0.9, 0.4999),
+    rho=st.floats(-2.0, 4.3).map(lambda x: 10.0**x),
+    tau=st.floats(0.0, 0.2),
+    c_max=st.floats(1.0, 500.0),
+    dt=st.floats(1e-4, 2e-2),
+)
+def test_clamp_bound_scales_only_what_exceeds_it(tmp_path_factory, E, E2, nu, rho, tau, c_max, dt):
+    """sim.bound: clamp: every particle's effective wave speed is min(c_p, c_max); a particle
+    below the bound keeps its smoothed E exactly, whatever its neighbours' stiffness; the
+    reported scale is the smallest particle scale."""
+    tmp = tmp_path_factory.mktemp("p")
+    text = jelly_set(E, nu, rho, tau, target="jelly/top") + (
+        f"  - t: 0.01\n    target: block\n    region: surface\n    set: {{E: {E2!r}}}\n    tau: {tau!r}\n"
+    )
+    p, f, s = two_blocks(c_max=c_max, bound="clamp")
+    tl = load_timeline(write(tmp, text), s, p)
+    ctrl = TimelineController(tl, p, f, s)
+    limit = c_max * c_max * (1 + 1e-6)
+    for _, c in run(ctrl, 0.08, dt):
+        assert wave_speed_sq_max(c) <= limit
+    c = ctrl.current()
+    th = ctrl.smoothed()
+    c2 = wave_speed_sq(th["E"], c.nu.astype(np.float64), c.rho.astype(np.float64))
+    want = th["E"] * np.minimum(1.0, c_max * c_max / (c2 + 1e-12))
+    np.testing.assert_allclose(c.E, want, rtol=2e-6)
+    below = c2 < 0.99 * c_max * c_max
+    np.testing.assert_allclose(c.E[below], th["E"][below], rtol=1e-6)
+    assert c.scale == pytest.approx(float(np.min(c.E / th["E"])), rel=2e-6)
+
+
+def test_clamp_keeps_a_soft_jelly_next_to_a_stiff_block():
+    """The README's case: jelly (1e4 Pa) beside a block whose wave speed is above c_max. Shared:
+    the jelly is softened by the block's factor; clamp: only the block is."""
+    from engine.control import StaticController, bounded_E
+
+    for bound in ("shared", "clamp"):
+        p, f, s = two_blocks(c_max=5.0, bound=bound)
+        c = StaticController(p, f, s).control(0.0, 0.0)
+        jelly, block = p.object == 0, p.object == 1
+        c2_block = wave_speed_sq(f.E[block], f.nu[block], f.rho[block]).max()
+        s_block = 25.0 / c2_block
+        assert s_block < 0.2  # the block is well above the bound
+        np.testing.assert_allclose(c.E[block], f.E[block] * s_block, rtol=1e-5)
+        jelly_scale = (c.E[jelly] / f.E[jelly]).max()
+        if bound == "shared":
+            assert jelly_scale == pytest.approx(s_block, rel=1e-5)
+        else:
+            assert jelly_scale == pytest.approx(1.0)
+        assert c.scale == pytest.approx(s_block, rel=1e-5)
+        Eb, sc = bounded_E(f.E, f.nu, f.rho, f.material, None, bound)
+        assert sc == 1.0 and np.array_equal(Eb, f.E.astype(np.float32))
