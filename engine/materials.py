@@ -71,10 +71,17 @@ def wave_speed_sq(E, nu, rho):
     return (lam + 2.0 * mu) / np.asarray(rho, dtype=np.float64)
 
 
-def clamp_scales(E, nu, rho, c_max: float) -> np.ndarray:
-    """Per-particle scales s_p = min(1, c_max^2 / (c_p^2 + eps)) of the "clamp" bound (float64)."""
-    c2 = wave_speed_sq(np.asarray(E, dtype=np.float64), np.asarray(nu, dtype=np.float64), rho)
+def scale_for(c2, c_max: float):
+    """min(1, c_max^2 / (c^2 + eps)): the stiffness scale that brings wave speed c down to c_max
+    (elementwise on arrays)."""
     return np.minimum(1.0, c_max * c_max / (c2 + BOUND_EPS))
+
+
+def clamp_scales(E, nu, rho, c_max: float) -> np.ndarray:
+    """Per-particle scales s_p = scale_for(c_p^2) of the "clamp" bound (float64)."""
+    return scale_for(
+        wave_speed_sq(np.asarray(E, dtype=np.float64), np.asarray(nu, dtype=np.float64), rho), c_max
+    )
 
 
 def bound_scale(E, nu, rho, c_max: float | None) -> float:
@@ -84,8 +91,7 @@ def bound_scale(E, nu, rho, c_max: float | None) -> float:
     E = np.asarray(E)
     if E.size == 0:
         return 1.0
-    c2 = float(np.max(wave_speed_sq(E, nu, rho)))
-    return float(min(1.0, c_max * c_max / (c2 + BOUND_EPS)))
+    return float(scale_for(float(np.max(wave_speed_sq(E, nu, rho))), c_max))
 
 
 def derived_defaults(material: str, E: float, nu: float, rho: float) -> dict[str, float]:

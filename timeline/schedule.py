@@ -34,7 +34,7 @@ import numpy as np
 
 from engine.control import Control, pinned_mask, safe_values
 from engine.fields import Fields, ParticleSet
-from engine.materials import BOUND_EPS, MATERIAL_ID, RIGID
+from engine.materials import MATERIAL_ID, RIGID, scale_for
 from engine.yamlio import InputError, Problem
 
 from .schema import SMOOTHED, Keyframe, Timeline
@@ -447,7 +447,7 @@ class TimelineController:
             f = self._fnu if self._fnu is not None else _stiff_factor(nu)
             r = self._rho64 if self._rho64 is not None and rho is self._out32.get("rho") else rho
             c2 = np.asarray(E, dtype=np.float64) * f / np.asarray(r, dtype=np.float64)
-            sp = np.where(self._nonrigid, np.minimum(1.0, self.c_max * self.c_max / (c2 + BOUND_EPS)), 1.0)
+            sp = np.where(self._nonrigid, scale_for(c2, self.c_max), 1.0)
             s = float(sp.min(initial=1.0))
             return self._control_of((E * sp).astype(np.float32), nu, rho, st, accel, s)
         else:
@@ -458,7 +458,7 @@ class TimelineController:
             else:
                 u = self._union[self._nonrigid[self._union]]
                 c2 = max(self._c2_static, self._c2(E, nu, rho, u, self._fnu))
-            s = float(min(1.0, self.c_max * self.c_max / (c2 + BOUND_EPS)))
+            s = float(scale_for(c2, self.c_max))
         Eout = (E * s).astype(np.float32) if s != 1.0 else E.astype(np.float32)
         return self._control_of(Eout, nu, rho, st, accel, s)
 
