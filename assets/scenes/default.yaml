@@ -46,6 +46,9 @@ sim:
   gravity: [0, 0, -9.81]
   ground: true
   c_max: 30.0
+  # each particle bounded by its own wave speed: a part made stiff on the timeline (the duck's
+  # hard plastic beak turned to sand in collapse_on_landing) does not soften the jelly and the heap
+  bound: clamp
   seed: 0
 camera:
   position: [0.9, -0.9, 0.6]
