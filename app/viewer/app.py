@@ -553,6 +553,13 @@ class ViewerApp:
         self.sim_bar = gui.add_progress_bar(0.0, animated=False)
         self.sim_md = gui.add_markdown("not simulated yet")
         self.auto_resim = gui.add_checkbox("Re-simulate after edits", True)
+        self.bound_dd = gui.add_dropdown(
+            "Wave-speed bound",
+            ("shared", "clamp"),
+            initial_value=sim.bound,
+            hint="how c_max bounds stiffness: shared scales every deformable E by one factor "
+            "(the paper's rule); clamp scales only the particles faster than c_max",
+        )
         self.play_btn = gui.add_button("Play")
         self.pause_btn = gui.add_button("Pause")
         self.frame_slider = gui.add_slider("Frame", 0, max(sim.n_frames - 1, 1), 1, 0, disabled=True)
@@ -568,6 +575,14 @@ class ViewerApp:
         def _(_e) -> None:
             self._frames_of = None
             self._upload_frames()
+
+        @self.bound_dd.on_update
+        @self._guard
+        def _(_e) -> None:
+            st.set_bound(str(self.bound_dd.value))
+            self._say(f"wave-speed bound: {self.bound_dd.value} (saved to the scene)")
+            self.refresh_plot()
+            self._after_timeline_edit()  # re-simulates (from frame 0) when that is on
 
         @self.sim_btn.on_click
         @self._guard

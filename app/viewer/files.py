@@ -213,8 +213,6 @@ def save_scene_prompts(
 
     from engine.yamlio import load_yaml
 
-    from .yamledit import YamlText
-
     path = Path(scene_path)
     data, _ = load_yaml(path)
     expect = copy.deepcopy(data)
@@ -245,6 +243,35 @@ def save_scene_prompts(
             elif cur != prompt:
                 parts[pname] = prompt
                 edits.append((op + ("parts", pname), prompt))
+    return _apply_scene_edits(path, expect, edits)
+
+
+def save_scene_value(scene_path: str | os.PathLike, ypath: tuple, value: str) -> bool:
+    """Set one string value of the scene YAML (e.g. ("sim", "bound")) in place, atomically, as
+    `save_scene_prompts` does; a missing key is added. Returns False when it already has it."""
+    import copy
+
+    from engine.yamlio import load_yaml
+
+    path = Path(scene_path)
+    data, _ = load_yaml(path)
+    expect = copy.deepcopy(data) if isinstance(data, dict) else {}
+    node = expect
+    for key in ypath[:-1]:
+        if not isinstance(node.get(key), dict):
+            node[key] = {}
+        node = node[key]
+    if node.get(ypath[-1]) == value:
+        return False
+    node[ypath[-1]] = value
+    return _apply_scene_edits(path, expect, [(tuple(ypath), value)])
+
+
+def _apply_scene_edits(path: Path, expect: Any, edits: list[tuple[tuple, str]]) -> bool:
+    """Write `edits` (YAML path, new text) into the file's own text, checked to read back as
+    `expect`; else the whole document is written afresh (leading comments kept)."""
+    from .yamledit import YamlText
+
     if not edits:
         return False
     original = path.read_text(encoding="utf-8")

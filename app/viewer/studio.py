@@ -409,6 +409,23 @@ class Studio:
             if self.autosave:
                 self.save_scene()
 
+    def set_bound(self, mode: str) -> None:
+        """How c_max bounds stiffness (sim.bound: shared | clamp); saved into the scene file. The
+        next rollout starts from frame 0 (the bound changes every step's values)."""
+        from engine.materials import BOUND_MODES
+
+        with self.lock:
+            if mode not in BOUND_MODES:
+                raise _problem(f"bound must be one of {', '.join(BOUND_MODES)}, got {mode!r}", "bound")
+            if self.base_scene.sim.bound == mode:
+                return
+            self.base_scene = dataclasses.replace(
+                self.base_scene, sim=dataclasses.replace(self.base_scene.sim, bound=mode)
+            )
+            self.version += 1  # no checkpoint of the old rollout applies
+            if self.autosave and files.save_scene_value(self.scene_path, ("sim", "bound"), mode):
+                self.saves["scene"] += 1
+
     # ------------------------------------------------------------------ saving
     def save_scene(self) -> bool:
         with self.lock:

@@ -204,6 +204,31 @@ def test_paint_prompt_predict_and_reopen(scene_path):
     assert A.shape == (st2.particles.n, 3) and "jelly: a hard caramel crust" in prompts
 
 
+def test_bound_mode_is_saved_in_place_and_restored(scene_path):
+    """The Simulate panel's bound: set_bound writes sim.bound into the user's scene file (the
+    other lines kept), bumps the version so no old checkpoint is reused, and a reopen has it;
+    an unknown mode is refused."""
+    from app.viewer.studio import Studio
+    from engine.loader import load_scene
+
+    before = scene_path.read_text()
+    st = Studio(scene_path, predictor=_counting_predictor([]))
+    assert st.base_scene.sim.bound == "shared"
+    v = st.version
+    st.set_bound("clamp")
+    after = scene_path.read_text()
+    assert "  bound: clamp\n" in after and after.replace("  bound: clamp\n", "") == before
+    assert st.version == v + 1 and st.scene.sim.bound == "clamp" and st.saves["scene"] == 1
+    st.set_bound("clamp")  # unchanged: nothing written
+    assert st.saves["scene"] == 1 and st.version == v + 1
+    with pytest.raises(InputError, match="shared, clamp"):
+        st.set_bound("per-particle")
+    assert load_scene(scene_path).sim.bound == "clamp"
+    assert Studio(scene_path, predictor=_counting_predictor([])).base_scene.sim.bound == "clamp"
+    st.set_bound("shared")
+    assert "bound: shared" in scene_path.read_text()
+
+
 def test_painted_part_removed_when_emptied(scene_path):
     from app.viewer.studio import Studio
 
