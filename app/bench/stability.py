@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,9 @@ class StabCase:
     swap_to: str | None = None
     c_max: float | None = 30.0
     duration: float = DURATION
+    #: E of the cube's +x half (the -x half has E): a stiffness contrast inside one object
+    E_half: float | None = None
+    bound: str = "shared"  #: sim.bound: shared | clamp
 
 
 def cases(quick: bool = False) -> list[StabCase]:
@@ -65,6 +69,8 @@ def cases(quick: bool = False) -> list[StabCase]:
     out.append(StabCase("accel 1e4 m/s2 sideways", E=1e6, accel=(1e4, 0.0, 0.0)))
     out.append(StabCase("gravity 1e3 m/s2", E=1e6, gravity=(0.0, 0.0, -1e3)))
     out.append(StabCase("unbounded E=1e7 (c_max none)", E=1e7, c_max=None, duration=0.04))
+    for bound in ("shared", "clamp"):  # 1e2 Pa against 1e12 Pa in one cube
+        out.append(StabCase(f"halves E=1e2|1e12 bound {bound}", E=1e2, E_half=1e12, bound=bound))
     for a, b in itertools.permutations(MATERIALS, 2):
         E, nu, rho = DEFAULT_PROPS[a]
         out.append(StabCase(f"swap {a}->{b}", material=a, E=E, nu=nu, rho=1000.0, z0=0.0, swap_to=b))
@@ -83,12 +89,21 @@ def cases(quick: bool = False) -> list[StabCase]:
     return out
 
 
+def case_E(b: Built, case: StabCase, E: float) -> np.ndarray:
+    """Per-particle E: `E`, and `case.E_half` on the cube's +x half when the case has one."""
+    x = b.particles.x[:, 0]
+    out = np.full(len(x), E, np.float64)
+    if case.E_half is not None:
+        out[x > 0.5 * (float(x.min()) + float(x.max()))] = case.E_half
+    return out
+
+
 class CaseController:
     """Constant values with the wave-speed bound, an optional constant extra acceleration, and an
     optional instantaneous material swap at SWAP_T (E, nu to the new material's defaults)."""
 
     def __init__(self, b: Built, case: StabCase):
-        from engine.control import pinned_mask, safe_values, wave_bound_scale
+        from engine.control import bounded_E, pinned_mask, safe_values
 
         n = b.particles.n
         self._pinned = pinned_mask(b.particles, b.scene)
@@ -99,11 +114,11 @@ class CaseController:
         def make(material: str, E: float, nu: float):
             from engine.control import Control
 
-            Ea, nua, rhoa = safe_values(np.full(n, E), np.full(n, nu), np.full(n, case.rho))
+            Ea, nua, rhoa = safe_values(case_E(b, case, E), np.full(n, nu), np.full(n, case.rho))
             mat = np.full(n, MATERIAL_ID[material], np.int8)
-            s = wave_bound_scale(Ea, nua, rhoa, mat, case.c_max)
+            Eb, s = bounded_E(Ea, nua, rhoa, mat, case.c_max, case.bound)
             return Control(
-                E=(Ea * np.float32(s)).astype(np.float32),
+                E=Eb,
                 nu=nua,
                 rho=rhoa,
                 material=mat,
@@ -159,7 +174,7 @@ def run_case(b: Built, case: StabCase) -> dict:
     f = b.fields
     fields = Fields(
         material=np.full(n, MATERIAL_ID[case.material], np.int8),
-        E=np.full(n, case.E, np.float32),
+        E=case_E(b, case, case.E).astype(np.float32),
         nu=np.full(n, case.nu, np.float32),
         rho=np.full(n, case.rho, np.float32),
         yield_stress=f.yield_stress,
@@ -169,6 +184,7 @@ def run_case(b: Built, case: StabCase) -> dict:
     )
     ctrl = CaseController(b, case)
     scene = with_c_max(b.scene, case.c_max)
+    scene = dataclasses.replace(scene, sim=dataclasses.replace(scene.sim, bound=case.bound))
     b2 = Built(b.sim, b.particles, fields, scene, b.state0, b.build_s, b.compile_s)
     t0 = time.perf_counter()
     r = run(
@@ -215,6 +231,10 @@ def run_case(b: Built, case: StabCase) -> dict:
         "nu": case.nu,
         "rho": case.rho,
         "c_max": case.c_max,
+        "E_half": case.E_half,
+        "bound": case.bound,
+        # the solver's E' at the start: its smallest and largest value over the particles
+        "E_eff_range": [float(ctrl._before.E.min()), float(ctrl._before.E.max())],
     }
 
 
