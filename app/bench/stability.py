@@ -14,10 +14,10 @@ acceleration: 0 means the mechanical energy never rose above what was put in.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
