@@ -148,8 +148,8 @@ def pinned_mask(particles: ParticleSet, scene: Scene) -> np.ndarray:
 class StaticController:
     """No edits: constant fields with the wave-speed bound (`bounded_E`: E' = s E with the shared
     s = bound_scale(E, nu, rho, c_max), or each particle clamped with sim.bound: clamp), the
-    scene's gravity and pinned parts. Initial velocities are
-    not a control: the simulation sets them when it is built."""
+    scene's gravity and pinned parts. Initial velocities are not a control: the simulation sets
+    them when it is built."""
 
     def __init__(self, particles: ParticleSet, fields: Fields, scene: Scene):
         E, nu, rho = safe_values(fields.E, fields.nu, fields.rho)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from engine.control import Control, pinned_mask, safe_values
+from engine.control import Control, bounded_E, pinned_mask, safe_values
 from engine.fields import Fields, ParticleSet
 from engine.materials import MATERIAL_ID, RIGID, scale_for
 from engine.yamlio import InputError, Problem
@@ -442,14 +442,9 @@ class TimelineController:
         nu = self._out32["nu"] if "nu" in self._out32 else st["nu"].astype(np.float32)
         rho = self._out32["rho"] if "rho" in self._out32 else st["rho"].astype(np.float32)
         if self.c_max is None:
-            s = 1.0
+            Eout, s = E.astype(np.float32), 1.0
         elif self.bound == "clamp":  # each particle scaled only as far as its own wave speed needs
-            f = self._fnu if self._fnu is not None else _stiff_factor(nu)
-            r = self._rho64 if self._rho64 is not None and rho is self._out32.get("rho") else rho
-            c2 = np.asarray(E, dtype=np.float64) * f / np.asarray(r, dtype=np.float64)
-            sp = np.where(self._nonrigid, scale_for(c2, self.c_max), 1.0)
-            s = float(sp.min(initial=1.0))
-            return self._control_of((E * sp).astype(np.float32), nu, rho, st, accel, s)
+            Eout, s = bounded_E(E, nu, rho, self._mat_out, self.c_max, "clamp")
         else:
             if self._union.size == 0:
                 c2 = self._c2_static
@@ -459,10 +454,7 @@ class TimelineController:
                 u = self._union[self._nonrigid[self._union]]
                 c2 = max(self._c2_static, self._c2(E, nu, rho, u, self._fnu))
             s = float(scale_for(c2, self.c_max))
-        Eout = (E * s).astype(np.float32) if s != 1.0 else E.astype(np.float32)
-        return self._control_of(Eout, nu, rho, st, accel, s)
-
-    def _control_of(self, Eout, nu, rho, st: dict, accel: np.ndarray, s: float) -> Control:
+            Eout = (E * s).astype(np.float32) if s != 1.0 else E.astype(np.float32)
         return Control(
             E=Eout,
             nu=nu,

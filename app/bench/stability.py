@@ -3,8 +3,9 @@
 One particle layout (a cube of particles above the ground in a closed box) and one solver
 built with every material compiled, reused for each case through set_state: each case sets its
 own material, E (or one E per half of the cube, with either sim.bound), nu, rho, initial
-velocity, gravity and extra acceleration, and may swap the material at once mid-run (a small controller of ours; the values of the new material are its
-documented defaults for E and nu, rho is kept so that masses stay put).
+velocity, gravity and extra acceleration, and may swap the material at once mid-run (a small
+controller of ours; the values of the new material are its documented defaults for E and nu,
+rho is kept so that masses stay put).
 
 Row: finite (no NaN/inf anywhere, no divergence report), inside (every particle inside the domain
 and above the ground), energy_growth = max over frames of (E(t) - E(0) - W(t)) / (E(0) + max|W|),

@@ -36,6 +36,24 @@ def jelly_set(E, nu, rho, tau, t=0.0, target="jelly"):
     )
 
 
+#: a jelly part and the block's surface edited to unrelated values, under any bound
+BOUND_CASES = given(
+    E=log_E,
+    E2=log_E,
+    nu=st.floats(-0.9, 0.4999),
+    rho=st.floats(-2.0, 4.3).map(lambda x: 10.0**x),
+    tau=st.floats(0.0, 0.2),
+    c_max=st.floats(1.0, 500.0),
+    dt=st.floats(1e-4, 2e-2),
+)
+
+
+def jelly_and_block_edits(E, nu, rho, tau, E2) -> str:
+    return jelly_set(E, nu, rho, tau, target="jelly/top") + (
+        f"  - t: 0.01\n    target: block\n    region: surface\n    set: {{E: {E2!r}}}\n    tau: {tau!r}\n"
+    )
+
+
 @SETTINGS
 @given(E=log_E, nu=nus, rho=log_rho, tau=taus, dts=st.lists(st.floats(0.002, 0.7), min_size=1, max_size=8))
 def test_five_tau_within_one_percent(tmp_path_factory, E, nu, rho, tau, dts):
@@ -94,20 +112,10 @@ def test_two_half_steps_equal_one_step(tmp_path_factory, E, nu, rho, tau, dt, wa
 
 
 @SETTINGS
-@given(
-    E=log_E,
-    E2=log_E,
-    nu=st.floats(-0.9, 0.4999),
-    rho=st.floats(-2.0, 4.3).map(lambda x: 10.0**x),
-    tau=st.floats(0.0, 0.2),
-    c_max=st.floats(1.0, 500.0),
-    dt=st.floats(1e-4, 2e-2),
-)
+@BOUND_CASES
 def test_no_step_exceeds_bound_and_ratios_kept(tmp_path_factory, E, E2, nu, rho, tau, c_max, dt):
     tmp = tmp_path_factory.mktemp("p")
-    text = jelly_set(E, nu, rho, tau, target="jelly/top") + (
-        f"  - t: 0.01\n    target: block\n    region: surface\n    set: {{E: {E2!r}}}\n    tau: {tau!r}\n"
-    )
+    text = jelly_and_block_edits(E, nu, rho, tau, E2)
     ctrl, p, f, s = controller(tmp, text, c_max=c_max)
     limit = c_max * c_max * (1 + 1e-6)
     for _, c in run(ctrl, 0.08, dt):
@@ -316,23 +324,13 @@ def test_random_timelines_follow_the_law_and_the_bound(tmp_path_factory, kfs, dt
 
 
 @SETTINGS
-@given(
-    E=log_E,
-    E2=log_E,
-    nu=st.floats(-0.9, 0.4999),
-    rho=st.floats(-2.0, 4.3).map(lambda x: 10.0**x),
-    tau=st.floats(0.0, 0.2),
-    c_max=st.floats(1.0, 500.0),
-    dt=st.floats(1e-4, 2e-2),
-)
+@BOUND_CASES
 def test_clamp_bound_scales_only_what_exceeds_it(tmp_path_factory, E, E2, nu, rho, tau, c_max, dt):
     """sim.bound: clamp: every particle's effective wave speed is min(c_p, c_max); a particle
     below the bound keeps its smoothed E exactly, whatever its neighbours' stiffness; the
     reported scale is the smallest particle scale."""
     tmp = tmp_path_factory.mktemp("p")
-    text = jelly_set(E, nu, rho, tau, target="jelly/top") + (
-        f"  - t: 0.01\n    target: block\n    region: surface\n    set: {{E: {E2!r}}}\n    tau: {tau!r}\n"
-    )
+    text = jelly_and_block_edits(E, nu, rho, tau, E2)
     p, f, s = two_blocks(c_max=c_max, bound="clamp")
     tl = load_timeline(write(tmp, text), s, p)
     ctrl = TimelineController(tl, p, f, s)
