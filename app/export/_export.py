@@ -16,7 +16,13 @@ from app.io import atomic_path, write_json_atomic
 
 from ._camera import Camera, camera_from_scene, default_camera
 from ._render import SPLAT_FRACTION, SplatRenderer, depth_range, depth_to_gray, tracking_colors
-from ._trajectory import Trajectory, load_trajectory, output_times, sample_indices
+from ._trajectory import (
+    Trajectory,
+    estimate_spacing,
+    load_trajectory,
+    output_times,
+    sample_indices,
+)
 
 #: Defaults of the video model (Wan2.2-Fun-5B-Control): 121 frames at 24 fps, 1280 x 704.
 DEFAULT_FRAMES = 121
@@ -74,25 +80,6 @@ def part_palette(n: int) -> np.ndarray:
     return out[:n] if n else out[:0]
 
 
-def estimate_spacing(traj: Trajectory) -> float:
-    """Particle spacing in m: report.json's `spacing` when present, else the median distance to
-    the nearest neighbour in frame 0 (on a subsample)."""
-    sp = traj.report.get("spacing")
-    if isinstance(sp, int | float) and sp > 0:
-        return float(sp)
-    x = traj.positions[0]
-    x = x[np.all(np.isfinite(x), axis=1)]
-    if len(x) < 2:
-        return 0.01
-    from scipy.spatial import cKDTree
-
-    rng = np.random.default_rng(0)
-    q = x[rng.choice(len(x), size=min(len(x), 4000), replace=False)]
-    d, _ = cKDTree(x).query(q, k=2)
-    s = float(np.median(d[:, 1]))
-    return s if s > 0 else 0.01
-
-
 def _resolve_scene(traj: Trajectory, scene_path: str | Path | None) -> Path | None:
     cand = scene_path if scene_path is not None else traj.report.get("scene")
     if not cand:
@@ -140,9 +127,13 @@ def render_videos(
     stretch: bool = False,
     tracking: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    trajectory_video: Path | None = None,
 ) -> dict[str, Any]:
-    """Render and encode the tracking video to `video` (when tracking) and the depth video to
-    `depth_video` (when given). Writes are atomic. Returns timings and the depth range."""
+    """Render and encode the tracking video to `video` (when tracking), the depth video to
+    `depth_video` and the Wan-Fun trajectory video (white Gaussian blobs on black at tracked
+    surface particles, see `_blobs`) to `trajectory_video` (each when given), in one pass.
+    Writes are atomic. Returns timings, the depth range and the tracked points."""
+    from ._blobs import TrajectoryDrawer, blob_radius_px, pick_track_points, visible_points
     from ._video import VideoWriter
 
     W, H = size
@@ -161,6 +152,20 @@ def render_videos(
         a, b = traj.positions[i0[k]], traj.positions[i1[k]]
         return a + np.float32(w[k]) * (b - a)
 
+    drawer = None
+    if trajectory_video is not None:
+        # tracked points: well spread among the surface particles seen in the first frame
+        x_first = frame_positions(0)
+        depth_first = renderer.render(x_first, colors)[1]
+        cand = np.nonzero(traj.surface & np.all(np.isfinite(x_first), axis=1))[0]
+        if cand.size == 0:
+            cand = np.nonzero(np.all(np.isfinite(x_first), axis=1))[0]
+        u0, v0, seen = visible_points(camera, x_first[cand], depth_first, spacing)
+        uv = np.stack([u0[seen], v0[seen]], axis=1)
+        track = pick_track_points(uv, cand[seen], 2.0 * blob_radius_px(W, H))
+        drawer = TrajectoryDrawer(camera, W, H, track, spacing)
+    visible_frames = np.zeros(0, dtype=np.int64) if drawer is None else np.zeros(len(drawer.track), np.int64)
+
     near = far = 0.0
     if depth_video is not None:
         # One near/far range for the whole video (no flicker), from the visible surfaces of a
@@ -176,9 +181,11 @@ def render_videos(
     with (
         atomic_path(video) if tracking else _Null() as tv,
         atomic_path(depth_video) if depth_video is not None else _Null() as dv,
+        atomic_path(trajectory_video) if trajectory_video is not None else _Null() as jv,
     ):
         wt = VideoWriter(tv, W, H, fps) if tv is not None else None
         wd = VideoWriter(dv, W, H, fps) if dv is not None else None
+        wj = VideoWriter(jv, W, H, fps) if jv is not None else None
         try:
             last_key = None
             for k in range(frames):
@@ -187,14 +194,20 @@ def render_videos(
                 # shorter rollout) reuses its images
                 key = (int(i0[k]), int(i1[k]), round(float(w[k]), 9))
                 if key != last_key:
-                    rgb, depth = renderer.render(frame_positions(k), colors)
+                    xk = frame_positions(k)
+                    rgb, depth = renderer.render(xk, colors)
                     gray = depth_to_gray(depth, near, far) if wd is not None else None
+                    if drawer is not None:
+                        blobs, vis = drawer.draw(xk, depth)
                     last_key = key
                 t1 = time.perf_counter()
                 if wt is not None:
                     wt.write(rgb)
                 if wd is not None and gray is not None:
                     wd.write(gray)
+                if wj is not None and drawer is not None:
+                    wj.write(blobs)
+                    visible_frames += vis
                 t2 = time.perf_counter()
                 t_render += t1 - t0
                 t_encode += t2 - t1
@@ -205,13 +218,39 @@ def render_videos(
                 wt.close()
             if wd is not None:
                 wd.close()
-    return {
+            if wj is not None:
+                wj.close()
+    info: dict[str, Any] = {
         "render_s": t_render,
         "encode_s": t_encode,
         "depth_near": near,
         "depth_far": far,
         "source_times": [float(t_out[0]), float(t_out[-1])],
     }
+    if drawer is not None:
+        info["trajectory"] = {
+            "points": int(len(drawer.track)),
+            "particles": [int(i) for i in drawer.track],
+            "radius_px": drawer.radius,
+            "sigma_px": drawer.sigma,
+            "visible_frames": [int(c) for c in visible_frames],
+        }
+    return info
+
+
+def write_reference(
+    traj: Trajectory, path: str | Path, camera: Camera, size: tuple[int, int], spacing: float, frame: int = 0
+) -> dict[str, Any]:
+    """Write the shaded render of stored frame `frame` seen by `camera` as a PNG (atomic).
+    Returns {"path", "width", "height", "frame"}."""
+    from ._reference import render_reference, write_png
+
+    W, H = size
+    rgb = render_reference(
+        traj.positions[frame], traj.part, part_palette(len(traj.part_names)), camera, W, H, spacing
+    )
+    write_png(path, rgb)
+    return {"path": str(path), "width": W, "height": H, "frame": int(frame)}
 
 
 class _Null:
@@ -235,6 +274,10 @@ def export(
     stretch: bool = False,
     progress: Callable[[int, int], None] | None = None,
     usd: str | Path | None = None,
+    trajectory: str | Path | None = None,
+    reference_image: str | Path | None = None,
+    wan_fun: str | Path | None = None,
+    prompt: str | None = None,
 ) -> dict[str, Any]:
     """Export a rollout folder (trajectory.npz + report.json).
 
@@ -242,7 +285,12 @@ def export(
     it as F_depth.mp4; render="depth" writes the depth video to `video` itself; "tracking"
     writes only the tracking video. rrd: Rerun recording path. ply: folder for the PLY sequence.
     usd: USD point cache (.usd/.usdc binary, .usda text; InputError for another suffix).
-    With none of the four given, the videos go to DIR/control.mp4 and DIR/control_depth.mp4.
+    trajectory: Wan-Fun trajectory control video (white Gaussian blobs on black at tracked
+    surface particles). reference_image: PNG, a shaded render of frame 0 from the export camera.
+    wan_fun: folder with what VideoX-Fun's Wan2.2-Fun-5B-Control script and ComfyUI's Wan 2.2
+    Fun Control nodes read (the three control videos, reference.png, prompt.txt, settings and a
+    README, see `_wanfun`); prompt: its prompt (default: drafted from the scene's prompts).
+    With no output given, the videos go to DIR/control.mp4 and DIR/control_depth.mp4.
     Video frame k shows the rollout at t = k / fps (linear interpolation of positions; past the
     end of a shorter rollout the last frame is held, with a warning); stretch=True instead spreads
     the whole rollout over the frames. Frames must be 4k+1, sizes multiples of 16 (InputError
@@ -258,7 +306,8 @@ def export(
     t_start = time.perf_counter()
     traj = load_trajectory(rollout_dir)
     folder = traj.folder or Path(rollout_dir)
-    if video is None and rrd is None and ply is None and usd is None:
+    outputs = (video, rrd, ply, usd, trajectory, reference_image, wan_fun)
+    if all(o is None for o in outputs):
         video = folder / "control.mp4"
     summary: dict[str, Any] = {
         "rollout": str(folder),
@@ -277,9 +326,40 @@ def export(
     if not np.all(np.isfinite(traj.positions)):
         warn("trajectory has non-finite positions; those particles are not drawn")
 
-    if video is not None:
-        from ._video import probe_video
+    if trajectory is not None and Path(trajectory).suffix.lower() != ".mp4":
+        from engine.yamlio import InputError, Problem
 
+        raise InputError(
+            [Problem("command line", None, "--trajectory", f"must end in .mp4, got {str(trajectory)!r}")]
+        )
+    if reference_image is not None and Path(reference_image).suffix.lower() != ".png":
+        from engine.yamlio import InputError, Problem
+
+        raise InputError(
+            [
+                Problem(
+                    "command line",
+                    None,
+                    "--reference-image",
+                    f"must end in .png, got {str(reference_image)!r}",
+                )
+            ]
+        )
+    cam_cache: list[tuple[Camera, str]] = []
+
+    def camera_info() -> tuple[Camera, str]:
+        if not cam_cache:
+            cam_cache.append(choose_camera(traj, scene_path, *size))
+            cam, src = cam_cache[0]
+            summary["camera"] = {
+                "position": list(cam.position),
+                "look_at": list(cam.look_at),
+                "fov": cam.fov,
+                "source": src,
+            }
+        return cam_cache[0]
+
+    if video is not None or trajectory is not None or wan_fun is not None:
         need = (frames - 1) / float(fps)
         if not stretch and traj.duration + 1e-9 < need:
             warn(
@@ -287,14 +367,20 @@ def export(
                 f"({frames} frames at {fps:g} fps): the last frame is held for the rest "
                 f"(simulate with sim.duration >= {need:.3g}, or pass --stretch)"
             )
-        video = Path(video)
-        if render == "both":
+    if video is not None or trajectory is not None:
+        from ._video import probe_video
+
+        video = Path(video) if video is not None else None
+        traj_path = Path(trajectory) if trajectory is not None else None
+        if video is None:
+            tracking_path, depth_path = folder / "unused.mp4", None
+        elif render == "both":
             tracking_path, depth_path = video, depth_video_path(video)
         elif render == "depth":
             tracking_path, depth_path = video, video
         else:
             tracking_path, depth_path = video, None
-        camera, cam_source = choose_camera(traj, scene_path, *size)
+        camera, _ = camera_info()
         info = render_videos(
             traj,
             tracking_path,
@@ -305,20 +391,58 @@ def export(
             camera,
             spacing,
             stretch=stretch,
-            tracking=render != "depth",
+            tracking=video is not None and render != "depth",
             progress=progress,
+            trajectory_video=traj_path,
         )
-        summary["camera"] = {
-            "position": list(camera.position),
-            "look_at": list(camera.look_at),
-            "fov": camera.fov,
-            "source": cam_source,
-        }
+        track_info = info.pop("trajectory", None)
         summary["render"] = info
-        if render != "depth":
+        if video is not None and render != "depth":
             summary["video"] = {"path": str(tracking_path), **probe_video(tracking_path)}
         if depth_path is not None:
             summary["depth_video"] = {"path": str(depth_path), **probe_video(depth_path)}
+        if traj_path is not None:
+            summary["trajectory_video"] = {
+                "path": str(traj_path),
+                **probe_video(traj_path),
+                **(track_info or {}),
+            }
+    if reference_image is not None:
+        t0 = time.perf_counter()
+        camera, _ = camera_info()
+        summary["reference_image"] = write_reference(traj, reference_image, camera, size, spacing)
+        summary["reference_image"]["wall_s"] = time.perf_counter() - t0
+    if wan_fun is not None:
+        from ._video import probe_video
+        from ._wanfun import CONTROL_FILES, REFERENCE_FILE, scene_prompt, write_bundle_texts
+
+        t0 = time.perf_counter()
+        camera, _ = camera_info()
+        wf = Path(wan_fun)
+        wf.mkdir(parents=True, exist_ok=True)
+        info = render_videos(
+            traj,
+            wf / CONTROL_FILES["tracking"],
+            wf / CONTROL_FILES["depth"],
+            frames,
+            fps,
+            size,
+            camera,
+            spacing,
+            stretch=stretch,
+            progress=progress,
+            trajectory_video=wf / CONTROL_FILES["trajectory"],
+        )
+        write_reference(traj, wf / REFERENCE_FILE, camera, size, spacing)
+        text = prompt if prompt else scene_prompt(_resolve_scene(traj, scene_path), traj.object_names)
+        settings = write_bundle_texts(wf, text, frames, fps, size)
+        summary["wan_fun"] = {
+            "folder": str(wf),
+            "settings": settings,
+            "videos": {k: probe_video(wf / f) for k, f in CONTROL_FILES.items()},
+            "trajectory_points": (info.get("trajectory") or {}).get("points", 0),
+            "wall_s": time.perf_counter() - t0,
+        }
     if rrd is not None:
         from ._rrd import write_rrd
 

@@ -81,9 +81,12 @@ class SplatRenderer:
         ok &= (u > -m) & (u < W + m) & (v > -m) & (v < H + m)
         idx = np.nonzero(ok)[0]
         z = z[idx]
-        # Draw into a buffer padded by MAX_RADIUS_PX on each side: no per-fragment bounds test.
-        Wp, Hp = W + 2 * m, H + 2 * m
-        base = (np.floor(v[idx]).astype(np.int64) + m) * Wp + (np.floor(u[idx]).astype(np.int64) + m)
+        # Draw into a buffer padded by 2 x MAX_RADIUS_PX on each side (a kept point lies up to m
+        # pixels outside the image and its splat reaches m further): no per-fragment bounds test,
+        # and no splat wraps into the next row.
+        pad = 2 * m
+        Wp, Hp = W + 2 * pad, H + 2 * pad
+        base = (np.floor(v[idx]).astype(np.int64) + pad) * Wp + (np.floor(u[idx]).astype(np.int64) + pad)
         rad = np.clip(np.rint(self._f * self.splat_radius / z - 0.5), 0, MAX_RADIUS_PX).astype(np.int8)
 
         pix_parts, src_parts = [], []
@@ -103,8 +106,8 @@ class SplatRenderer:
             np.minimum.at(depth, pix, zz)
             win = zz <= depth[pix]
             winner[pix[win]] = idx[src[win]]
-        depth = depth.reshape(Hp, Wp)[m : m + H, m : m + W]
-        winner = winner.reshape(Hp, Wp)[m : m + H, m : m + W]
+        depth = depth.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
+        winner = winner.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
         palette = np.concatenate(
             [
                 np.asarray(colors, dtype=np.uint8).reshape(-1, 3),

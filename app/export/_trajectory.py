@@ -132,6 +132,25 @@ def load_trajectory(folder: str | Path) -> Trajectory:
     return traj
 
 
+def estimate_spacing(traj: Trajectory) -> float:
+    """Particle spacing in m: report.json's `spacing` when present, else the median distance to
+    the nearest neighbour in frame 0 (on a subsample)."""
+    sp = traj.report.get("spacing")
+    if isinstance(sp, int | float) and sp > 0:
+        return float(sp)
+    x = traj.positions[0]
+    x = x[np.all(np.isfinite(x), axis=1)]
+    if len(x) < 2:
+        return 0.01
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(0)
+    q = x[rng.choice(len(x), size=min(len(x), 4000), replace=False)]
+    d, _ = cKDTree(x).query(q, k=2)
+    s = float(np.median(d[:, 1]))
+    return s if s > 0 else 0.01
+
+
 def output_times(n_frames: int, fps: float) -> np.ndarray:
     """Times (s) of the video frames: k / fps for k = 0 .. n_frames - 1."""
     return np.arange(n_frames, dtype=np.float64) / float(fps)

@@ -32,7 +32,7 @@ import numpy as np
 
 from app.io import atomic_path
 
-from ._trajectory import Trajectory, material_names
+from ._trajectory import Trajectory, estimate_spacing, material_names
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 
@@ -153,8 +153,6 @@ def write_usd(
     rate, even = _frame_rate(traj.times)
     colors = srgb_to_linear(np.asarray(part_colors, dtype=np.uint8))
     if spacing is None:
-        from ._export import estimate_spacing
-
         spacing = estimate_spacing(traj)
     width = float(spacing) if spacing > 0 else 0.01
 

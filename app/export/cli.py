@@ -1,4 +1,5 @@
-"""`physchoreo export DIR [--video F.mp4] [--rrd F.rrd] [--ply FOLDER] [--usd F.usdc] [--frames 121]
+"""`physchoreo export DIR [--video F.mp4] [--rrd F.rrd] [--ply FOLDER] [--usd F.usdc]
+[--trajectory F.mp4] [--reference-image F.png] [--wan-fun FOLDER] [--prompt TEXT] [--frames 121]
 [--fps 24] [--size 1280x704] [--render both|tracking|depth] [--scene SCENE] [--stretch]`."""
 
 from __future__ import annotations
@@ -32,6 +33,25 @@ def add_export_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--usd",
         metavar="F.usdc",
         help="USD point cache, one time-sampled Points prim per object (.usd/.usdc binary, .usda text)",
+    )
+    parser.add_argument(
+        "--trajectory",
+        metavar="F.mp4",
+        help="Wan-Fun trajectory control video: white Gaussian blobs on black at tracked surface points",
+    )
+    parser.add_argument(
+        "--reference-image",
+        metavar="F.png",
+        help="shaded render of the first frame from the export camera (a video model's reference image)",
+    )
+    parser.add_argument(
+        "--wan-fun",
+        metavar="FOLDER",
+        help="inputs for VideoX-Fun's Wan2.2-Fun-5B-Control and ComfyUI: the three control videos, "
+        "reference.png, prompt.txt, videox_fun.json, README.md",
+    )
+    parser.add_argument(
+        "--prompt", metavar="TEXT", help="prompt for --wan-fun (default: drafted from the scene's prompts)"
     )
     parser.add_argument("--frames", type=int, default=121, help="video frames, 4k+1 (default 121)")
     parser.add_argument("--fps", type=float, default=24.0, help="video frame rate (default 24)")
@@ -78,6 +98,10 @@ def run_export(args: argparse.Namespace) -> int:
                 rrd=args.rrd,
                 ply=args.ply,
                 usd=getattr(args, "usd", None),
+                trajectory=getattr(args, "trajectory", None),
+                reference_image=getattr(args, "reference_image", None),
+                wan_fun=getattr(args, "wan_fun", None),
+                prompt=getattr(args, "prompt", None),
                 frames=args.frames,
                 fps=args.fps,
                 size=tuple(args.size),
@@ -101,6 +125,23 @@ def run_export(args: argparse.Namespace) -> int:
                 f"{key}: {v['path']}  {v['frames']} frames, {v['fps']:g} fps, {v['width']}x{v['height']}, "
                 f"{v['codec']} {v['pix_fmt'].split('(')[0]}"
             )
+    if "trajectory_video" in summary:
+        v = summary["trajectory_video"]
+        print(
+            f"trajectory_video: {v['path']}  {v['frames']} frames, {v['fps']:g} fps, "
+            f"{v['width']}x{v['height']}, {v['points']} tracked points (blob radius {v['radius_px']} px)"
+        )
+    if "reference_image" in summary:
+        r = summary["reference_image"]
+        print(f"reference_image: {r['path']}  {r['width']}x{r['height']}, frame {r['frame']}")
+    if "wan_fun" in summary:
+        w = summary["wan_fun"]
+        d = w["videos"]["depth"]
+        print(
+            f"wan_fun: {w['folder']}  control_depth/tracking/trajectory.mp4 ({d['frames']} frames, "
+            f"{d['fps']:g} fps, {d['width']}x{d['height']}), reference.png, prompt.txt, "
+            f"videox_fun.json (sample_size {w['settings']['sample_size']}), README.md"
+        )
     if "render" in summary:
         r = summary["render"]
         print(

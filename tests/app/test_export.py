@@ -304,3 +304,138 @@ def test_rrd_events_are_described_from_the_timeline(tmp_path):
     assert len(ev) == 2
     assert "keyframe 0 (line 2)" in ev[0] and "fluid" in ev[0] and "cube/right" in ev[0]
     assert "diverged" in ev[1] and "non-finite" in ev[1]
+
+
+# --- Wan-Fun trajectory control, reference image, Wan-Fun / ComfyUI folder ------------------
+
+
+def _scene_with_camera(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_text(
+        "objects:\n  - name: cube\n    prompt: a wobbly green jelly cube\n"
+        "camera:\n  position: [0.9, -0.9, 0.6]\n  look_at: [0, 0, 0.25]\n  fov: 45\n"
+    )
+    return scene
+
+
+def test_trajectory_blobs_at_projected_positions(tmp_path):
+    from app.export._blobs import blob_radius_px
+
+    make_rollout(tmp_path, n=1200, frames=13, scene=_scene_with_camera(tmp_path))
+    out = tmp_path / "traj.mp4"
+    W, H = 384, 224
+    s = export(tmp_path, trajectory=out, frames=9, fps=24, size=(W, H))
+    assert not (tmp_path / "control.mp4").exists()  # only what was asked for
+    meta = probe_video(out)
+    assert (meta["frames"], meta["width"], meta["height"]) == (9, W, H)
+    tv = s["trajectory_video"]
+    track = np.asarray(tv["particles"])
+    r = tv["radius_px"]
+    # VideoX-Fun's size: 50 px at 1280x720, with the square root of the pixel count
+    assert r == blob_radius_px(W, H) == 15 and tv["sigma_px"] == pytest.approx(0.4 * r)
+    assert blob_radius_px(1280, 720) == 50 and blob_radius_px(1280, 704) == 49
+    assert 3 <= tv["points"] == len(track) <= 16
+    c = s["camera"]
+    cam = Camera(tuple(c["position"]), tuple(c["look_at"]), c["fov"])
+    traj = load_trajectory(tmp_path)
+    frames = list(read_video(out))
+    u0, v0, _ = cam.project(traj.positions[0][track], W, H)
+    gap = np.hypot(u0[:, None] - u0[None], v0[:, None] - v0[None]) + 1e9 * np.eye(len(track))
+    assert gap.min() >= 2 * r - 1e-3  # sparse: blobs do not overlap in the first frame
+    yy, xx = np.mgrid[0:H, 0:W]
+    for k in (0, 8):
+        u, v, _ = cam.project(positions_at(traj, k / 24.0)[track], W, H)
+        g = frames[k].astype(float).mean(axis=2)
+        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        iu, iv = u[inside].astype(int), v[inside].astype(int)
+        # the tracked points are visible (the cube's near side): white at their pixel
+        assert (g[iv, iu] > 200).mean() > 0.6
+        # beyond a blob radius from every projected point the frame is black
+        d2 = np.min((xx[..., None] + 0.5 - u) ** 2 + (yy[..., None] + 0.5 - v) ** 2, axis=2)
+        far = d2 > (r + 2) ** 2
+        assert far.mean() > 0.5 and g[far].max() < 16
+    # the cube falls: the blobs move down the image
+    rows = [np.nonzero(f.mean(axis=2) > 120)[0].mean() for f in (frames[0], frames[8])]
+    assert rows[1] > rows[0] + 3
+
+
+def test_reference_image_not_blank(tmp_path):
+    from PIL import Image
+
+    make_rollout(tmp_path, n=1500, frames=5, scene=_scene_with_camera(tmp_path))
+    png = tmp_path / "ref.png"
+    s = export(tmp_path, reference_image=png, size=(160, 96))
+    img = np.asarray(Image.open(png).convert("RGB")).astype(float)
+    assert img.shape == (96, 160, 3) and s["reference_image"]["frame"] == 0
+    assert img.std() > 10  # shaded object over a floor and backdrop, not a flat image
+    c = s["camera"]
+    cam = Camera(tuple(c["position"]), tuple(c["look_at"]), c["fov"])
+    u, v, _ = cam.project(load_trajectory(tmp_path).positions[0], 160, 96)
+    obj = np.zeros((96, 160), bool)
+    obj[np.clip(v.astype(int), 0, 95), np.clip(u.astype(int), 0, 159)] = True
+    assert 0.005 < obj.mean() < 0.9
+    # the object's pixels differ from the rest, and are shaded (not one flat colour)
+    assert np.abs(img[obj].mean(axis=0) - img[~obj].mean(axis=0)).max() > 15
+    assert img[obj].mean(axis=1).std() > 3
+
+
+def test_wan_fun_folder(tmp_path, capsys):
+    make_rollout(tmp_path, n=600, frames=13, scene=_scene_with_camera(tmp_path))
+    wf = tmp_path / "wanfun"
+    args = add_export_args(argparse.ArgumentParser()).parse_args(
+        [str(tmp_path), "--wan-fun", str(wf), "--frames", "13", "--size", "128x64"]
+    )
+    assert run_export(args) == 0
+    assert "sample_size [64, 128]" in capsys.readouterr().out
+    for name in ("control_depth.mp4", "control_tracking.mp4", "control_trajectory.mp4"):
+        meta = probe_video(wf / name)
+        assert (meta["frames"], meta["fps"], meta["width"], meta["height"]) == (13, 24.0, 128, 64)
+    assert (wf / "reference.png").stat().st_size > 0
+    settings = json.loads((wf / "videox_fun.json").read_text())
+    assert settings["sample_size"] == [64, 128]  # VideoX-Fun reads [height, width]
+    assert settings["video_length"] == 13 and settings["fps"] == 24.0
+    assert settings["control_video"] == "control_depth.mp4" and settings["ref_image"] == "reference.png"
+    prompt = (wf / "prompt.txt").read_text()
+    assert "wobbly green jelly cube" in prompt.lower()
+    readme = (wf / "README.md").read_text()
+    assert "sample_size         = [64, 128]" in readme and "Wan22FunControlToVideo" in readme
+    assert str((wf / "control_depth.mp4").resolve()) in readme
+
+
+def test_wan_fun_defaults_are_the_5b_control_setting(tmp_path):
+    from app.export._wanfun import write_bundle_texts
+
+    s = write_bundle_texts(tmp_path, "a cube", 121, 24.0, (1280, 704))
+    assert s["sample_size"] == [704, 1280] and s["video_length"] == 121
+
+
+@pytest.mark.parametrize(
+    ("argv", "field"),
+    [(["--trajectory", "t.avi"], "--trajectory"), (["--reference-image", "r.jpg"], "--reference-image")],
+)
+def test_new_outputs_bad_suffix_exit_2(tmp_path, capsys, argv, field):
+    make_rollout(tmp_path, n=100)
+    args = add_export_args(argparse.ArgumentParser()).parse_args([str(tmp_path), *argv])
+    assert run_export(args) == 2
+    err = capsys.readouterr().err
+    assert field in err and "Traceback" not in err
+
+
+def test_estimate_spacing_lives_with_the_trajectory():
+    import app.export._trajectory as tr
+    import app.export._usd as usd
+
+    assert usd.estimate_spacing is tr.estimate_spacing
+
+
+def test_splats_just_outside_the_frame_neither_crash_nor_wrap():
+    # big splats of points just past the right and bottom edges: they may reach into the image
+    # near those edges, never the opposite edge (no wrap into the next row)
+    cam = Camera((0, -1.0, 0), (0, 0, 0), 40.0)
+    W, H = 64, 48
+    f = cam.focal_px(H)
+    pts = np.array([[(W / 2 + 4.5) / f, 0, -(H / 2 + 4.5) / f], [(W / 2 + 4.5) / f, 0, 0]], np.float32)
+    rgb, depth = SplatRenderer(cam, W, H, 0.15).render(pts, np.full((2, 3), 255, np.uint8))  # 6 px
+    lit = rgb[..., 0] > 0
+    assert lit.any() and not lit[:, : W // 2].any() and not lit[: H // 4].any()
+    assert np.isfinite(depth[lit]).all()
