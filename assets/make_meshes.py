@@ -1,6 +1,10 @@
 """Builds the bundled meshes (GLB with named parts) of the default scene.
 
 Run: .venv/bin/python assets/make_meshes.py  (writes assets/meshes/*.glb; deterministic)
+
+The shapes are built z-up (the world's frame) and written y-up, as glTF specifies, so the scene
+loader's glTF default (`up: y`) stands them up again exactly (the turn only swaps and negates
+coordinates).
 """
 
 from __future__ import annotations
@@ -13,9 +17,15 @@ import trimesh
 OUT = Path(__file__).parent / "meshes"
 
 
+#: z-up to y-up: (x, y, z) -> (x, z, -y), the inverse of the loader's y-up turn
+Z_UP_TO_Y_UP = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=np.float64)
+
+
 def _scene(parts: dict[str, trimesh.Trimesh]) -> trimesh.Scene:
+    """A node per part, written y-up."""
     s = trimesh.Scene()
     for name, m in parts.items():
+        m.apply_transform(Z_UP_TO_Y_UP)
         s.add_geometry(m, node_name=name, geom_name=name)
     return s
 

@@ -17,6 +17,7 @@ from .scene import (
     PART_KEYS,
     SCENE_KEYS,
     SIM_KEYS,
+    UP_AXES,
     CameraSpec,
     ObjectSpec,
     PartSpec,
@@ -288,6 +289,31 @@ def _object(ck: Checker, raw: Any, i: int, folder: Path, check_mesh: bool) -> Ob
             )
             if kw["scale"] is not None and kw["scale"] < MIN_SCALE:
                 ck.add(p + ("scale",), f"must be >= {MIN_SCALE:g}, got {show(s)}")
+    if raw.get("size") is not None:
+        if raw.get("scale") is not None:
+            ck.add(
+                p + ("size",),
+                f"give either size (longest side in m) or scale (a factor), not both; got size "
+                f"{show(raw['size'])} and scale {show(raw['scale'])}",
+            )
+        else:
+            kw["size"] = ck.number(
+                raw["size"], p + ("size",), gt=0, le=MAX_COORD, what=" (longest side of the object in m)"
+            )
+            if kw["size"] is not None and kw["size"] < MIN_SCALE:
+                ck.add(p + ("size",), f"must be >= {MIN_SCALE:g} m, got {show(raw['size'])}")
+    if raw.get("up") is not None:
+        u = raw["up"]
+        u = u.strip().lower() if isinstance(u, str) else u
+        u = {"+y": "y", "+z": "z"}.get(u, u) if isinstance(u, str) else u
+        if u not in UP_AXES:
+            ck.add(
+                p + ("up",),
+                "must be y or z (the mesh's up axis; default y for .glb/.gltf, z otherwise), "
+                f"got {show(raw['up'])}",
+            )
+        else:
+            kw["up"] = u
     if raw.get("pinned") is not None:
         if mesh_names is not None:
             known = [parts[0].name] if len(mesh_names) == 1 and len(parts) == 1 else mesh_names
@@ -314,7 +340,7 @@ def _object(ck: Checker, raw: Any, i: int, folder: Path, check_mesh: bool) -> Ob
 def _sim(ck: Checker, raw: Any) -> SimConfig | None:
     p: tuple = ("sim",)
     if raw is None:
-        return SimConfig()
+        return SimConfig(fit_spacing=True)
     if not isinstance(raw, dict):
         ck.add(p, f"must be a mapping with keys {', '.join(SIM_KEYS)}, got {show(raw)}")
         return None
@@ -392,6 +418,11 @@ def _sim(ck: Checker, raw: Any) -> SimConfig | None:
         )
     if "max_particles" in raw:
         kw["max_particles"] = ck.number(raw["max_particles"], p + ("max_particles",), ge=1, integer=True)
+    if "spacing" in raw:
+        kw["spacing"] = ck.number(
+            raw["spacing"], p + ("spacing",), gt=0, le=MAX_COORD, what=" (particle spacing in m)"
+        )
+    kw["fit_spacing"] = "grid" not in raw and "spacing" not in raw
     if "arch" in raw:
         a = raw["arch"]
         if a not in ARCHES:
@@ -486,7 +517,9 @@ def _read_scene(path: Path, check_mesh: bool) -> tuple[Scene | None, list[Proble
         ck.add(("objects",), "the scene has no usable objects")
     if ck.problems:
         return None, ck.problems
-    return Scene(path=path.resolve(), objects=tuple(objects), sim=sim or SimConfig(), camera=cam), []
+    return Scene(
+        path=path.resolve(), objects=tuple(objects), sim=sim or SimConfig(fit_spacing=True), camera=cam
+    ), []
 
 
 def validate_scene(path: str | Path) -> list[Problem]:

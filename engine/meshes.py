@@ -1,7 +1,10 @@
 """Mesh files to named parts in the world frame (trimesh; no taichi, no torch).
 
-Parts come from the file's named geometries: GLB/GLTF nodes, OBJ objects and groups
-(``o`` / ``g``). A file with one unnamed geometry (STL, PLY) has a single part ``body``.
+Parts come from the file's named geometries: GLB/GLTF nodes (their world transforms through the
+node hierarchy applied; an instanced mesh gives a part per node; a node's primitives are
+node_0, node_1, ...), OBJ objects and groups (``o`` / ``g``), 3MF objects. A file with one
+unnamed geometry (STL, PLY, OFF) has a single part ``body``. The object's ``up`` axis (glTF: y
+by its specification, other formats z) is turned to the world's +z before rotation and scale.
 """
 
 from __future__ import annotations
@@ -24,7 +27,15 @@ class MeshError(Exception):
     """A mesh file that cannot be used; the message says why."""
 
 
-_FORMAT = {".glb": "GLB", ".gltf": "glTF", ".obj": "OBJ", ".ply": "PLY", ".stl": "STL"}
+_FORMAT = {
+    ".glb": "GLB",
+    ".gltf": "glTF",
+    ".obj": "OBJ",
+    ".ply": "PLY",
+    ".stl": "STL",
+    ".3mf": "3MF",
+    ".off": "OFF",
+}
 _GENERATED = re.compile(r"^geometry(_\d+)?$")  # names trimesh makes up for unnamed geometry
 
 
@@ -83,6 +94,13 @@ def _load_scene(path: Path):
         raise MeshError(
             f"cannot read mesh: the {fmt} file refers to a missing file ({str(exc)[:120]})"
         ) from None
+    except ImportError as exc:  # an optional reader trimesh needs (3MF: lxml)
+        found = re.search(r"No module named '([^']+)'", str(exc))
+        pkg = getattr(exc, "name", None) or (found.group(1) if found else str(exc)[:60])
+        raise MeshError(
+            f"cannot read {fmt} files here: trimesh needs the Python package '{pkg}' for them; "
+            "convert the file to .glb, .obj or .stl"
+        ) from None
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # trimesh raises many kinds on corrupt files
@@ -93,8 +111,13 @@ def _load_scene(path: Path):
     return scene
 
 
+_PRIM_FRAME = re.compile(r"^(.*)_[0-9a-f]{6}$")  # trimesh's frame for a glTF primitive after the first
+
+
 def _named_parts(scene) -> list[tuple[str, np.ndarray, Any]]:
-    """(name, 4x4 transform, Trimesh) for every triangle geometry of a trimesh Scene."""
+    """(name, 4x4 transform, Trimesh) for every triangle geometry of a trimesh Scene, in the
+    file's order. The transform is the node's world transform (parents' transforms applied); a
+    geometry used by several nodes (instancing) gives a part per node."""
     import trimesh
 
     out = []
@@ -104,6 +127,41 @@ def _named_parts(scene) -> list[tuple[str, np.ndarray, Any]]:
         if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
             continue
         out.append((str(node), np.asarray(transform, dtype=np.float64), geom))
+    return out
+
+
+def _gltf_names(scene, parts: list[tuple[str, np.ndarray, Any]]) -> list[str]:
+    """Readable names for glTF parts: the node's name; a node's extra primitives (which trimesh
+    names node_<random hex>) become node_0, node_1, ... in file order; an unnamed node (trimesh
+    uses its index) takes its mesh's name, else node<index>."""
+    parents = scene.graph.transforms.parents
+    geom_of = {n: scene.graph[n][1] for n, _, _ in parts}
+    owner: list[str] = []
+    for node, _, _ in parts:
+        m = _PRIM_FRAME.match(node)
+        par = parents.get(node)
+        owner.append(par if m and par is not None and m.group(1) == par else node)
+    groups: dict[str, int] = {}
+    for o in owner:
+        groups[o] = groups.get(o, 0) + 1
+
+    def readable(o: str, gname: str) -> str:
+        if not o.isdigit():
+            return o
+        base = re.sub(r"_\d+$", "", gname or "")
+        if base and base != "GLTF" and not _GENERATED.match(base):
+            return base
+        return f"node{o}"
+
+    out: list[str] = []
+    seen: dict[str, int] = {}
+    for (node, _, _), o in zip(parts, owner, strict=True):
+        name = readable(o, geom_of[node])
+        if groups[o] > 1 or o != node:
+            k = seen.get(o, 0)
+            seen[o] = k + 1
+            name = f"{name}_{k}"
+        out.append(name)
     return out
 
 
@@ -143,23 +201,31 @@ def _check_geometry(parts: list[tuple[str, np.ndarray, Any]], names: list[str]) 
             raise MeshError(f"{label} has zero surface area (every triangle is degenerate)")
 
 
-def part_names(path: str | Path) -> list[str]:
-    """The part names a mesh file offers (raises MeshError if the file is unusable)."""
+def read_parts(path: str | Path) -> tuple[list[str], list[tuple[str, np.ndarray, Any]]]:
+    """(part names, [(file node, 4x4 node transform, Trimesh)]) of a mesh file, in the file's
+    frame (raises MeshError when the file is unusable)."""
     path = Path(path)
-    parts = _named_parts(_load_scene(path))
+    scene = _load_scene(path)
+    parts = _named_parts(scene)
     if not parts:
         raise MeshError("mesh has no triangles (only points or lines?); a surface mesh is needed")
+    suffix = path.suffix.lower()
     if len(parts) == 1:
         n0 = parts[0][0]
         single = (
-            path.suffix.lower() in (".stl", ".ply") or n0 in (path.name, path.stem) or _GENERATED.match(n0)
+            suffix in (".stl", ".ply", ".off")
+            or n0 in (path.name, path.stem)
+            or _GENERATED.match(n0)
+            or (suffix in (".glb", ".gltf") and (n0.isdigit() or _PRIM_FRAME.match(n0) is not None))
         )
         names = [SINGLE_PART if single else n0]
         _check_geometry(parts, names)
-        return names
+        return names, parts
     names = [p[0] for p in parts]
-    if path.suffix.lower() == ".obj":
+    if suffix == ".obj":
         names = _obj_group_names(path, names)
+    elif suffix in (".glb", ".gltf"):
+        names = _gltf_names(scene, parts)
     seen: dict[str, int] = {}
     out: list[str] = []
     for n in names:  # make duplicates unique: name, name_1, ...
@@ -171,7 +237,31 @@ def part_names(path: str | Path) -> list[str]:
         out.append(u)
         seen[n] = k + 1
     _check_geometry(parts, out)
-    return out
+    return out, parts
+
+
+_READ_CACHE: dict[tuple[str, int, int], tuple[list[str], list]] = {}
+
+
+def _cached_read(path: Path) -> tuple[list[str], list]:
+    """read_parts, once per file version (validation and the fill read the same file)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _READ_CACHE:
+        while len(_READ_CACHE) >= 8:
+            _READ_CACHE.pop(next(iter(_READ_CACHE)))
+        _READ_CACHE[key] = read_parts(path)
+    names, parts = _READ_CACHE[key]
+    return list(names), parts
+
+
+def part_names(path: str | Path) -> list[str]:
+    """The part names a mesh file offers (raises MeshError if the file is unusable)."""
+    path = Path(path)
+    try:
+        return _cached_read(path)[0]
+    except OSError:
+        return read_parts(path)[0]
 
 
 def rotation_matrix(euler_deg) -> np.ndarray:
@@ -184,13 +274,46 @@ def rotation_matrix(euler_deg) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def object_transform(obj: ObjectSpec) -> np.ndarray:
-    """4x4 world transform of an object: world = R·(s ⊙ v) + position."""
-    s = np.broadcast_to(np.asarray(obj.scale, dtype=np.float64), (3,))
+#: Y-up to Z-up: a rotation of +90 degrees about x ((x, y, z) -> (x, -z, y)).
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def up_matrix(up: str) -> np.ndarray:
+    """3x3 rotation taking a mesh whose up axis is `up` ("y" or "z") to the world's +z up."""
+    return Y_UP_TO_Z_UP.copy() if up == "y" else np.eye(3)
+
+
+def _scale_rotate(obj: ObjectSpec, file_bounds: np.ndarray | None) -> np.ndarray:
+    """4x4 R·diag(s) + position: everything of the object transform after the up axis."""
+    if obj.size is not None:
+        if file_bounds is None:
+            raise ValueError("size needs the mesh's bounds")
+        side = float(np.max(np.asarray(file_bounds[1]) - np.asarray(file_bounds[0])))
+        s = np.full(3, float(obj.size) / side if side > 0 else 1.0)
+    else:
+        s = np.broadcast_to(np.asarray(obj.scale, dtype=np.float64), (3,))
     m = np.eye(4)
     m[:3, :3] = rotation_matrix(obj.rotation) @ np.diag(s)
     m[:3, 3] = obj.position
     return m
+
+
+def object_transform(obj: ObjectSpec, file_bounds: np.ndarray | None = None) -> np.ndarray:
+    """4x4 world transform of an object: world = R·(s ⊙ (U·v)) + position, U the up-axis rotation
+    (applied first), s the scale, or, with `size`, the factor that makes the longest side of
+    file_bounds ((2, 3), the file's frame) `size` metres."""
+    u = np.eye(4)
+    u[:3, :3] = up_matrix(obj.up_axis)
+    return _scale_rotate(obj, file_bounds) @ u
+
+
+def file_bounds(raw: list[tuple[str, np.ndarray, Any]]) -> np.ndarray:
+    """(2, 3) bounds of a file's parts with their node transforms, in the file's frame."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for _, t, geom in raw:
+        v = np.asarray(geom.vertices, np.float64) @ t[:3, :3].T + t[:3, 3]
+        lo, hi = np.minimum(lo, v.min(axis=0)), np.maximum(hi, v.max(axis=0))
+    return np.stack([lo, hi])
 
 
 @dataclass
@@ -216,15 +339,17 @@ class ObjectMesh:
 def load_object_mesh(obj: ObjectSpec) -> ObjectMesh:
     """Load an object's mesh, split into its named parts, in the world frame."""
     path = Path(obj.mesh)
-    raw = _named_parts(_load_scene(path))
-    if not raw:
-        raise MeshError("mesh has no triangles")
-    names = part_names(path)
-    world = object_transform(obj)
+    names, raw = _cached_read(path)
+    world = _scale_rotate(obj, file_bounds(raw))
+    u = np.eye(4)
+    u[:3, :3] = up_matrix(obj.up_axis)
     parts = []
-    for (_, t, geom), _name in zip(raw, names, strict=True):
+    for _, t, geom in raw:
         m = geom.copy()
-        m.apply_transform(world @ t)
+        # in two steps: the up rotation (exact: it only swaps and negates coordinates), then
+        # rotation, scale and position, so a y-up file comes out as its z-up twin would
+        m.apply_transform(u @ t)
+        m.apply_transform(world)
         parts.append(m)
     if len(parts) == 1 and len(obj.parts) == 1:
         names = [obj.parts[0].name]  # a single-geometry file takes the scene's part name

@@ -25,6 +25,8 @@ OBJECT_KEYS = (
     "pinned",
     "friction",
     "restitution",
+    "size",
+    "up",
 )
 PART_KEYS = (
     "prompt",
@@ -51,9 +53,13 @@ SIM_KEYS = (
     "particles_per_cell",
     "max_particles",
     "arch",
+    "spacing",
 )
 CAMERA_KEYS = ("position", "look_at", "fov")
-MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl")
+MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl", ".3mf", ".off")
+#: Mesh formats whose up axis is +y by their specification (glTF); the others are taken as +z up.
+Y_UP_SUFFIXES = (".glb", ".gltf")
+UP_AXES = ("y", "z")
 
 
 @dataclass(frozen=True)
@@ -99,6 +105,15 @@ class ObjectSpec:
     pinned: bool | tuple[str, ...] = False  #: whole object, or the parts held fixed
     friction: float = 0.5  #: Coulomb coefficient of this object's contacts
     restitution: float = 0.0  #: for rigid contacts, in [0, 1]
+    size: float | None = None  #: m, longest side after scaling to it (instead of scale); None: scale
+    up: str | None = None  #: the mesh's up axis, y or z; None: the format's (y for glTF, z otherwise)
+
+    @property
+    def up_axis(self) -> str:
+        """The mesh's up axis: `up`, or y for .glb/.gltf and z for other formats."""
+        if self.up is not None:
+            return self.up
+        return "y" if Path(self.mesh).suffix.lower() in Y_UP_SUFFIXES else "z"
 
     def part(self, name: str) -> PartSpec | None:
         for p in self.parts:
@@ -124,6 +139,10 @@ class SimConfig:
     particles_per_cell: int = 2  #: particles per cell along each axis
     max_particles: int = 400_000  #: refuse scenes that would fill more
     arch: str = "auto"  #: auto | cpu | cuda
+    spacing: float | None = None  #: m, particle spacing; None: from grid, or from the objects
+    #: True: the spacing follows the objects' sizes (set by the loader when the file gives
+    #: neither grid nor spacing); False: dx = the domain's longest side / grid
+    fit_spacing: bool = False
 
     def __post_init__(self) -> None:
         if not self.duration > 0:
@@ -136,6 +155,8 @@ class SimConfig:
             raise ValueError("c_max must be > 0 or null")
         if self.bound not in BOUND_MODES:
             raise ValueError(f"bound must be one of {', '.join(BOUND_MODES)}")
+        if self.spacing is not None and not self.spacing > 0:
+            raise ValueError("spacing must be > 0 or None")
 
     @property
     def n_frames(self) -> int:

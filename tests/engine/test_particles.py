@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 from engine.meshes import load_object_mesh, part_names
-from engine.particles import fill_object, fill_scene, winding_number
+from engine.particles import fill_object, fill_scene, scene_domain, winding_number
 from engine.scene import ObjectSpec, PartSpec, Scene, SimConfig
 
 from .mesh_fixtures import holed_sphere, knife_parts, open_box, sphere, write_glb, write_obj_groups
@@ -93,7 +93,8 @@ def test_holed_sphere_filled(tmp_path):
 def test_winding_number_inside_outside():
     m = sphere(0.1)
     w = winding_number(m, np.array([[0, 0, 0.1], [0, 0, 0.5], [0.3, 0.0, 0.1]]))
-    assert w[0] == pytest.approx(1.0, abs=1e-6) and abs(w[1]) < 1e-6 and abs(w[2]) < 1e-6
+    # libigl's fast winding number is an approximation (far field by series): within 1e-2
+    assert w[0] == pytest.approx(1.0, abs=1e-2) and abs(w[1]) < 1e-2 and abs(w[2]) < 1e-2
 
 
 def test_thin_blade_is_never_empty(tmp_path):
@@ -164,8 +165,9 @@ def test_transform_applied(tmp_path):
 
 def test_spacing_follows_grid(tmp_path):
     scene = scene_of(tmp_path, {"b": sphere(0.1)}, grid=40)
-    ps, _ = fill(scene)
-    dx = np.max(ps.domain[1] - ps.domain[0]) / 40
+    ps, meshes = fill(scene)
+    box = scene_domain(scene, meshes)  # the fitted box the spacing is measured in
+    dx = np.max(box[1] - box[0]) / 40
     assert ps.spacing == pytest.approx(dx / 2)
 
 
