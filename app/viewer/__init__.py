@@ -1,9 +1,11 @@
 """The browser authoring app (`physchoreo view`), built on viser.
 
 Light on import: viser, taichi and torch are imported only when the viewer starts. The app logic
-(state, edits, saving, selection math, colours, schedule plot data) lives in plain modules that
-run without a browser: :mod:`.studio`, :mod:`.files`, :mod:`.selection`, :mod:`.colors`,
-:mod:`.keyframes`; :mod:`.app` is the thin viser glue.
+(state, edits with undo, saving, background jobs, selection math, colours, schedule plot data,
+the Timeline panel's track model) lives in plain modules that run without a browser:
+:mod:`.studio` (with :mod:`.selection`, :mod:`.edits`, :mod:`.jobs`), :mod:`.files`,
+:mod:`.colors`, :mod:`.keyframes`, :mod:`.tracks`; :mod:`.app` and :mod:`.panel` are the thin
+viser glue.
 """
 
 from __future__ import annotations

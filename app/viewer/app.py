@@ -3,7 +3,9 @@
 Everything that decides something lives in the Studio and the plain modules; this file only
 turns GUI events into Studio calls and Studio state into scene nodes and GUI values.
 Playback follows viser's record3d demo: one point-cloud node per frame, switched by visibility,
-so scrubbing sends two visibility flags, never the points.
+so scrubbing sends two visibility flags, never the points. While a rollout runs, each computed
+frame replaces its node at once (streaming), and with "Follow re-simulation" the playhead shows it.
+The Timeline panel (transport, playhead, plot, lanes, hotkeys) is :mod:`.panel`.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from engine.yamlio import InputError
 
 from .colors import COLOR_MODES
 from .keyframes import KIND_HELP, KINDS, describe, form_fields
+from .panel import TimelinePanel
 from .selection import CameraView
 from .studio import Job, Studio
 
@@ -39,6 +42,10 @@ SCRUB_FLUSH = True
 #: The time text of a switch is sent this much later, in its own message: a GUI update in the same
 #: batch as the visibility flags costs the page several ms before it draws the new frame.
 SCRUB_TEXT_DELAY_S = 0.05
+
+
+#: Without a scene camera, the view aims this many particle-extents below their centre.
+CAMERA_AIM_BELOW = 0.45
 
 
 def _err_text(exc: BaseException) -> str:
@@ -64,13 +71,21 @@ class ViewerApp:
         self._settle_at: tuple[float, int] | None = None  # (monotonic deadline, frame)
         self._time_at: tuple[float, int] | None = None  # when to show frame's time in the text
         self._settle_cv = threading.Condition(self._frame_lock)
-        self.playing = False
         self._play_thread: threading.Thread | None = None
+        self._resim_pending = False  # an edit came while a rollout ran: run again when it ends
+        self._frame_cols: list[np.ndarray] = []  # per frame colours of the frame nodes
+        self._node_idx: Any = slice(None)  # which particles the full frame nodes draw
+        self._node_surf: np.ndarray | None = None  # which the surface previews draw (None: none)
+        self._streamed_now: set[int] = set()  # frames the running rollout has streamed
+        self._streamed_stale: set[int] = set()  # frames a cancelled or failed run streamed
+        self.stream_shown: list[tuple[int, float]] = []  # (frame, monotonic s) streamed frames
+        self.edit_at: float | None = None  # monotonic time of the last edit that re-simulates
         self._paint_cbs: list[Any] = []
         self._stop = threading.Event()
         self.last_error = ""
         self.frame_switches: list[float] = []  # server-side time to issue each frame switch (s)
         studio.on_job_end = self._on_job_end
+        studio.on_frame = self._on_frame
         self._setup_scene()
         self._build_gui()
         self.refresh_colors()
@@ -92,9 +107,12 @@ class ViewerApp:
             sv.initial_camera.look_at = tuple(cam.look_at)
             sv.initial_camera.fov = float(np.radians(cam.fov))
         else:
-            size = float(np.max(hi - lo))
-            sv.initial_camera.position = tuple(center + np.array([2.0, -2.0, 1.4]) * max(size, 0.05))
-            sv.initial_camera.look_at = tuple(center)
+            size = max(float(np.max(hi - lo)), 0.05)
+            # aim a little below the particles: they sit in the upper part of the view, above the
+            # Timeline panel along the bottom
+            aim = center - np.array([0.0, 0.0, CAMERA_AIM_BELOW * size])
+            sv.initial_camera.position = tuple(aim + np.array([2.0, -2.0, 1.4]) * size)
+            sv.initial_camera.look_at = tuple(aim)
         sv.initial_camera.up = (0.0, 0.0, 1.0)
         sv.scene.set_up_direction("+z")
         # no shadow maps: each render is cheaper (software WebGL renders them on the CPU)
@@ -159,13 +177,16 @@ class ViewerApp:
             self._build_parts(gui)
         with tabs.add_tab("Fields"):
             self._build_fields(gui)
-        with tabs.add_tab("Timeline"):
+        with tabs.add_tab("Keyframe"):
             self._build_timeline(gui)
         with tabs.add_tab("Simulate"):
             self._build_simulate(gui)
         with tabs.add_tab("Export"):
             self._build_export(gui)
         del st
+        self.tl = TimelinePanel(self)
+        self.frame_slider = self.tl.frame  # the app's one frame control
+        self.time_txt = self.tl.time_txt
 
     def _status_text(self) -> str:
         st = self.studio
@@ -389,27 +410,17 @@ class ViewerApp:
     # --- Timeline
     def _build_timeline(self, gui) -> None:
         st = self.studio
-        # a read-only text field, not markdown: it changes on every frame switch, and a markdown
-        # update costs the page several ms of parsing before it draws the new frame
-        self.time_txt = gui.add_text("Current time", "0.000 s (frame 0)", disabled=True)
-        self.kf_list_md = gui.add_markdown("")
-        self.plot = gui.add_uplot(
-            data=(np.zeros(2), np.ones(2), np.ones(2), np.ones(2)),
-            series=(
-                {"label": "t [s]"},
-                {"label": "E(t) [Pa]", "stroke": "#2f7ed8", "scale": "E", "width": 2},
-                {"label": "E'(t) = s E [Pa]", "stroke": "#7fb3e8", "scale": "E", "width": 1, "dash": [4, 4]},
-                {"label": "s(t)", "stroke": "#d8572f", "scale": "s", "width": 2},
-            ),
-            scales={"x": {"time": False}, "E": {"distr": 3}, "s": {"range": [0.0, 1.05]}},
-            axes=(
-                {},
-                {"scale": "E", "label": "E [Pa]"},
-                {"scale": "s", "side": 1, "label": "s", "grid": {"show": False}},
-            ),
-            title="schedule of the target: E(t) (log) and the bound's s(t)",
-            aspect=2.0,
+        gui.add_markdown(
+            "The keyframe selected in the Timeline panel (or below); K there adds one at the playhead."
         )
+        self.kf_list_md = gui.add_markdown("")
+        hist = gui.add_button_group("History", ("Undo", "Redo"))
+        self.hist_md = gui.add_markdown("")
+
+        @hist.on_click
+        @self._guard
+        def _(_e) -> None:
+            self.undo() if hist.value == "Undo" else self.redo()
 
         self.kf_dd = gui.add_dropdown("Keyframes", (NEW_KEYFRAME,))
         self.kf_kind = gui.add_dropdown("Kind", KINDS, initial_value="set")
@@ -439,18 +450,20 @@ class ViewerApp:
             self.refresh_plot()
 
         @self.kf_dd.on_update
-        def _(_e) -> None:
+        def _(e) -> None:
             i = self._kf_index()
             if i is not None:
                 self._fill_form(st.keyframes[i])
+            if e.client is not None:  # picked by the user: the panel selects it too
+                self.tl.select(i)
 
         @add.on_click
         @self._guard
         def _(_e) -> None:
             i = st.add_keyframe(**self._form(self.current_time()))
-            self.refresh_keyframes(select=i)
+            self._after_timeline_edit()  # the re-simulation first: its frames stream meanwhile
+            self.tl.select(i)
             self._say(f"keyframe added: {describe(st.keyframes[i])}")
-            self._after_timeline_edit()
 
         @upd.on_click
         @self._guard
@@ -460,9 +473,9 @@ class ViewerApp:
                 raise InputError([])
             t = form_fields(st.keyframes[i])["t"]
             j = st.update_keyframe(i, **self._form(t))
-            self.refresh_keyframes(select=j)
+            self._after_timeline_edit()  # the re-simulation first: its frames stream meanwhile
+            self.tl.select(j)
             self._say(f"keyframe updated: {describe(st.keyframes[j])}")
-            self._after_timeline_edit()
 
         @dele.on_click
         @self._guard
@@ -471,9 +484,9 @@ class ViewerApp:
             if i is None:
                 return
             st.delete_keyframe(i)
-            self.refresh_keyframes()
+            self._after_timeline_edit()  # the re-simulation first: its frames stream meanwhile
+            self.tl.select(None)
             self._say("keyframe deleted")
-            self._after_timeline_edit()
 
     def _kf_index(self) -> int | None:
         v = self.kf_dd.value
@@ -524,7 +537,15 @@ class ViewerApp:
         self.kf_list_md.content = (
             "\n".join(f"{i}. {describe(k)}" for i, k in enumerate(st.keyframes)) or "(no keyframes)"
         )
+        done, undone = st.history.labels()
+        self.hist_md.content = (
+            f"History: {len(done)} step(s)"
+            + (f", last: {done[-1]}" if done else "")
+            + (f" · redo: {undone[0]}" if undone else "")
+        )
         self.status.content = self._status_text()
+        if hasattr(self, "tl"):
+            self.tl.refresh_lanes()
         self.refresh_plot()
 
     def refresh_plot(self) -> None:
@@ -535,13 +556,44 @@ class ViewerApp:
             self._say(f"schedule plot: {_err_text(exc)}", error=True)
             return
         self.plot_data = d
-        E = np.where(np.isfinite(d["E"]), d["E"], np.nan)
-        E_eff = np.where(np.isfinite(d["E_eff"]), d["E_eff"], np.nan)
-        self.plot.data = (d["t"], E, E_eff, d["s"])
+        if hasattr(self, "tl"):
+            self.tl.update_plot()
 
     def _after_timeline_edit(self) -> None:
-        if self.studio.result is not None and self.auto_resim.value and not self.studio.sim_job.running:
+        """After an edit: re-simulate when that is on and there is a rollout (a rollout still
+        running is cancelled and run again with the edit)."""
+        st = self.studio
+        if st.result is None or not self.auto_resim.value:
+            return
+        self.edit_at = time.monotonic()
+        if st.sim_job.running:
+            self._resim_pending = True
+            st.cancel()
+        else:
             self._start_sim()
+
+    # --- undo / redo (every edit of the Studio)
+    def undo(self) -> None:
+        label = self.studio.undo()
+        self._after_history(f"undone: {label}" if label else "nothing to undo")
+
+    def redo(self) -> None:
+        label = self.studio.redo()
+        self._after_history(f"redone: {label}" if label else "nothing to redo")
+
+    def _after_history(self, text: str) -> None:
+        st = self.studio
+        with st.lock:
+            self.obj_prompt.value = st.object_prompts.get(self.obj_dd.value) or ""
+            if self.part_dd.value in st.part_names:
+                self.part_prompt.value = st.part_prompts.get(self.part_dd.value, "")
+            self.bound_dd.value = st.base_scene.sim.bound
+        self._show_selection()
+        self._after_parts_change()
+        sel = self.tl.selected
+        self._after_timeline_edit()  # the re-simulation first: its frames stream meanwhile
+        self.tl.select(sel if sel is not None and sel < len(st.keyframes) else None)
+        self._say(text)
 
     # --- Simulate / playback
     def _build_simulate(self, gui) -> None:
@@ -560,10 +612,6 @@ class ViewerApp:
             hint="how c_max bounds stiffness: shared scales every deformable E by one factor "
             "(the paper's rule); clamp scales only the particles faster than c_max",
         )
-        self.play_btn = gui.add_button("Play")
-        self.pause_btn = gui.add_button("Pause")
-        self.frame_slider = gui.add_slider("Frame", 0, max(sim.n_frames - 1, 1), 1, 0, disabled=True)
-        self.fps_num = gui.add_number("fps", float(sim.fps), min=1.0, max=240.0, step=1.0)
         self.show_rest = gui.add_checkbox("Show rest particles", True)
         self.surface_only = gui.add_checkbox(
             "Surface particles only",
@@ -594,32 +642,33 @@ class ViewerApp:
             st.cancel()
             st.cancel(st.export_job)
 
-        @self.play_btn.on_click
-        def _(_e) -> None:
-            self.play()
-
-        @self.pause_btn.on_click
-        def _(_e) -> None:
-            self.playing = False
-
-        @self.frame_slider.on_update
-        def _(_e) -> None:
-            self.show_frame(int(self.frame_slider.value))
-
         @self.show_rest.on_update
         def _(_e) -> None:
             self._update_rest_visibility()
 
     def _start_sim(self) -> None:
         self.playing = False
+        with self._frame_lock:
+            self._streamed_stale |= self._streamed_now
+            self._streamed_now = set()
         self.studio.simulate()
         self.sim_btn.disabled = True
         self.cancel_btn.disabled = False
         self.sim_md.content = "running…"
 
     def current_time(self) -> float:
-        fps = float(self.studio.base_scene.sim.fps)
-        return float(self.frame_slider.value) / fps
+        return self.tl.current_time()
+
+    @property
+    def playing(self) -> bool:
+        return self.tl.playing
+
+    @playing.setter
+    def playing(self, on: bool) -> None:
+        if on:
+            self.tl.play()
+        else:
+            self.tl.pause()
 
     def _tick(self) -> None:
         while not self._stop.wait(0.25):
@@ -638,16 +687,25 @@ class ViewerApp:
             self.sim_bar.value = 100.0 * job.progress
             self.sim_md.content = f"{job.state}: {job.message} ({job.finished - job.started:.1f} s)"
             if job.state in ("done", "diverged"):
-                self._upload_frames()
+                self._upload_frames(from_frame=job.start_frame)
+                self.tl.refresh_lanes()  # contact events: where they fired in this rollout
+            if self._resim_pending and not self._stop.is_set():
+                self._resim_pending = False
+                try:
+                    self._start_sim()
+                except Exception as exc:  # noqa: BLE001
+                    self._say(_err_text(exc), error=True)
         else:
             self.exp_bar.value = 100.0 * job.progress
             self.exp_md.content = f"{job.state}: {job.message}"
             self._refresh_downloads()
         self.status.content = self._status_text()
 
-    def _upload_frames(self) -> None:
+    def _upload_frames(self, from_frame: int = 0) -> None:
         """One point cloud per frame, all hidden but the current one. When only the colour mode
-        changed (same rollout), only the colours are sent."""
+        changed (same rollout), only the colours are sent. After a re-simulation from
+        `from_frame` (same particles and frame count) only the frames after it are sent again
+        (and the colours of the earlier ones that changed)."""
         st = self.studio
         res = st.result
         if res is None:
@@ -660,21 +718,85 @@ class ViewerApp:
         idx = surf if self.surface_only.value else slice(None)
         # the scrub preview: worth it when the surface is a small part of the particles
         lod = not self.surface_only.value and 0 < len(surf) <= SCRUB_LOD_MAX_SHARE * st.particles.n
+
+        def cloud(name: str, i: int, sub: Any, visible: bool) -> Any:
+            return sv.scene.add_point_cloud(
+                name,
+                res.positions[i][sub],
+                cols[i][sub],
+                point_size=self.point_size,
+                precision="float32",
+                point_shape=POINT_SHAPE,
+                point_shading=POINT_SHADING,
+                visible=visible,
+            )
+
         with self._frame_lock, sv.atomic():
-            if self._frames_of is res and len(self.frame_nodes) == nf and len(self.lod_nodes) == nf * lod:
-                for node, c in zip(self.frame_nodes, cols, strict=True):
-                    node.colors = c[idx]
-                for node, c in zip(self.lod_nodes, cols, strict=True):
-                    node.colors = c[surf]
+            same_nodes = len(self.frame_nodes) == nf and len(self.lod_nodes) == nf * lod
+            if self._frames_of is res and same_nodes:
+                # the same rollout (a colour change, or a run that found nothing to redo): new
+                # colours; frames a cancelled run streamed get the rollout's points back
+                resend = self._streamed_stale | self._streamed_now
+                for i, c in enumerate(cols):
+                    if i in resend:
+                        self.frame_nodes[i] = cloud(f"/frames/f{i:04d}", i, idx, i == self._full_on)
+                        if lod:
+                            self.lod_nodes[i] = cloud(f"/frames_lod/f{i:04d}", i, surf, i == self._lod_on)
+                        continue
+                    self.frame_nodes[i].colors = c[idx]
+                    if lod:
+                        self.lod_nodes[i].colors = c[surf]
+                self._frame_cols = cols
+                self._streamed_now, self._streamed_stale = set(), set()
+                return
+            if same_nodes and self._frames_of is not None and from_frame > 0 and len(self._frame_cols) == nf:
+                # frames this run streamed hold its points already; frames after the start it did
+                # not stream, and frames an earlier cancelled run streamed, are sent again
+                now, stale = self._streamed_now, self._streamed_stale
+                for i in range(nf):
+                    if (i > from_frame or i in stale) and i not in now:
+                        self.frame_nodes[i] = cloud(f"/frames/f{i:04d}", i, idx, i == self._full_on)
+                        if lod:
+                            self.lod_nodes[i] = cloud(f"/frames_lod/f{i:04d}", i, surf, i == self._lod_on)
+                    elif not np.array_equal(cols[i], self._frame_cols[i]):
+                        self.frame_nodes[i].colors = cols[i][idx]
+                        if lod:
+                            self.lod_nodes[i].colors = cols[i][surf]
+                self._frame_cols, self._frames_of = cols, res
+                self._node_idx, self._node_surf = idx, (surf if lod else None)
+                self._streamed_now, self._streamed_stale = set(), set()
                 return
             for node in self.frame_nodes[nf:] + self.lod_nodes[nf if lod else 0 :]:
                 node.remove()
+            self.frame_nodes = [cloud(f"/frames/f{i:04d}", i, idx, i == keep) for i in range(nf)]
+            self.lod_nodes = (
+                [cloud(f"/frames_lod/f{i:04d}", i, surf, False) for i in range(nf)] if lod else []
+            )
+            self._full_on, self._lod_on = keep, -1
+            self._frames_of = res
+            self._frame_cols = cols
+            self._node_idx, self._node_surf = idx, (surf if lod else None)
+            self._streamed_now, self._streamed_stale = set(), set()
+        self.frame_shown = keep
+        self.tl.set_frames(nf)
+        self._update_rest_visibility()
 
-            def cloud(name: str, i: int, sub: Any, visible: bool) -> Any:
+    def _on_frame(self, f: int, pos: np.ndarray) -> None:
+        """A frame of the running rollout was computed: replace its nodes now (streaming) and,
+        with "Follow re-simulation", show it."""
+        sv = self.server
+        with self._frame_lock:
+            nodes = self.frame_nodes
+            if not nodes or f >= len(nodes) or len(self._frame_cols) != len(nodes):
+                return  # the first rollout: its frames are uploaded when it ends
+            c = self._frame_cols[f]
+            idx, surf = self._node_idx, self._node_surf
+
+            def cloud(name: str, sub: Any, visible: bool) -> Any:
                 return sv.scene.add_point_cloud(
                     name,
-                    res.positions[i][sub],
-                    cols[i][sub],
+                    pos[sub],
+                    c[sub],
                     point_size=self.point_size,
                     precision="float32",
                     point_shape=POINT_SHAPE,
@@ -682,16 +804,15 @@ class ViewerApp:
                     visible=visible,
                 )
 
-            self.frame_nodes = [cloud(f"/frames/f{i:04d}", i, idx, i == keep) for i in range(nf)]
-            self.lod_nodes = (
-                [cloud(f"/frames_lod/f{i:04d}", i, surf, False) for i in range(nf)] if lod else []
-            )
-            self._full_on, self._lod_on = keep, -1
-            self._frames_of = res
-        self.frame_shown = keep
-        self.frame_slider.max = max(nf - 1, 1)
-        self.frame_slider.disabled = False
-        self._update_rest_visibility()
+            with sv.atomic():
+                nodes[f] = cloud(f"/frames/f{f:04d}", idx, f == self._full_on)
+                if surf is not None and len(self.lod_nodes) == len(nodes):
+                    self.lod_nodes[f] = cloud(f"/frames_lod/f{f:04d}", surf, f == self._lod_on)
+            sv.flush()
+            self._streamed_now.add(f)
+        self.stream_shown.append((f, time.monotonic()))
+        if self.tl.follow.value and not self.tl.playing:
+            self.tl.seek(f)
 
     def _update_rest_visibility(self) -> None:
         with self._frame_lock:
@@ -749,6 +870,7 @@ class ViewerApp:
     def _set_time_text(self, i: int) -> None:
         fps = float(self.studio.base_scene.sim.fps)
         self.time_txt.value = f"{i / fps:.3f} s (frame {i})"
+        self.tl.update_plot()  # the playhead on the plot, with the time text (not on each switch)
 
     def show_frame(self, i: int) -> None:
         """Show frame `i`: its surface preview at once when the app has one (the full cloud follows
@@ -778,19 +900,7 @@ class ViewerApp:
         self.frame_switches.append(time.perf_counter() - t0)
 
     def play(self) -> None:
-        if not self.frame_nodes or self.playing:
-            return
-        self.playing = True
-
-        def loop() -> None:
-            while self.playing and not self._stop.is_set():
-                nxt = (int(self.frame_slider.value) + 1) % len(self.frame_nodes)
-                self.frame_slider.value = nxt
-                self.show_frame(nxt)
-                time.sleep(1.0 / max(float(self.fps_num.value), 1.0))
-
-        self._play_thread = threading.Thread(target=loop, name="physchoreo-play", daemon=True)
-        self._play_thread.start()
+        self.tl.play()
 
     # --- Export
     def _build_export(self, gui) -> None:
@@ -840,6 +950,9 @@ class ViewerApp:
     def close(self) -> None:
         self.playing = False
         self._stop.set()
+        t = self.tl._drag_timer
+        if t is not None:
+            t.cancel()
         with self._settle_cv:
             self._settle_cv.notify()
 

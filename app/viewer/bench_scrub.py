@@ -16,6 +16,7 @@ Chromium runs with --disable-gpu here (software WebGL), a pessimistic setting fo
 from __future__ import annotations
 
 import argparse
+import re
 import shutil
 import socket
 import sys
@@ -231,12 +232,11 @@ def run(
             last = f"/frames/f{frames - 1:04d}"
             page.wait_for_function(JS_HAS, arg=last, timeout=300_000, polling=100)
             upload_s = time.perf_counter() - t0
-            page.get_by_role("tab", name="Simulate").click()
-            # the Frame slider's number box: a form field, so viser's keyboard camera controls
-            # (arrow keys rotate the camera elsewhere) leave the key alone; ArrowUp steps by one
+            # the Frame slider's number box (Timeline panel): a form field, so viser's keyboard
+            # camera controls and the app's hotkeys leave the key alone; ArrowUp steps by one
             box = (
                 page.locator("label")
-                .filter(has_text="Frame")
+                .filter(has_text=re.compile("^Frame$"))
                 .first.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]")
                 .locator("input:not([type='hidden'])")
                 .last

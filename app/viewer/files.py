@@ -23,7 +23,6 @@ particle takes the label of its nearest stored point (same scene, another sampli
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +30,22 @@ import numpy as np
 import yaml
 
 from app.io import write_npz_atomic, write_text_atomic
+from engine.paint import (  # noqa: F401  (re-exported: the viewer's paint sidecar API)
+    PAINT_FORMAT,
+    Paint,
+    apply_paint,
+    load_paint,
+    paint_arrays,
+    paint_path,
+    scene_with_painted,
+    transfer_labels,
+)
 from engine.yamlio import InputError, Problem
 
-PAINT_FORMAT = "physchoreo-paint-1"
+
+def user_error(msg: str, field_: str = "") -> InputError:
+    """An InputError with one problem of the viewer (shown in the panel, never a traceback)."""
+    return InputError([Problem("viewer", None, field_, msg)])
 
 
 class PathRefused(InputError):
@@ -56,12 +68,6 @@ def safe_path(root: str | os.PathLike, requested: str | os.PathLike, what: str =
     return p
 
 
-def paint_path(scene_path: str | os.PathLike) -> Path:
-    """SCENE.yaml -> SCENE.paint.npz beside it."""
-    p = Path(scene_path)
-    return p.with_name(p.stem + ".paint.npz")
-
-
 def default_timeline_path(scene_path: str | os.PathLike) -> Path:
     """SCENE.yaml -> SCENE.timeline.yaml beside it (used when no --timeline is given)."""
     p = Path(scene_path)
@@ -75,96 +81,13 @@ def default_output_dir(scene_path: str | os.PathLike) -> Path:
 
 
 # ---------------------------------------------------------------------------- paint sidecar
-@dataclass
-class Paint:
-    """Painted labels as stored in the sidecar."""
-
-    points: np.ndarray  #: (N, 3) float32
-    part: np.ndarray  #: (N,) int32
-    part_names: list[str]
-    painted: dict[str, str]  #: painted part name -> prompt
+# The sidecar is an input of every command: its reader is engine/paint.py (re-exported above).
 
 
 def save_paint(path: str | os.PathLike, points, part, part_names, painted: dict[str, str]) -> Path:
-    names = list(painted)
-    return write_npz_atomic(
-        path,
-        format=np.array(PAINT_FORMAT),
-        points=np.asarray(points, np.float32),
-        part=np.asarray(part, np.int32),
-        part_names=np.array(list(part_names), dtype=str),
-        painted=np.array(names, dtype=str),
-        painted_prompts=np.array([painted[n] for n in names], dtype=str),
-    )
-
-
-def load_paint(path: str | os.PathLike) -> Paint | None:
-    """The sidecar, or None when there is none. A damaged file raises InputError."""
-    path = Path(path)
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if str(z["format"]) != PAINT_FORMAT:
-                raise ValueError(f"unknown format {z['format']!s}")
-            names = [str(s) for s in z["painted"]]
-            prompts = [str(s) for s in z["painted_prompts"]]
-            return Paint(
-                points=np.asarray(z["points"], np.float32),
-                part=np.asarray(z["part"], np.int32),
-                part_names=[str(s) for s in z["part_names"]],
-                painted=dict(zip(names, prompts, strict=True)),
-            )
-    except InputError:
-        raise
-    except Exception as exc:  # noqa: BLE001  (any damage: one clear message)
-        raise InputError([Problem(str(path), None, "", f"not a paint sidecar ({exc})")]) from None
-
-
-def transfer_labels(paint: Paint, x: np.ndarray, names: list[str], current: np.ndarray) -> np.ndarray:
-    """Per particle of `x` the index into `names` of its stored label; particles whose stored
-    name is unknown keep `current`."""
-    if len(paint.points) == len(x) and np.allclose(paint.points, x, atol=1e-6):
-        src = np.arange(len(x))
-    else:
-        from scipy.spatial import cKDTree
-
-        _, src = cKDTree(paint.points).query(x, k=1)
-    lut = np.array([names.index(n) if n in names else -1 for n in paint.part_names], dtype=np.int64)
-    lab = lut[paint.part[src]] if len(lut) else np.full(len(x), -1)
-    return np.where(lab >= 0, lab, current).astype(np.int32)
-
-
-def apply_paint(ps, paint: Paint) -> dict[str, str]:
-    """Give the particle set `ps` (in place) the sidecar's labels: painted parts are appended to
-    `ps.part_names`, each particle takes its stored label (never one of another object).
-    Returns the painted parts present, name -> prompt."""
-    names = list(ps.part_names)
-    for full in paint.painted:
-        if full.split("/", 1)[0] in ps.object_names and full not in names:
-            names.append(full)
-    labels = transfer_labels(paint, ps.x, names, ps.part)
-    owner = np.array([ps.object_names.index(n.split("/", 1)[0]) for n in names])
-    ps.part = np.where(owner[labels] == ps.object, labels, ps.part).astype(np.int32)
-    ps.part_names = names
-    return {full: prompt for full, prompt in paint.painted.items() if full in names}
-
-
-def scene_with_painted(scene, painted: dict[str, str]):
-    """The scene with each painted part added to its object as a part with its prompt."""
-    import dataclasses
-
-    from engine.scene import PartSpec
-
-    objs = []
-    for o in scene.objects:
-        extra = tuple(
-            PartSpec(name=full.split("/", 1)[1], prompt=prompt or None)
-            for full, prompt in painted.items()
-            if full.split("/", 1)[0] == o.name and o.part(full.split("/", 1)[1]) is None
-        )
-        objs.append(dataclasses.replace(o, parts=o.parts + extra) if extra else o)
-    return dataclasses.replace(scene, objects=tuple(objs))
+    """Write the paint sidecar atomically (format: engine/paint.py)."""
+    arrays = paint_arrays(points, part, part_names, painted)
+    return write_npz_atomic(path, **arrays)  # type: ignore[arg-type]  # array keys only, never `compressed`
 
 
 # ---------------------------------------------------------------------------- scene prompts

@@ -5,11 +5,15 @@ events give screen positions and the client camera gives the projection, so sele
 Conventions (viser's): the camera pose is ``P_world = R p_cam + t`` with R from ``wxyz`` and t the
 position, camera frame OpenCV-style (+z forward, +x right, +y down); ``fov`` is vertical in
 radians; ``aspect`` = width / height; screen coordinates run 0..1 from the top-left corner.
+
+:class:`SelectionMixin` is the Studio's selection: the particle indices picked so far, changed
+by a rectangle, a brush click or a list of indices.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -152,3 +156,38 @@ def brush_select(
     if visible_only:
         m &= visible_mask(uv, z, 1.5 * spacing, depth_cells(cam, z, spacing))
     return np.flatnonzero(m)
+
+
+class SelectionMixin:
+    """The selected particles (part of :class:`~app.viewer.studio.Studio`): ``selection`` holds
+    their indices, sorted and unique."""
+
+    lock: Any
+    particles: Any
+    selection: np.ndarray
+
+    def select(self, idx: np.ndarray, mode: str = "add") -> int:
+        """Change the selection: mode "replace", "add" or "remove". Returns its size."""
+        idx = np.unique(np.asarray(idx, np.int64))
+        with self.lock:
+            if mode == "replace":
+                self.selection = idx
+            elif mode == "remove":
+                self.selection = np.setdiff1d(self.selection, idx)
+            else:
+                self.selection = np.union1d(self.selection, idx)
+            return int(self.selection.size)
+
+    def select_rect(self, cam: CameraView, lo, hi, mode: str = "add", visible_only: bool = True) -> int:
+        sp = self.particles.spacing
+        return self.select(rect_select(self.particles.x, cam, lo, hi, visible_only, sp), mode)
+
+    def select_brush(
+        self, cam: CameraView, center, radius: float, mode: str = "add", visible_only: bool = True
+    ) -> int:
+        sp = self.particles.spacing
+        return self.select(brush_select(self.particles.x, cam, center, radius, visible_only, sp), mode)
+
+    def clear_selection(self) -> None:
+        with self.lock:
+            self.selection = np.zeros(0, np.int64)

@@ -1,9 +1,12 @@
 """End to end in a real headless Chromium (Debian's /usr/bin/chromium driven by Playwright):
-load, paint a region and give it a prompt, predict, add a keyframe, simulate, scrub, add a
-keyframe after frame 3 (re-simulated from its checkpoint), export and download, reload and
-reopen. Asserts on what the app then holds and on the saved files. Screenshots go to
-test-artifacts/viewer/; with PHYSCHOREO_README_SHOTS=1 the panel shots also replace the README's
-docs/screenshots/*.png (off by default, so `make test` leaves tracked files alone).
+load, paint a region and give it a prompt, predict, add a keyframe, simulate, scrub, press K at
+frame 3 (re-simulated from its checkpoint, the new frames streamed: the time from the key press
+to the first re-simulated frame on screen is measured and must be <= 2 s), drag the keyframe's
+handle on its lane (file saved, re-simulated from the earlier time), the transport hotkeys, four
+more edits by key then five undos and redos compared byte for byte with the file's states,
+export and download, reload and reopen. Asserts on what the app then holds and on the saved
+files. Screenshots go to test-artifacts/viewer/; with PHYSCHOREO_README_SHOTS=1 the panel shots
+also replace the README's docs/screenshots/*.png (off by default, so `make test` leaves tracked files alone).
 
 The viewer runs in this process (a thread), so the test can read its state directly.
 
@@ -47,6 +50,55 @@ JS_VISIBLE = """(name) => {
   const o = m && m.nodeRefFromName ? m.nodeRefFromName[name] : null;
   return o ? o.visible : null;
 }"""
+
+
+#: a watcher in the page: the time of the last key press, and when (and which) one of `names` is
+#: first visible with new points (a frame the server sent again); checked on every animation
+#: frame of the page
+JS_WATCH = """(names) => {
+  const m = window.__viserMutable;
+  // the points a node draws: the position buffer of the first mesh under it (a new buffer when
+  // the server sent the node again; the node object itself is reused for the same name)
+  const pts = (o) => {
+    let a = null;
+    if (o) o.traverse((c) => {
+      const p = c.geometry && c.geometry.attributes ? c.geometry.attributes.position : null;
+      if (!a && p) a = p.array;
+    });
+    return a;
+  };
+  const old = names.map((n) => pts(m.nodeRefFromName[n]));
+  window.__pcFirstNew = null;
+  window.__pcFirstName = null;
+  if (!window.__pcKeyHooked) {
+    window.__pcKeyHooked = true;
+    window.addEventListener("keydown", () => { window.__pcKeyDown = performance.now(); }, true);
+  }
+  window.__pcKeyDown = performance.now();
+  const poll = () => {
+    for (let i = 0; i < names.length; i++) {
+      const o = m.nodeRefFromName[names[i]];
+      const a = pts(o);
+      if (o && a && a !== old[i] && o.visible) {
+        window.__pcFirstNew = performance.now();
+        window.__pcFirstName = names[i];
+        return;
+      }
+    }
+    requestAnimationFrame(poll);
+  };
+  requestAnimationFrame(poll);
+}"""
+
+#: figures measured by the test (printed; kept here for a caller that wants them)
+TIMINGS: dict[str, float] = {}
+
+
+def blur(page) -> None:
+    """Move the keyboard focus out of any input, so that hotkeys reach the app."""
+    page.evaluate(
+        "() => document.activeElement && document.activeElement.blur && document.activeElement.blur()"
+    )
 
 
 def free_port() -> int:
@@ -162,6 +214,7 @@ def test_viewer_end_to_end(tmp_path):
 
     from app.viewer import files
     from app.viewer.app import make_app
+    from app.viewer.panel import PANEL_HEIGHT
     from app.viewer.selection import CameraView, project
     from app.viewer.studio import Studio
 
@@ -257,8 +310,8 @@ def test_viewer_end_to_end(tmp_path):
             assert "jelly/crust" in app.summary_md.content
             shot(page, "fields", readme=True)
 
-            # ---- Timeline: soften the crust from t = 0
-            page.get_by_role("tab", name="Timeline").click()
+            # ---- Keyframe form: soften the crust from t = 0
+            page.get_by_role("tab", name="Keyframe").click()
             choose(page, "Target", "jelly/crust", lambda: app.kf_target.value == "jelly/crust", other="jelly")
             fill(page, "E [Pa]", "2e4", lambda: app.kf_E.value == "2e4")
             fill(page, "tau [s]", "0.02", lambda: abs(app.kf_tau.value - 0.02) < 1e-9)
@@ -287,7 +340,8 @@ def test_viewer_end_to_end(tmp_path):
             wait_until(lambda: abs(app.plot_data["E"][-1] - 2e4) < 20, WAIT, "the schedule plot")
             crust = studio.particles.part == studio.part_names.index("jelly/crust")
             assert app.plot_data["E"][0] == pytest.approx(float(studio.fields.E[crust].mean()), rel=1e-4)
-            shot(page, "timeline", readme=True)
+            # its lane in the Timeline panel has a handle at t = 0
+            wait_until(lambda: app.tl.lane_sliders["jelly/crust"].value == (0.0,), WAIT, "the crust lane")
 
             # ---- Simulate
             page.get_by_role("tab", name="Simulate").click()
@@ -301,7 +355,7 @@ def test_viewer_end_to_end(tmp_path):
             )
             first = studio.result.positions.copy()
 
-            # ---- scrub to frame 3 (the slider's number box)
+            # ---- scrub to frame 3 (the Timeline panel's Frame box: the one frame control)
             fill(page, "Frame", "3", lambda: app.frame_slider.value == 3)
             wait_until(lambda: page.evaluate(JS_VISIBLE, "/frames/f0003") is True, WAIT, "frame 3 shown")
             wait_until(lambda: app.frame_shown == 3, WAIT, "the app's frame 3")
@@ -309,8 +363,9 @@ def test_viewer_end_to_end(tmp_path):
             assert app.frame_shown == 3 and app.current_time() == pytest.approx(3 / 24)
             shot(page, "simulate", readme=True)
 
-            # ---- an edit after frame 3 re-simulates from the checkpoint of frame 3
-            page.get_by_role("tab", name="Timeline").click()
+            # ---- K at frame 3 adds the form's keyframe; the frames after the checkpoint of frame 3
+            # stream in as they are computed: time from the key press to frame 4 on screen
+            page.get_by_role("tab", name="Keyframe").click()
             choose(page, "Kind", "impulse", lambda: app.kf_kind.value == "impulse", other="set")
             choose(page, "Target", "jelly", lambda: app.kf_target.value == "jelly", other="jelly/crust")
             fill(page, "Vector x, y, z", "0, 0, 1", lambda: app.kf_vec.value == "0, 0, 1")
@@ -323,25 +378,154 @@ def test_viewer_end_to_end(tmp_path):
                 WAIT,
                 "the form",
             )
-            page.get_by_role("button", name="Add at current time").click()
-            wait_until(lambda: len(studio.keyframes) == 2, WAIT, "the second keyframe")
+            after_k = [f"/frames{s}/f{i:04d}" for i in range(4, nf) for s in ("", "_lod")]
+            page.evaluate(JS_WATCH, after_k)
+            blur(page)
+            page.keyboard.press("k")
+            wait_until(lambda: len(studio.keyframes) == 2, WAIT, "the keyframe of K")
             assert studio.keyframes[1] == {"t": 0.125, "target": "jelly", "impulse": [0.0, 0.0, 1.0]}
-            wait_until(
-                lambda: studio.sim_job.state == "running" or studio.last_resim_frame == 3,
-                WAIT,
-                "re-simulation start",
+            wait_until(lambda: page.evaluate("() => window.__pcFirstNew !== null"), WAIT, "frame 4 streamed")
+            edit_to_frame_ms = page.evaluate("() => window.__pcFirstNew - window.__pcKeyDown")
+            first_name = page.evaluate("() => window.__pcFirstName")
+            print(
+                f"\nedit at frame 3 (K) -> first re-simulated frame on screen ({first_name}): "
+                f"{edit_to_frame_ms:.0f} ms"
             )
+            TIMINGS["edit_to_first_frame_ms"] = edit_to_frame_ms
+            # the server's part: from the K command's arrival to the first frame streamed
+            wait_until(lambda: bool(app.stream_shown), WAIT, "the server's first streamed frame")
+            server_ms = 1000 * (app.stream_shown[0][1] - app.tl.action_at)
+            TIMINGS["server_key_to_first_frame_ms"] = server_ms
+            print(f"  of which on the server (K received -> frame 4 sent): {server_ms:.0f} ms")
+            assert 0 < edit_to_frame_ms <= 2000
             wait_until(lambda: job_finished(studio.sim_job), 300, "the re-simulation", step=0.2)
             assert studio.sim_job.state == "done", studio.sim_job.message
             assert studio.last_resim_frame == 3
             pos = studio.result.positions
             assert np.array_equal(pos[:4], first[:4])
             assert pos[-1][:, 2].mean() > first[-1][:, 2].mean() + 0.02  # the impulse lifted it
+            assert app.stream_shown and app.stream_shown[0][0] == 4
 
-            # ---- play a little, then pause
-            page.get_by_role("tab", name="Simulate").click()
+            # ---- an interval on jelly/body and a contact event on jelly (through the Studio, as the
+            # form would make them): their lanes show the span and where the event fired
+            studio.add_keyframe(
+                {"t": [0.041667, 0.125], "target": "jelly/body", "acceleration": [0.0, 0.0, 2.0]}
+            )
+            studio.add_keyframe({"when": {"contact": "ground"}, "target": "jelly", "set": {"E": 50000.0}})
+            app.refresh_keyframes()
+            app._after_timeline_edit()
+            wait_until(lambda: app.tl.lane_sliders["jelly/body"].value == (0.041667, 0.125), WAIT, "the span")
+            wait_until(
+                lambda: job_finished(studio.sim_job) and not app._resim_pending, 300, "the re-simulation"
+            )
+            assert studio.sim_job.state == "done", studio.sim_job.message
+
+            # ---- a click on the crust lane's handle selects its keyframe (the form shows it)
+            crust_thumb = gui_row(page, "jelly/crust").locator(".multi-slider-thumb").first
+            enter(page, crust_thumb.click, lambda: app.tl.selected == 0, "the click on a handle")
+            wait_until(
+                lambda: app.kf_dd.value.startswith("#0 ") and app.kf_E.value == "20000", WAIT, "the form"
+            )
+
+            # ---- drag the impulse's handle on the jelly lane from 0.125 s to 0.208 s (frame 5)
+            lane = gui_row(page, "jelly").locator(".multi-slider-track-container").first
+            box = lane.bounding_box()
+            thumb = lane.locator(".multi-slider-thumb").first
+            tb = thumb.bounding_box()
+            dur = studio.base_scene.sim.duration
+            x_to = box["x"] + box["width"] * (5 / 24) / dur
+            tl_file = files.default_timeline_path(scene_path)
+            states = [tl_file.read_bytes()]
+            page.evaluate(JS_WATCH, after_k)
+            page.mouse.move(tb["x"] + tb["width"] / 2, tb["y"] + tb["height"] / 2)
+            page.mouse.down()
+            page.mouse.move(x_to, tb["y"] + tb["height"] / 2, steps=10)
+            page.mouse.up()
+            wait_until(lambda: b"t: 0.208333" in tl_file.read_bytes(), WAIT, "the retimed file")
+            assert "# PhysChoreo timeline" in tl_file.read_text() or tl_file.read_text().startswith("#")
+            assert {"t": 0.208333, "target": "jelly", "impulse": [0.0, 0.0, 1.0]} in studio.keyframes
+            assert app.tl.selected is not None and studio.keyframes[app.tl.selected]["t"] == 0.208333
+            wait_until(
+                lambda: page.evaluate("() => window.__pcFirstNew !== null"), WAIT, "a re-simulated frame"
+            )
+            wait_until(lambda: job_finished(studio.sim_job), 300, "the re-simulation", step=0.2)
+            assert studio.sim_job.state == "done" and studio.last_resim_frame == 3  # min(old, new) time
+            states.append(tl_file.read_bytes())
+            fill(page, "Frame", "3", lambda: app.frame_slider.value == 3)  # the playhead mid-way
+            page.mouse.move(5, 5)  # no tooltip over the lanes
+            # the whole panel in the shot: a taller page, the panel pulled up as a user would
+            page.set_viewport_size({"width": 1280, "height": 1000})
+            app.tl.panel.set_height(600)
+            page.wait_for_timeout(800)
+            shot(page, "timeline", readme=True)
+            app.tl.panel.set_height(PANEL_HEIGHT)
+            page.set_viewport_size({"width": 1280, "height": 800})
+
+            # ---- hotkeys: transport
+            blur(page)
+            for key, want in (("Home", 0), ("End", nf - 1), ("ArrowLeft", nf - 2), ("ArrowRight", nf - 1)):
+                page.keyboard.press(key)
+                wait_until(lambda w=want: app.frame_slider.value == w, WAIT, f"{key} -> frame {want}")
+            page.keyboard.press("Home")
+            wait_until(lambda: app.frame_slider.value == 0, WAIT, "Home")
+            page.keyboard.press(" ")
+            wait_until(lambda: app.frame_shown != 0 or app.frame_slider.value != 0, WAIT, "Space: playback")
+            page.keyboard.press(" ")
+            wait_until(lambda: not app.playing and not app._play_thread.is_alive(), WAIT, "Space: pause")
+
+            # ---- four more edits with keys (K, paste, duplicate, Delete), then five undos and redos:
+            # the timeline file returns byte for byte to each state it came from
+            def key_edit(keys: list[str], what: str) -> None:
+                n = len(studio.history.done)
+                for k in keys:
+                    page.keyboard.press(k)
+                wait_until(lambda: len(studio.history.done) == n + 1, WAIT, what)
+                states.append(tl_file.read_bytes())
+
+            page.keyboard.press("Home")
+            page.keyboard.press("ArrowRight")
+            wait_until(lambda: app.frame_slider.value == 1, WAIT, "frame 1")
+            key_edit(["k"], "K at frame 1")
+            page.keyboard.press("Control+c")
+            wait_until(lambda: app.tl.clipboard is not None, WAIT, "copy")
+            page.keyboard.press("End")
+            wait_until(lambda: app.frame_slider.value == nf - 1, WAIT, "End")
+            key_edit(["Control+v"], "paste at the last frame")
+            page.keyboard.press("ArrowLeft")
+            wait_until(lambda: app.frame_slider.value == nf - 2, WAIT, "frame nf-2")
+            key_edit(["Control+d"], "duplicate")
+            key_edit(["Delete"], "Delete")
+            assert len(studio.keyframes) == 6 and len(set(states)) == 5
+            for k in range(5, 0, -1):
+                page.keyboard.press("Control+z")
+                wait_until(
+                    lambda k=k: tl_file.read_bytes() == states[k - 1],
+                    WAIT,
+                    lambda k=k: f"undo to state {k - 1} (history {studio.history.labels()})",
+                )
+            for k in range(1, 6):
+                page.keyboard.press("Control+Shift+z")
+                wait_until(
+                    lambda k=k: tl_file.read_bytes() == states[k],
+                    WAIT,
+                    lambda k=k: f"redo to state {k} (history {studio.history.labels()})",
+                )
+            wait_until(
+                lambda: job_finished(studio.sim_job) and not app._resim_pending, 300, "the last re-simulation"
+            )
+            assert studio.sim_job.state == "done", studio.sim_job.message
+
+            # ---- the shortcut list in the panel
+            page.get_by_role("tab", name="Shortcuts").click()
+            page.wait_for_function(
+                "() => document.body.innerText.includes('Ctrl+Shift+Z')", timeout=WAIT * 1000
+            )
+            shot(page, "shortcuts")
+            page.get_by_role("tab", name="Timeline").click()
+
+            # ---- play a little with the transport buttons, then pause
             page.get_by_role("button", name="Play").click()
-            wait_until(lambda: app.frame_shown != 3, WAIT, "playback")
+            wait_until(lambda: app.playing, WAIT, "playback")
             page.get_by_role("button", name="Pause").click()
             wait_until(lambda: not app._play_thread.is_alive(), WAIT, "pause")
 
@@ -388,12 +572,13 @@ def test_viewer_end_to_end(tmp_path):
             connect(page, port)
             # the panel's texts may render a little after the scene: wait for them, then assert
             page.wait_for_function(
-                "() => document.body.innerText.includes('jelly/crust')"
-                " && document.body.innerText.includes('2 keyframes')",
+                "(n) => document.body.innerText.includes('jelly/crust')"
+                " && document.body.innerText.includes(n + ' keyframes')",
+                arg=str(len(studio.keyframes)),
                 timeout=WAIT * 1000,
             )
             assert "jelly/crust" in page.inner_text("body")
-            assert "2 keyframes" in page.inner_text("body")
+            assert f"{len(studio.keyframes)} keyframes" in page.inner_text("body")
             browser.close()
     finally:
         app.close()

@@ -5,8 +5,6 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import numpy as np
-
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
 
 TINY_SCENE = """\
@@ -47,41 +45,4 @@ def tiny_scene(folder: Path, duration: float = 0.25, grid: int = 20, two_objects
     return p
 
 
-class FakeSim:
-    """Moves every particle with its velocity plus the control's impulses and gravity (no grid):
-    enough for the rollout loop, the checkpoints and the viewer's wiring."""
-
-    def __init__(self, particles, fields, scene, **_):
-        self.x = particles.x.astype(np.float64).copy()
-        self.v = np.zeros_like(self.x)
-        self.n = len(self.x)
-        self.steps = 0
-        self.built = {"backend": "fake"}
-        self.object = particles.object
-        self.n_obj = len(particles.object_names)
-
-    def max_dt(self, control) -> float:
-        return 1.0 / 96.0
-
-    def step(self, c, dt) -> None:
-        self.v += c.impulse + dt * (np.asarray(c.gravity)[None] + c.accel)
-        self.v[c.pinned] = 0.0
-        self.x += dt * self.v
-        self.steps += 1
-
-    def get_state(self) -> dict:
-        return {"x": self.x.copy(), "v": self.v.copy()}
-
-    def set_state(self, s: dict) -> None:
-        self.x, self.v = s["x"].copy(), s["v"].copy()
-
-    def positions(self):
-        return self.x.astype(np.float32)
-
-    def finite(self) -> bool:
-        return bool(np.isfinite(self.x).all())
-
-    def contacts(self):
-        from engine.control import ContactInfo
-
-        return ContactInfo(ground=np.zeros(self.n_obj, bool), touching=[set() for _ in range(self.n_obj)])
+from tests.conftest import FakeSim  # noqa: E402,F401  (the one fake simulation of the tests)
