@@ -31,12 +31,10 @@ def cmd_validate(args) -> int:
         if scene is None:
             problems = list(problems)
         else:
-            from app.viewer.files import load_paint, paint_path, scene_with_painted
+            from engine.paint import scene_with_paint
             from timeline.loader import read_timeline
 
-            paint = load_paint(paint_path(scene.path))  # painted parts are targets too
-            if paint is not None:
-                scene = scene_with_painted(scene, paint.painted)
+            scene, _ = scene_with_paint(scene)  # painted parts are targets too
             _, tl_problems, tl_warnings = read_timeline(args.timeline, scene)
             problems = list(problems) + list(tl_problems)
             for w in tl_warnings:
@@ -176,10 +174,29 @@ def build_parser() -> argparse.ArgumentParser:
         "run_export",
     )
     _add_lazy(
-        sub, "bench", "accuracy, stability and speed reports", "app.bench", "add_bench_args", "run_bench"
+        sub, "bench", "accuracy, stability, speed, fill reports", "app.bench", "add_bench_args", "run_bench"
+    )
+    _add_lazy(
+        sub,
+        "mesh",
+        "what the tool sees in a mesh file, and scene lines",
+        "app.mesh_cmd",
+        "add_mesh_args",
+        "run_mesh",
     )
     _add_lazy(sub, "train", "train the physics predictor", "app.predictor.cli", "add_train_args", "run_train")
     _add_lazy(sub, "eval", "evaluate the physics predictor", "app.predictor.cli", "add_eval_args", "run_eval")
+    _add_lazy(
+        sub, "sweep", "variants of a scene as Ray tasks", "app.sweep", "add_sweep_args", "run_sweep_cmd"
+    )
+    _add_lazy(
+        sub,
+        "generate",
+        "video from a rollout's control video through diffusers' Wan VACE pipeline",
+        "app.generate.cli",
+        "add_generate_args",
+        "run_generate",
+    )
     return ap
 
 

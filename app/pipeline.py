@@ -1,4 +1,6 @@
-"""The headless pipeline behind `predict` and `simulate`: scene -> particles -> fields -> rollout."""
+"""The headless pipeline behind `predict` and `simulate`: scene -> particles -> fields.
+
+The rollout and its files are the run service (app/run.py); ``simulate`` is re-exported here."""
 
 from __future__ import annotations
 
@@ -7,7 +9,6 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -20,7 +21,8 @@ from engine.particles import fill_scene
 from engine.scene import Scene
 from engine.yamlio import InputError, Problem
 
-from .io import write_json_atomic, write_npz_atomic
+from .io import write_npz_atomic
+from .run import simulate, write_last_good_state, write_rollout  # noqa: F401  (the run service, re-exported)
 
 log = logging.getLogger("physchoreo")
 logging.getLogger("trimesh").setLevel(logging.ERROR)
@@ -34,8 +36,10 @@ class Prepared:
     timings: dict
 
 
-def prepare(scene: Scene | str | Path) -> Prepared:
-    """Load meshes and fill particles."""
+def prepare(scene: Scene | str | Path, timeline=None, progress=None) -> Prepared:
+    """Load meshes and fill particles (timeline: its impulses and accelerations widen the fitted
+    domain; progress: engine.particles.fill_scene's callback (fraction, what) -> False to cancel,
+    None for a bar on stderr when the fill runs long)."""
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     t0 = time.perf_counter()
@@ -46,30 +50,43 @@ def prepare(scene: Scene | str | Path) -> Prepared:
         except MeshError as exc:
             raise InputError([Problem(str(scene.path), None, f"objects[{i}].mesh", str(exc))]) from None
     t1 = time.perf_counter()
-    particles = fill_scene(scene, meshes)
+    particles = fill_scene(scene, meshes, timeline=timeline, progress=progress)
     scene = _apply_paint_sidecar(scene, particles)
     t2 = time.perf_counter()
     if particles.n > scene.sim.max_particles:
-        raise InputError(
-            [
-                Problem(
-                    str(scene.path),
-                    None,
-                    "sim.grid",
-                    f"the scene fills {particles.n} particles, more than sim.max_particles = "
-                    f"{scene.sim.max_particles}; lower sim.grid or raise sim.max_particles",
-                )
-            ]
-        )
+        raise InputError([_too_many_particles(scene, particles)])
     for w in particles.warnings:
         print(f"warning: {w}", file=sys.stderr)
     return Prepared(scene, meshes, particles, {"mesh_s": t1 - t0, "fill_s": t2 - t1})
 
 
+def _too_many_particles(scene: Scene, particles: ParticleSet) -> Problem:
+    """The max_particles refusal, naming what to change: the explicit sim.spacing or sim.grid
+    (leaving both out lets the spacing follow the objects' sizes, within the limit), else the
+    objects' sizes."""
+    sim = scene.sim
+    head = (
+        f"the scene fills {particles.n} particles at spacing {particles.spacing * 1000:.3g} mm, more "
+        f"than sim.max_particles = {sim.max_particles}"
+    )
+    auto = "or leave sim.spacing and sim.grid out (the spacing then follows the objects' sizes)"
+    if sim.spacing:
+        field, fix = "sim.spacing", f"raise sim.spacing, {auto}, or raise sim.max_particles"
+    elif not sim.fit_spacing:
+        field, fix = "sim.grid", f"lower sim.grid, {auto}, or raise sim.max_particles"
+    else:
+        field = "sim.max_particles"
+        fix = (
+            "give the objects smaller sizes (size or scale), set a larger sim.spacing, "
+            "or raise sim.max_particles"
+        )
+    return Problem(str(scene.path), None, field, f"{head}; {fix}")
+
+
 def _apply_paint_sidecar(scene: Scene, particles: ParticleSet) -> Scene:
     """Parts painted in the viewer (SCENE.paint.npz beside the scene) become real parts here too,
     so `simulate`, `predict` and timelines see them as the viewer does."""
-    from app.viewer.files import apply_paint, load_paint, paint_path, scene_with_painted
+    from engine.paint import apply_paint, load_paint, paint_path, scene_with_painted
 
     paint = load_paint(paint_path(scene.path))
     if paint is None:
@@ -171,134 +188,3 @@ def predict(scene_path: str | Path, out: str | Path, arch=None, checkpoint=None)
     )
     write_npz_atomic(out, **arrays)  # type: ignore[arg-type]  # keys never include 'compressed'
     return arrays
-
-
-def _progress_bar(n_frames: int, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return None
-    bar = tqdm(total=n_frames - 1, unit="frame", file=sys.stderr, leave=False, dynamic_ncols=True)
-
-    def cb(frame: int, total: int) -> None:
-        bar.n = frame
-        bar.refresh()
-        if frame >= total - 1:
-            bar.close()
-
-    return cb
-
-
-def write_rollout(out_dir: Path, ps: ParticleSet, res) -> None:
-    """trajectory.npz per INTERFACES.md (atomic)."""
-    write_npz_atomic(
-        out_dir / "trajectory.npz",
-        positions=np.asarray(res.positions, np.float32),
-        times=np.asarray(res.times, np.float64),
-        object=ps.object.astype(np.int32),
-        object_names=np.array(ps.object_names),
-        part=ps.part.astype(np.int32),
-        part_names=np.array(ps.part_names),
-        surface=ps.surface.astype(bool),
-        material=np.asarray(res.material, np.int8),
-        material_names=np.array(MATERIALS),
-        E=np.asarray(res.E, np.float32),
-        nu=np.asarray(res.nu, np.float32),
-        rho=np.asarray(res.rho, np.float32),
-    )
-
-
-def write_last_good_state(path: Path, last_good) -> None:
-    """The NaN guard's dump: the last finite solver state (arrays) and its frame index."""
-    frame, sim_state, _ctrl_state = last_good
-    arrays = {k: np.asarray(v) for k, v in sim_state.items() if isinstance(v, np.ndarray)}
-    write_npz_atomic(path, frame=np.int32(frame), **arrays)  # type: ignore[arg-type]  # state keys only
-
-
-def simulate(
-    scene_path: str | Path,
-    out_dir: str | Path,
-    timeline_path: str | Path | None = None,
-    fields_path: str | Path | None = None,
-    arch: str | None = None,
-    progress: bool = False,
-) -> dict:
-    """`physchoreo simulate`: writes trajectory.npz and report.json; returns the report."""
-    t_start = time.perf_counter()
-    out_dir = Path(out_dir)
-    scene = load_scene(scene_path)
-    timeline = None
-    if timeline_path is not None:
-        from timeline.loader import load_timeline
-
-        timeline = load_timeline(timeline_path, scene)
-        for w in getattr(timeline, "warnings", ()) or ():
-            print(f"warning: {w}", file=sys.stderr)
-    prep = prepare(scene)
-    ps = prep.particles
-    t0 = time.perf_counter()
-    fields, _ = fields_for(prep, fields_path)
-    t_predict = time.perf_counter() - t0
-
-    from engine.control import StaticController
-    from engine.rollout import rollout
-    from engine.simulation import make_simulation
-
-    extra_materials = set()
-    if timeline is not None:
-        extra_materials = set(timeline.materials_used())
-    t0 = time.perf_counter()
-    sim = make_simulation(ps, fields, scene, materials_used=extra_materials, arch=arch or scene.sim.arch)
-    t_build = time.perf_counter() - t0
-    controller: Any
-    if timeline is not None:
-        from timeline.schedule import TimelineController
-
-        controller = TimelineController(timeline, ps, fields, scene)
-    else:
-        controller = StaticController(ps, fields, scene)
-    res = rollout(
-        sim,
-        controller,
-        scene.sim.duration,
-        scene.sim.fps,
-        progress=_progress_bar(scene.sim.n_frames, progress),
-    )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_rollout(out_dir, ps, res)
-    if res.diverged and getattr(res, "last_good_state", None):
-        write_last_good_state(out_dir / "last_good_state.npz", res.last_good_state)
-    stats = dict(res.stats)
-    report = {
-        "scene": str(scene.path),
-        "timeline": str(Path(timeline_path).resolve()) if timeline_path else None,
-        "frames": int(len(res.times)),
-        "particles": int(ps.n),
-        "grid": int(scene.sim.grid),
-        "c_max": scene.sim.c_max,
-        "bound": scene.sim.bound,
-        "cfl": scene.sim.cfl,
-        "spacing": float(ps.spacing),
-        "domain": ps.domain.tolist() if ps.domain is not None else None,
-        "wall_s": float(time.perf_counter() - t_start),
-        "compile_s": float(stats.get("compile_s", 0.0)),
-        "sim_wall_s": float(stats.get("wall_s", 0.0)),
-        "predict_s": float(t_predict),
-        "fill_s": float(prep.timings["fill_s"]),
-        "build_s": float(t_build),
-        "steps": int(stats.get("steps", 0)),
-        "dt_min": stats.get("dt_min"),
-        "dt_max": stats.get("dt_max"),
-        "scale_min": stats.get("scale_min"),
-        "diverged": res.diverged if res.diverged else False,
-        "backend": sim.built.get("backend", "cpu") if hasattr(sim, "built") else "cpu",
-        "built": getattr(sim, "built", {}),
-        "warnings": list(ps.warnings),
-        "events": list(getattr(controller, "events", []) or []),
-    }
-    for k, v in stats.items():
-        report.setdefault(k, v)
-    write_json_atomic(out_dir / "report.json", report)
-    return report

@@ -151,3 +151,68 @@ def test_painted_parts_from_the_viewer_sidecar_are_parts_everywhere(tmp_path):
     tl = tmp_path / "tl.yaml"
     tl.write_text("keyframes:\n  - {t: 0.1, target: cube/top, set: {E: 1e5}}\n")
     assert main(["validate", str(scene), "--timeline", str(tl)]) == 0
+
+
+def test_simulate_timeline_may_target_a_painted_part(tmp_path):
+    """The paint sidecar is read before the timeline: a keyframe on a painted part runs."""
+    from app import pipeline
+    from app.viewer.files import paint_path, save_paint
+
+    scene = small_scene(tmp_path, duration=0.1)
+    ps = pipeline.prepare(scene).particles
+    top = ps.x[:, 2] > np.median(ps.x[:, 2])
+    part = np.where(top, len(ps.part_names), ps.part)
+    save_paint(paint_path(scene), ps.x, part, [*ps.part_names, "cube/top"], {"cube/top": "hard candy"})
+    tl = tmp_path / "tl.yaml"
+    tl.write_text("keyframes:\n  - {t: 0.0, target: cube/top, set: {E: 1e5}, tau: 0}\n")
+    rep = pipeline.simulate(scene, tmp_path / "out", timeline_path=tl)
+    z = np.load(tmp_path / "out" / "trajectory.npz")
+    assert list(z["part_names"]) == ["cube/body", "cube/top"]
+    sel = z["part"] == 1
+    assert np.allclose(z["E"][-1, sel], 1e5) and np.allclose(z["E"][-1, ~sel], 2e4)
+    assert [e["index"] for e in rep["events"]] == [0]
+
+
+def test_run_service_checkpoints_resimulation_and_one_report(tmp_path):
+    """The viewer's path through the run service: a checkpointed rollout, then an edit that
+    re-simulates from the checkpoint before it; the report has every key of both callers."""
+    from app import pipeline
+    from app.run import build_report, run_rollout, write_run
+    from timeline.loader import load_timeline
+
+    scene_path = small_scene(tmp_path, duration=0.25)
+    prep = pipeline.prepare(scene_path)
+    fields, _ = pipeline.fields_for(prep)
+    tl1, tl2 = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    tl1.write_text("keyframes:\n  - {t: 0.2, target: cube, impulse: [0, 0, 1]}\n")
+    tl2.write_text("keyframes:\n  - {t: 0.125, target: cube, impulse: [0, 0, 1]}\n")
+    a = run_rollout(prep.scene, prep.particles, fields, load_timeline(tl1, prep.scene), checkpoints=True)
+    assert a.store is not None and a.start_frame == 0 and len(a.result.times) == 7
+    first = a.result.positions.copy()
+    seen = []
+    b = run_rollout(
+        prep.scene,
+        prep.particles,
+        fields,
+        load_timeline(tl2, prep.scene),
+        sim=a.sim,
+        store=a.store,
+        on_sim=seen.append,
+    )
+    assert seen == [a.sim] and b.build_s == 0.0
+    assert b.start_frame == 3  # the last checkpoint at or before t = 0.125 s (frame 3)
+    assert np.array_equal(b.result.positions[:4], first[:4])
+    assert not np.allclose(b.result.positions[-1], first[-1])
+    rep = build_report(prep.scene, prep.particles, b, timeline_path=tl2, source="physchoreo view")
+    for k in (
+        "wall_s", "compile_s", "steps", "dt_min", "dt_max", "particles", "grid", "c_max",
+        "scale_min", "diverged", "backend", "walls", "built", "cfl", "events", "warnings",
+        "resimulated_from_frame", "checkpoint_every", "checkpoint_mb", "source", "spacing",
+        "bound", "timeline", "scene", "frames", "last_good_state",
+    ):  # fmt: skip
+        assert k in rep, k
+    assert rep["resimulated_from_frame"] == 3 and rep["checkpoint_every"] == 1
+    assert rep["events"] and rep["events"][0]["index"] == 0
+    out = write_run(tmp_path / "run", prep.particles, b, rep)
+    assert np.load(out / "trajectory.npz")["positions"].shape[0] == 7
+    assert json.loads((out / "report.json").read_text())["source"] == "physchoreo view"
