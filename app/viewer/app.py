@@ -83,6 +83,7 @@ class ViewerApp:
         self._paint_cbs: list[Any] = []
         self._stop = threading.Event()
         self.last_error = ""
+        self.notices: list[tuple[str, str]] = []  # (title, body) of every notification sent
         self.frame_switches: list[float] = []  # server-side time to issue each frame switch (s)
         studio.on_job_end = self._on_job_end
         studio.on_frame = self._on_frame
@@ -127,8 +128,14 @@ class ViewerApp:
             shadow_opacity=0.0,
             position=(center[0], center[1], 0.0),
         )
+        self._add_particle_nodes()
+
+    def _add_particle_nodes(self) -> None:
+        """The meshes (hidden), the rest particles and the selection of the Studio's particles."""
         from .colors import palette
 
+        st, sv = self.studio, self.server
+        ps = st.particles
         self.mesh_nodes = []
         pal = palette(len(st.mesh_part_names))
         k = 0
@@ -141,7 +148,7 @@ class ViewerApp:
                         np.asarray(m.faces, np.uint32),
                         color=tuple(int(c) for c in pal[k % len(pal)]),
                         opacity=0.25,
-                        visible=False,
+                        visible=bool(getattr(getattr(self, "show_meshes", None), "value", False)),
                         cast_shadow=False,
                         receive_shadow=False,
                     )
@@ -202,6 +209,16 @@ class ViewerApp:
             self.last_error = text
         self.msg.content = ("**Error:** " if error else "") + text
         self.status.content = self._status_text()
+
+    def _notify(self, title: str, body: str, color: str | None = None) -> None:
+        """A notification on every open page (kept in ``notices`` for the tests; a page that
+        opens later sees the message in the panels)."""
+        self.notices.append((title, body))
+        for client in list(self.server.get_clients().values()):
+            try:
+                client.add_notification(title, body, auto_close_seconds=15.0, color=color)
+            except Exception:  # noqa: BLE001  (a page that went away)
+                traceback.print_exc()
 
     def _guard(self, fn):
         """Wrap a callback: user errors are shown, never raised into viser."""
@@ -599,7 +616,7 @@ class ViewerApp:
     def _build_simulate(self, gui) -> None:
         st = self.studio
         sim = st.base_scene.sim
-        gui.add_markdown(f"{sim.duration:g} s at {sim.fps:g} fps ({sim.n_frames} frames), grid {sim.grid}")
+        self.sim_info_md = gui.add_markdown(self._sim_info_text())
         self.sim_btn = gui.add_button("Simulate", color="green")
         self.cancel_btn = gui.add_button("Cancel", disabled=True, color="red")
         self.sim_bar = gui.add_progress_bar(0.0, animated=False)
@@ -612,6 +629,12 @@ class ViewerApp:
             hint="how c_max bounds stiffness: shared scales every deformable E by one factor "
             "(the paper's rule); clamp scales only the particles faster than c_max",
         )
+        with gui.add_folder("Scene file", expand_by_default=False):
+            self.reload_btn = gui.add_button(
+                "Reload scene", hint="read the scene file again and fill it (meshes, sizes, spacing)"
+            )
+            self.fill_bar = gui.add_progress_bar(0.0, visible=False)
+            self.fill_md = gui.add_markdown("")
         self.show_rest = gui.add_checkbox("Show rest particles", True)
         self.surface_only = gui.add_checkbox(
             "Surface particles only",
@@ -641,10 +664,64 @@ class ViewerApp:
         def _(_e) -> None:
             st.cancel()
             st.cancel(st.export_job)
+            st.cancel(st.fill_job)
+
+        @self.reload_btn.on_click
+        @self._guard
+        def _(_e) -> None:
+            self.start_reload()
 
         @self.show_rest.on_update
         def _(_e) -> None:
             self._update_rest_visibility()
+
+    def _sim_info_text(self) -> str:
+        st = self.studio
+        sim, ps = st.base_scene.sim, st.particles
+        rep = st.last_report or {}
+        grid = f", grid {rep['grid']} cells" if rep.get("grid") else ""
+        return (
+            f"{sim.duration:g} s at {sim.fps:g} fps ({sim.n_frames} frames), {ps.n} particles at "
+            f"{ps.spacing * 1000:.3g} mm{grid}"
+        )
+
+    def start_reload(self) -> Any:
+        """Fill the scene file again in the background: the progress bar and Cancel show it; the
+        particles are replaced once the fill is complete."""
+        job = self.studio.reload()
+        self.playing = False
+        self.reload_btn.disabled = self.sim_btn.disabled = True
+        self.cancel_btn.disabled = False
+        self.fill_bar.value, self.fill_bar.visible = 0.0, True
+        self.fill_md.content = "filling…"
+        return job
+
+    def _after_reload(self) -> None:
+        """New particles (a reload): new scene nodes, no rollout, every panel from the Studio."""
+        st = self.studio
+        with self._frame_lock, self.server.atomic():
+            for node in [*self.frame_nodes, *self.lod_nodes, *self.mesh_nodes, self.rest_node, self.sel_node]:
+                node.remove()
+            self.frame_nodes, self.lod_nodes = [], []
+            self._frames_of, self.frame_shown, self._full_on, self._lod_on = None, -1, -1, -1
+            self._frame_cols, self._node_idx, self._node_surf = [], slice(None), None
+            self._streamed_now, self._streamed_stale = set(), set()
+            self._add_particle_nodes()
+        names = st.particles.object_names
+        self.obj_dd.options = names
+        self.obj_prompt.value = st.object_prompts.get(self.obj_dd.value) or ""
+        self.kf_contact.options = ("ground", *names)
+        if st.base_scene.sim.bound in self.bound_dd.options:
+            self.bound_dd.value = st.base_scene.sim.bound
+        self.tl.set_frames(st.base_scene.sim.n_frames)
+        self.sim_md.content = "not simulated yet"
+        self.sim_bar.value = 0.0
+        self.sim_info_md.content = self._sim_info_text()
+        self.predict_md.content = f"Predictor: {st.predictor_name}"
+        self._show_selection()
+        self._after_parts_change()
+        self.refresh_keyframes()
+        self._update_rest_visibility()
 
     def _start_sim(self) -> None:
         self.playing = False
@@ -652,7 +729,7 @@ class ViewerApp:
             self._streamed_stale |= self._streamed_now
             self._streamed_now = set()
         self.studio.simulate()
-        self.sim_btn.disabled = True
+        self.sim_btn.disabled = self.reload_btn.disabled = True
         self.cancel_btn.disabled = False
         self.sim_md.content = "running…"
 
@@ -675,17 +752,29 @@ class ViewerApp:
             for job, bar, md in (
                 (self.studio.sim_job, self.sim_bar, self.sim_md),
                 (self.studio.export_job, self.exp_bar, self.exp_md),
+                (self.studio.fill_job, self.fill_bar, self.fill_md),
             ):
                 if job.running:
                     bar.value = 100.0 * job.progress
                     md.content = f"running: {job.message}"
 
     def _on_job_end(self, job: Job) -> None:
-        if job.kind == "simulate":
+        st = self.studio
+        if job.kind == "fill":
+            self._on_fill_end(job)
+        elif job.kind == "simulate":
             self.sim_btn.disabled = False
+            self.reload_btn.disabled = False
             self.cancel_btn.disabled = True
             self.sim_bar.value = 100.0 * job.progress
-            self.sim_md.content = f"{job.state}: {job.message} ({job.finished - job.started:.1f} s)"
+            text = f"{job.state}: {job.message} ({job.finished - job.started:.1f} s)"
+            walls = st.wall_warning if job.state in ("done", "diverged") else None
+            if walls:
+                text += f"\n\n**Warning:** {walls}"
+            self.sim_md.content = text
+            self.sim_info_md.content = self._sim_info_text()
+            if walls:
+                self._notify("Particles reached the domain walls", walls, color="yellow")
             if job.state in ("done", "diverged"):
                 self._upload_frames(from_frame=job.start_frame)
                 self.tl.refresh_lanes()  # contact events: where they fired in this rollout
@@ -700,6 +789,21 @@ class ViewerApp:
             self.exp_md.content = f"{job.state}: {job.message}"
             self._refresh_downloads()
         self.status.content = self._status_text()
+
+    def _on_fill_end(self, job: Job) -> None:
+        self.sim_btn.disabled = self.reload_btn.disabled = False
+        self.cancel_btn.disabled = True
+        self.fill_bar.visible = False
+        self.fill_md.content = f"{job.state}: {job.message} ({job.finished - job.started:.1f} s)"
+        if job.state == "done":
+            self._after_reload()
+            self._say(f"scene reloaded: {job.message}")
+        elif job.state == "cancelled":
+            self._say(job.message)
+            self._notify("Fill cancelled", job.message)
+        else:
+            self._say(f"reload failed: {job.message}", error=True)
+            self._notify("Reload failed", job.message, color="red")
 
     def _upload_frames(self, from_frame: int = 0) -> None:
         """One point cloud per frame, all hidden but the current one. When only the colour mode
@@ -966,13 +1070,28 @@ def make_app(studio: Studio, host: str = "127.0.0.1", port: int = 8080) -> Viewe
 
 
 def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
-    """`physchoreo view`: load, print the URL, serve until Ctrl-C."""
+    """`physchoreo view`: check the scene, start the server and print the URL, fill the scene in
+    the background (the page shows a progress bar and Cancel meanwhile), then serve the Studio
+    until Ctrl-C. A scene that cannot be loaded ends with its problems (exit 2)."""
+    import viser
+
+    from engine.loader import load_scene
+
+    from .loading import LoadingScreen
+
     print(f"loading {scene_path} …", flush=True)
-    studio = Studio(scene_path, timeline)
-    app = make_app(studio, host=host, port=port)
+    load_scene(scene_path)  # a bad scene file: its problems, before any server starts
+    server = viser.ViserServer(host=host, port=port, label="PhysChoreo Studio", verbose=False)
+    app = None
     try:
         shown = "127.0.0.1" if host in ("127.0.0.1", "localhost") else host
-        print(f"PhysChoreo Studio: http://{shown}:{app.server.get_port()}  (Ctrl-C to stop)", flush=True)
+        print(f"PhysChoreo Studio: http://{shown}:{server.get_port()}  (Ctrl-C to stop)", flush=True)
+        loader = LoadingScreen(server, scene_path, timeline)
+        loader.start()
+        studio = loader.wait()
+        loader.remove()
+        app = ViewerApp(studio, server)
+        # (the initial camera it sets is sent to pages already open too)
         print(f"  scene {studio.scene_path}", flush=True)
         print(f"  timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
         while True:
@@ -980,8 +1099,9 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
     except KeyboardInterrupt:
         pass
     finally:
-        app.close()
-        app.server.stop()
+        if app is not None:
+            app.close()
+        server.stop()
     return 0
 
 

@@ -119,8 +119,11 @@ class Studio(SelectionMixin, EditsMixin, JobsMixin):
         autosave: bool = True,
         arch: str | None = None,
         out_dir: str | Path | None = None,
+        prep: Any = None,
     ):
-        from app.pipeline import prepare
+        """``prep``: the scene's app.pipeline.Prepared when the caller filled it already (the
+        viewer fills in a background thread with a progress bar, jobs.fill_scene_files); else
+        the scene is filled here."""
         from engine.loader import load_scene
 
         self.lock = threading.RLock()
@@ -142,21 +145,49 @@ class Studio(SelectionMixin, EditsMixin, JobsMixin):
         if predictor is None:
             predictor, _ = default_predictor()
         self._predict_object = predictor
-        self.prep = prepare(self.base_scene)
-        self.particles: ParticleSet = self.prep.particles
-        self.mesh_part_names = list(self.particles.part_names)
-        self.painted: dict[str, str] = {}
-        self.object_prompts: dict[str, str | None] = {o.name: o.prompt for o in self.base_scene.objects}
-        self.part_prompts: dict[str, str] = {}
-        from engine.assemble import part_specs
-
-        for name, spec in zip(
-            self.particles.part_names, part_specs(self.base_scene, self.particles), strict=True
-        ):
-            self.part_prompts[name] = spec.prompt or ""
-        self.selection = np.zeros(0, np.int64)
         self.messages: list[str] = []
         self.saves: dict[str, int] = {"scene": 0, "paint": 0, "timeline": 0}
+        self.version = 0  # bumps on every change of particles' labels or fields
+        self.sim_job = Job("simulate")
+        self.export_job = Job("export")
+        self.fill_job = Job("fill")
+        self.exports: dict[str, Path] = {}
+        #: called (from the job's thread) when a background job ends; the GUI sets it
+        self.on_job_end: Callable[[Job], None] | None = None
+        #: called (from the simulate thread) with each frame as soon as it is computed
+        self.on_frame: Callable[[int, np.ndarray], None] | None = None
+        if prep is None:
+            from .jobs import fill_scene_files
+
+            prep = fill_scene_files(self.base_scene, self.timeline_path, None)
+        self._adopt(self.base_scene, prep)
+
+    def _adopt(self, scene: Scene, prep: Any) -> None:
+        """Take the particles of a complete fill of `scene` (``prep``: app.pipeline.Prepared):
+        parts, prompts, paint and keyframes from the files, fresh predictions, no rollout, a new
+        history. On an error the Studio is left as it was."""
+        saved = dict(self.__dict__)
+        try:
+            with self.lock:
+                self._adopt_now(scene, prep)
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            raise
+
+    def _adopt_now(self, scene: Scene, prep: Any) -> None:
+        from engine.assemble import part_specs
+
+        self.base_scene = scene
+        self.prep = prep
+        self.particles: ParticleSet = prep.particles
+        self.mesh_part_names = list(self.particles.part_names)
+        self.painted: dict[str, str] = {}
+        self.object_prompts: dict[str, str | None] = {o.name: o.prompt for o in scene.objects}
+        self.part_prompts: dict[str, str] = {}
+        for name, spec in zip(self.particles.part_names, part_specs(scene, self.particles), strict=True):
+            self.part_prompts[name] = spec.prompt or ""
+        self.selection = np.zeros(0, np.int64)
         self.history = UndoStack()
         self._edit_depth = 0
         self._load_paint()
@@ -168,7 +199,6 @@ class Studio(SelectionMixin, EditsMixin, JobsMixin):
         self._pred_sig: dict[str, str] = {}
         self.fields: Fields = None  # type: ignore[assignment]  # set by predict() just below
         self.predicted_objects: list[str] = []
-        self.version = 0  # bumps on every change of particles' labels or fields
         self.predict()
         # rollout
         self.result: Any = None
@@ -176,13 +206,8 @@ class Studio(SelectionMixin, EditsMixin, JobsMixin):
         self._sim: Any = None
         self._sim_key: tuple | None = None
         self.last_resim_frame: int | None = None
-        self.sim_job = Job("simulate")
-        self.export_job = Job("export")
-        self.exports: dict[str, Path] = {}
-        #: called (from the job's thread) when a background job ends; the GUI sets it
-        self.on_job_end: Callable[[Job], None] | None = None
-        #: called (from the simulate thread) with each frame as soon as it is computed
-        self.on_frame: Callable[[int, np.ndarray], None] | None = None
+        self.last_report: dict | None = None
+        self.wall_warning: str | None = None
 
     @property
     def predictor_name(self) -> str:
