@@ -39,7 +39,9 @@ RIGID_PARTICLES_PER_OBJECT = 10
 #: Spacing from the objects: the most particles it aims for (coarser spacing above it).
 AUTO_PARTICLES = 100_000
 #: Inside queries per fast-winding-number call (progress and cancel are checked between calls).
-FWN_CHUNK = 250_000
+#: libigl holds Python's lock during a call, so this also bounds how long a viewer thread waits:
+#: 50k points keep pauses near 0.2 s here for ~10% more fill time than 250k.
+FWN_CHUNK = 50_000
 #: A fill that runs longer than this many seconds shows a progress bar (stderr).
 PROGRESS_DELAY_S = 2.0
 
