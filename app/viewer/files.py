@@ -3,21 +3,7 @@
 Every write is atomic (app.io). Paths a browser asks for are resolved against the scene's folder
 and refused when they leave it (:func:`safe_path`).
 
-Paint sidecar ``SCENE.paint.npz`` (next to ``SCENE.yaml``), written with ``np.savez``:
-
-===================  ==================  ===================================================
-key                  shape, dtype        meaning
-===================  ==================  ===================================================
-``format``           () str              ``"physchoreo-paint-1"``
-``points``           (N, 3) float32      rest positions of the particles when they were painted
-``part``             (N,) int32          part of each particle, index into ``part_names``
-``part_names``       (P,) str            ``object/part`` names (mesh parts and painted parts)
-``painted``          (Q,) str            the parts made by painting, ``object/part``
-``painted_prompts``  (Q,) str            their prompts (mesh parts keep theirs in the YAML)
-===================  ==================  ===================================================
-
-When the scene is refilled with the same particles the labels are used as they are; otherwise each
-particle takes the label of its nearest stored point (same scene, another sampling).
+The paint sidecar's format and reader live in :mod:`engine.paint`; this module writes it.
 """
 
 from __future__ import annotations
