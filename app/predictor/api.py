@@ -16,13 +16,9 @@ import threading
 from pathlib import Path
 
 import numpy as np
-import torch
-from scipy.spatial import cKDTree
 
 from app.predictor import DEFAULT_CHECKPOINT
-from app.predictor.dataset import normalize_points
 from app.predictor.encoders import default_text_encoder
-from app.predictor.train import load_checkpoint, stratified_subset
 
 _LOCK = threading.Lock()
 _MODELS: dict[tuple[str, float], tuple] = {}
@@ -33,6 +29,9 @@ NU_OUT_MAX = 0.499
 BLEND_TEMP = 0.05  # softmax temperature over cosine similarities to material names/synonyms
 BLEND_ALPHA = 1.0  # weight of the lookup at full confidence
 DEFAULT_MODE = "blend"  # "blend" or "model"
+#: In blend mode, parts whose prompt names no material are grounded from object knowledge
+#: (``grounding.ground_prompts``); False gives the phrase lookup alone for every prompt.
+DEFAULT_GROUNDING = True
 LOOKUP_ADJECTIVES = True  # the blend's lookup keys: names and noun synonyms, plus adjective forms
 _LOOKUP: dict[int, tuple] = {}
 
@@ -47,7 +46,7 @@ def _lookup_table(enc) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
             names = lookup_names()
             if LOOKUP_ADJECTIVES:  # "golden", "wooden", "rubbery": material words too
                 names = names + [(a, i) for i, m in enumerate(TABLE) for a in m.adjectives]
-            keys = enc.encode([n for n, _ in names]).astype(np.float32)
+            keys = _material_key_embeddings(enc, [n for n, _ in names])
             mat = np.array([i for _, i in names], dtype=np.int64)
             vals = np.array(
                 [[math.log10(m.center()[0]), m.center()[1], math.log10(m.center()[2])] for m in TABLE]
@@ -56,6 +55,18 @@ def _lookup_table(enc) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
             _LOOKUP.clear()
             _LOOKUP[key] = (keys, mat, vals, tags)
         return _LOOKUP[key]
+
+
+def _material_key_embeddings(enc, names: list[str]) -> np.ndarray:
+    """Embeddings of the material table's names, synonyms and adjectives: one small cache file in
+    the project's cache folder keyed by a hash of those strings (a fresh process reads it instead
+    of running the text encoder)."""
+    import hashlib
+
+    from app.predictor.grounding import _cached_encode
+
+    h = hashlib.sha1("\0".join(names).encode()).hexdigest()[:16]
+    return _cached_encode(enc, names, f"materials_{h}")
 
 
 def lookup_experts(emb: np.ndarray | None, enc=None, temp: float = BLEND_TEMP, sims=None) -> dict:
@@ -257,6 +268,8 @@ def blend(
 
 
 def _load(checkpoint) -> tuple:
+    from app.predictor.train import load_checkpoint
+
     path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
     if not path.exists():
         raise FileNotFoundError(f"predictor checkpoint {path} not found (train one with `physchoreo train`)")
@@ -272,6 +285,8 @@ def _propagate(
     src_x: np.ndarray, src_part: np.ndarray, dst_x: np.ndarray, dst_part: np.ndarray
 ) -> np.ndarray:
     """Index of the nearest source point for each destination point, same known part when possible."""
+    from scipy.spatial import cKDTree
+
     out = cKDTree(src_x).query(dst_x, k=1)[1].astype(np.int64)
     for k in np.unique(dst_part[dst_part >= 0]):
         s = np.nonzero(src_part == k)[0]
@@ -279,6 +294,69 @@ def _propagate(
         if len(s) and len(d):
             out[d] = s[cKDTree(src_x[s]).query(dst_x[d], k=1)[1]]
     return out
+
+
+def network_outputs(
+    x: np.ndarray,
+    pi: np.ndarray,
+    prompts: list[str],
+    g: str,
+    checkpoint=None,
+    seed: int = 0,
+) -> dict:
+    """The network on a point subset: logits (n, 6), val (n, 3) raw, A (n, K), sub (n,) indices
+    into x, xn (N, 3) normalized points, norm. Inputs as ``predict_object`` after its checks."""
+    import torch
+
+    from app.predictor.dataset import normalize_points
+    from app.predictor.train import stratified_subset
+
+    model, seg, norm, _ = _load(checkpoint)
+    enc = default_text_encoder()
+    emb = enc.encode(prompts + [g])
+    os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+    K, N = len(prompts), len(x)
+    xn = normalize_points(x)
+    n = min(model.cfg.n_points, N)
+    rng = np.random.default_rng(seed)
+    sub = stratified_subset(np.where(pi >= 0, pi, K), n, rng) if N > n else np.arange(N)
+    xs = torch.from_numpy(xn[sub]).unsqueeze(0)
+    region = torch.from_numpy(pi[sub]).unsqueeze(0)
+    T = torch.from_numpy(emb[:K]).unsqueeze(0)
+    t0 = torch.from_numpy(emb[K]).unsqueeze(0)
+    mask = torch.ones(1, K, dtype=torch.bool)
+    with torch.no_grad():
+        s = seg(xs) if (seg is not None and model.cfg.use_seg_prior) else None
+        out = model(xs, s, T, mask, t0, region)
+        logits = out["logits"][0].numpy().astype(np.float64)
+        val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
+        A = out["assignment"][0].numpy().astype(np.float32)
+    return {"logits": logits, "val": val, "A": A, "sub": sub, "xn": xn, "norm": norm}
+
+
+def experts(
+    prompts: list[str],
+    global_prompt: str | None,
+    grounding: bool = True,
+    temp: float | None = None,
+) -> tuple[dict, list[dict]]:
+    """(the blend's expert per prompt as ``lookup_prompts`` returns it, per-prompt summary rows).
+
+    With grounding, prompts that name no material get the object-knowledge expert
+    (``grounding.ground_prompts``); prompts that name one keep the phrase lookup."""
+    from app.predictor import grounding as gm
+
+    enc = default_text_encoder()
+    t = BLEND_TEMP if temp is None else temp
+    if grounding:
+        gr = gm.ground_prompts(prompts, global_prompt, enc, temp=t)
+    else:
+        lk = lookup_prompts(prompts, enc, temp=t)
+        gr = [
+            gm.Grounded("text", lk["vals"][j], lk["probs"][j], float(lk["conf"][j]), lk["p"][j])
+            for j in range(len(prompts))
+        ]
+    return gm.as_lookup(gr), gm.summary(gr, prompts)
 
 
 def predict_object(
@@ -291,6 +369,7 @@ def predict_object(
     mode: str | None = None,
     blend_temp: float | None = None,
     blend_alpha: float | None = None,
+    grounding: bool | None = None,
 ) -> dict:
     """Per-point physics of one object.
 
@@ -300,11 +379,14 @@ def predict_object(
     global_prompt: the object's description, or None.
     mode: "blend" (the model mixed with the confidence-weighted text lookup of each point's prompt,
     see ``blend``) or "model" (the network alone); None = DEFAULT_MODE. blend_temp / blend_alpha
-    override BLEND_TEMP / BLEND_ALPHA.
+    override BLEND_TEMP / BLEND_ALPHA. grounding (blend mode; None = DEFAULT_GROUNDING): prompts
+    that name no material are grounded from what the object is (``grounding.py``).
 
     Returns dict: material (N,) int8 (engine.materials.MATERIALS order), E (N,) float32 Pa,
     nu (N,) float32, rho (N,) float32 kg/m^3, assignment (N, K) float32 (rows sum to 1),
-    prompts (list[str], the K prompts used).
+    prompts (list[str], the K prompts used), parts (K dicts: prompt, source ("text", "knowledge",
+    "object material" or "model"), material (TABLE name), model (simulator material),
+    probability, model_probability, alternatives [(name, p), (name, p)], matched).
     """
     x = np.asarray(points, dtype=np.float32)
     if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
@@ -327,28 +409,12 @@ def predict_object(
     if mode not in ("blend", "model"):
         raise ValueError(f"mode must be 'blend' or 'model', got {mode!r}")
 
-    model, seg, norm, _ = _load(checkpoint)
-    enc = default_text_encoder()
-    emb = enc.encode(prompts + [g])
-    os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
-
-    xn = normalize_points(x)
-    n = min(model.cfg.n_points, N)
-    rng = np.random.default_rng(seed)
-    sub = stratified_subset(np.where(pi >= 0, pi, K), n, rng) if N > n else np.arange(N)
-    xs = torch.from_numpy(xn[sub]).unsqueeze(0)
-    region = torch.from_numpy(pi[sub]).unsqueeze(0)
-    T = torch.from_numpy(emb[:K]).unsqueeze(0)
-    t0 = torch.from_numpy(emb[K]).unsqueeze(0)
-    mask = torch.ones(1, K, dtype=torch.bool)
-    with torch.no_grad():
-        s = seg(xs) if (seg is not None and model.cfg.use_seg_prior) else None
-        out = model(xs, s, T, mask, t0, region)
-        logits = out["logits"][0].numpy().astype(np.float64)
-        val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
-        A = out["assignment"][0].numpy().astype(np.float32)
+    net = network_outputs(x, pi, prompts, g, checkpoint, seed)
+    logits, val, A, sub, xn, norm = (net[k] for k in ("logits", "val", "A", "sub", "xn", "norm"))
+    n = len(sub)
     if mode == "blend":
-        lk = lookup_prompts(prompts, enc, temp=BLEND_TEMP if blend_temp is None else blend_temp)
+        use_g = DEFAULT_GROUNDING if grounding is None else bool(grounding)
+        lk, parts = experts(prompts, global_prompt, use_g, blend_temp)
         tag, val = blend(
             logits,
             val,
@@ -360,6 +426,7 @@ def predict_object(
         tag = tag.astype(np.int8)
     else:
         tag = logits.argmax(-1).astype(np.int8)
+        parts = _model_parts(logits, A, prompts)
     nn_idx = _propagate(xn[sub], pi[sub], xn, pi) if N > n else np.arange(N)
     logE, nu, logrho = val[nn_idx, 0], val[nn_idx, 1], val[nn_idx, 2]
     A = A[nn_idx]
@@ -371,7 +438,34 @@ def predict_object(
         "rho": np.power(10.0, logrho).astype(np.float32),
         "assignment": A.astype(np.float32),
         "prompts": prompts,
+        "parts": parts,
     }
+
+
+def _model_parts(logits: np.ndarray, A: np.ndarray, prompts: list[str]) -> list[dict]:
+    """Per-prompt summary of the network alone: its assignment-weighted simulator-model probabilities."""
+    from engine.materials import MATERIALS
+
+    p = np.exp(logits - logits.max(-1, keepdims=True))
+    p /= p.sum(-1, keepdims=True)
+    rows = []
+    for k, pr in enumerate(prompts):
+        w = A[:, k].astype(np.float64)
+        q = (w[:, None] * p).sum(0) / max(w.sum(), 1e-12)
+        order = np.argsort(-q)
+        rows.append(
+            {
+                "prompt": pr,
+                "source": "model",
+                "material": "",
+                "model": MATERIALS[int(order[0])],
+                "probability": float(q[order[0]]),
+                "model_probability": float(q[order[0]]),
+                "alternatives": [(MATERIALS[int(i)], float(q[int(i)])) for i in order[1:3]],
+                "matched": "",
+            }
+        )
+    return rows
 
 
 def describe(result: dict, part_index: np.ndarray | None = None) -> list[dict]:

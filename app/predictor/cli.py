@@ -151,6 +151,12 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
         "--val-samples", type=int, default=400, help="validation samples used to tune the lookup blend"
     )
     p.add_argument(
+        "--knowledge-only",
+        action="store_true",
+        help="recompute only the object-knowledge section (implicit / explicit / counterfactual prompts "
+        "on the train, test and held-out categories of app/predictor/objects.py) of predictor_metrics",
+    )
+    p.add_argument(
         "--no-tune-blend",
         action="store_true",
         help="score the blend with the api.py defaults instead of tuning it on the validation split",
@@ -167,6 +173,12 @@ def run_eval(args) -> int:
             file=sys.stderr,
         )
         return 2
+    if getattr(args, "knowledge_only", False):
+        from app.predictor.evaluate import markdown, run_knowledge_only
+
+        res = run_knowledge_only(Path(args.checkpoint), Path(args.out), seed=args.seed, threads=args.threads)
+        print(markdown(res))
+        return 0
     run_evaluation(
         Path(args.checkpoint),
         Path(args.out),

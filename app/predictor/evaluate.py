@@ -80,6 +80,8 @@ def collect_model(
                 "prompts": [data.ds.strings[i] for i in b["T_idx"].reshape(-1).tolist()],
                 "labels": b["labels"].numpy(),
                 "target": b["target_phys"].numpy(),
+                "globals": [data.ds.strings[int(data.ds.global_idx[i])] for i in idx[s : s + 64]],
+                "n_parts": [int(data.ds.n_parts[i]) for i in idx[s : s + 64]],
             }
         )
     return outs
@@ -93,6 +95,19 @@ def score_collected(
     for o in outs:
         if mode == "model":
             pt, pv = o["logits"].argmax(-1), o["val"]
+        elif mode == "ground":  # the lookup for prompts that name a material, object knowledge else
+            from app.predictor.api import experts
+
+            B, K, _ = o["T"].shape
+            lks = []
+            for b in range(B):
+                pr = o["prompts"][b * K : (b + 1) * K]
+                k = o["n_parts"][b]
+                lk, _ = experts(pr[:k], o["globals"][b], True, temp)
+                # padded prompt slots (beyond the sample's parts) repeat the first part's expert
+                lks.append({key: np.concatenate([v, np.repeat(v[:1], K - k, 0)]) for key, v in lk.items()})
+            lk = {key: np.stack([x[key] for x in lks]) for key in lks[0]}
+            pt, pv = blend(o["logits"], o["val"], o["A"], lk, norm, alpha=alpha)
         else:
             B, K, _ = o["T"].shape
             lk = lookup_prompts(o["prompts"], temp=temp)  # the API's lookup of the prompt strings
@@ -223,7 +238,7 @@ def markdown(res: dict) -> str:
     ]
     head = "| method | Mat.Acc ↑ | log10 E err ↓ | nu err ↓ | log10 rho err ↓ | total ↓ | samples |"
     sep = "| --- | --- | --- | --- | --- | --- | --- |"
-    for split in EVAL_SPLITS:
+    for split in [x for x in EVAL_SPLITS if x in res.get("splits", {})]:
         lines += [f"## {split}", "", head, sep]
         for name, m in res["splits"][split].items():
             lines.append(_fmt_row(name, m))
@@ -305,6 +320,10 @@ def markdown(res: dict) -> str:
                 f"{u['truth_tag']}, {u['truth_E']:.2g}, {u['truth_rho']:.0f} | {cells[0]} | {cells[1]} |"
             )
         lines.append("")
+    if res.get("knowledge"):
+        from app.predictor.eval_knowledge import markdown_knowledge
+
+        lines += markdown_knowledge(res["knowledge"])
     if "ablations" in res and res["ablations"].get("invalid"):
         lines += [
             "## Ablations: INVALID (under budget), kept only as a record",
@@ -426,6 +445,7 @@ def run_evaluation(
     val_samples: int = 400,
     threads: int = 2,
     ablations_from: Path | None = None,
+    knowledge: bool = True,
 ) -> dict:
     torch.set_num_threads(threads)
     t0 = time.time()
@@ -481,6 +501,12 @@ def run_evaluation(
             "ours + lookup blend, parts unknown": score_collected(
                 unknown, norm, "blend", bl["temp"], bl["alpha"]
             ),
+            "ours + lookup + object knowledge, parts known": score_collected(
+                known, norm, "ground", bl["temp"], bl["alpha"]
+            ),
+            "ours + lookup + object knowledge, parts unknown": score_collected(
+                unknown, norm, "ground", bl["temp"], bl["alpha"]
+            ),
         }
         r.update({"category+part prior (no text)": None, "text lookup (nearest material name)": None})
         b = eval_baselines(ds, data, i, prior, lookup)
@@ -489,6 +515,10 @@ def run_evaluation(
         res["splits"][split] = r
         log(f"{split}: " + json.dumps({k: {kk: round(vv, 4) for kk, vv in v.items()} for k, v in r.items()}))
     res["user_prompts"] = score_user_prompts(checkpoint, blend_temp=bl["temp"], blend_alpha=bl["alpha"])
+    if knowledge:
+        from app.predictor.eval_knowledge import evaluate_knowledge
+
+        res["knowledge"] = evaluate_knowledge(checkpoint, seed=seed, log=log)
     if old is not None:
         old = dict(old)
         if ablations_from is None:
@@ -528,3 +558,19 @@ def _write(res: dict, out_dir: Path) -> None:
     tmp = out_dir / "predictor_metrics.md.tmp"
     tmp.write_text(markdown(res))
     tmp.replace(out_dir / "predictor_metrics.md")
+
+
+def run_knowledge_only(checkpoint: Path, out_dir: Path, seed: int = 0, threads: int = 2, log=print) -> dict:
+    """Recompute only the object-knowledge section of an existing predictor_metrics.json."""
+    from app.predictor.eval_knowledge import evaluate_knowledge
+
+    torch.set_num_threads(threads)
+    path = Path(out_dir) / "predictor_metrics.json"
+    res: dict[str, Any] = (
+        json.loads(path.read_text()) if path.exists() else {"checkpoint": str(checkpoint), "splits": {}}
+    )
+    res.setdefault("command", "physchoreo eval")
+    res["knowledge"] = evaluate_knowledge(checkpoint, seed=seed, log=log)
+    res["knowledge"]["command"] = "physchoreo eval --knowledge-only"
+    _write(res, Path(out_dir))
+    return res
