@@ -38,6 +38,15 @@ class Box:
     friction: float = 0.5
     friction_angle: float = 30.0
     viscosity: float | None = None
+    #: "box", or "ball": the sphere inscribed in the box (centre (lo + hi) / 2, radius the
+    #: smallest half side); its particles share its exact volume
+    shape: str = "box"
+    #: remove this block's particles that lie inside any later block's shape (a pool with the
+    #: floating or sinking body's room cut out); each kept particle keeps its lattice volume
+    carve: bool = False
+    #: drop the particles below this corner (after the shape; volumes unchanged): a quarter of a
+    #: ball against two symmetry walls
+    cut_below: tuple[float, float, float] | None = None
 
 
 def lattice(lo, hi, spacing: float) -> np.ndarray:
@@ -50,6 +59,16 @@ def lattice(lo, hi, spacing: float) -> np.ndarray:
     return g.astype(np.float32)
 
 
+def inside(b: Box, x: np.ndarray) -> np.ndarray:
+    """(M,) bool: the points x (M, 3) inside block b's shape (box or inscribed ball)."""
+    lo = np.asarray(b.lo, dtype=np.float64)
+    hi = np.asarray(b.hi, dtype=np.float64)
+    if b.shape == "ball":
+        r = 0.5 * float(np.min(hi - lo))
+        return np.linalg.norm(x - 0.5 * (lo + hi), axis=1) < r
+    return np.all((x >= lo) & (x <= hi), axis=1)
+
+
 def build_particles(boxes: list[Box], spacing: float) -> tuple[ParticleSet, Fields]:
     """Particles and fields of the boxes, each particle's volume spacing^3 (scaled per box to
     the box's exact volume)."""
@@ -57,6 +76,17 @@ def build_particles(boxes: list[Box], spacing: float) -> tuple[ParticleSet, Fiel
     for i, b in enumerate(boxes):
         x = lattice(b.lo, b.hi, spacing)
         vol = float(np.prod(np.asarray(b.hi) - np.asarray(b.lo))) / len(x)
+        if b.shape == "ball":
+            x = x[inside(b, x)]
+            r = 0.5 * float(np.min(np.asarray(b.hi) - np.asarray(b.lo)))
+            vol = 4.0 / 3.0 * np.pi * r**3 / max(len(x), 1)
+        if b.carve:
+            cut = np.zeros(len(x), bool)
+            for other in boxes[i + 1 :]:
+                cut |= inside(other, x)
+            x = x[~cut]
+        if b.cut_below is not None:
+            x = x[np.all(x >= np.asarray(b.cut_below, dtype=np.float32), axis=1)]
         n = len(x)
         xs.append(x)
         vols.append(np.full(n, vol, np.float32))
@@ -179,6 +209,7 @@ def run(
     gravity=None,
     accel: np.ndarray | None = None,
     fields: Fields | None = None,
+    F0: np.ndarray | None = None,
 ) -> CaseResult:
     """Run the built solver from its initial state (positions x0 / velocities v0 replaced when
     given) for `duration` s, frames at `fps`.
@@ -186,7 +217,8 @@ def run(
     controller: a Controller (default: StaticController of the scene, i.e. the wave-speed bound
     with scene.sim.c_max). cfl: CFL number of this run (the solver's `cfl`, restored after).
     gravity: for the energy (default the scene's). accel: (N, 3) constant extra acceleration of
-    the controller, for the work bookkeeping.
+    the controller, for the work bookkeeping. F0: (N, 3, 3) initial deformation gradients (a
+    liquid started at its hydrostatic compression).
     """
     from engine.control import StaticController
     from engine.rollout import rollout
@@ -197,6 +229,8 @@ def run(
         st["x"] = np.ascontiguousarray(x0, dtype=np.float32)
     if v0 is not None:
         st["v"] = np.ascontiguousarray(v0, dtype=np.float32)
+    if F0 is not None:
+        st["F"] = np.ascontiguousarray(F0, dtype=np.float32)
     sim.set_state(st)
     f = fields if fields is not None else b.fields
     ctrl = controller if controller is not None else StaticController(b.particles, f, b.scene)

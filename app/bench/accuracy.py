@@ -38,6 +38,22 @@ around a base setting):
   the drift with resolution. Each row keeps the Z values of the run, the experiment and the
   reference.
 
+Liquids (issue 19; grid and c_max sweeps, no CFL sweep; the liquid starts at its hydrostatic
+compression under the run's bounded bulk modulus, so no pressure wave starts the run):
+
+- ``floating_box`` / ``floating_box_rigid``: a flat block (2:1, stable upright) of density
+  rho_b = 0.3, 0.5, 0.8 rho_w released with its bottom at the surface of a slab of water (4 cells
+  thick between slip walls); Archimedes: submerged fraction rho_b / rho_w. Error: the largest
+  relative error of the submerged depth over the three, time-averaged over the last 0.5 s of 1.5 s.
+- ``sinking_ball`` / ``_rigid`` / ``_metal`` (metal under ``sim.bound: clamp``: the shared bound
+  would scale the water's K by steel's s): a quarter ball (two symmetry walls through its centre)
+  of 2, 4, 8 rho_w released at rest 6 R above the floor of a pool 8 R wide and deep; the time to
+  sink to 2.5 R against the drag law with added mass (``sink_time``). Error: the largest
+  |t / t_drag - 1| over the three.
+- ``hydrostatic``: a water column at rest; mean |p - rho g h| / (rho g H) over the particles,
+  p = K' (1 - J), h the liquid above each particle's start (the weight above it); the largest
+  displacement in detail.
+
 wall_s is the rollout's own time (kernel compilation and a short warm-up run excluded: they are
 reported once per layout as compile_s and warmup_s). On a shared machine wall times are noisy;
 each row also gives its step count, which is not. The c_max sweep is the price of the
@@ -264,10 +280,274 @@ def dam_error(b: Built, c_max, cfl, reference: dict | None = None) -> tuple[floa
     return err, r
 
 
-def _static(b: Built, c_max):
+def _static(b: Built, c_max, fields=None):
     from engine.control import StaticController
 
-    return StaticController(b.particles, b.fields, with_c_max(b.scene, c_max))
+    return StaticController(b.particles, b.fields if fields is None else fields, with_c_max(b.scene, c_max))
+
+
+# ---------------------------------------------------------------- liquids (issue 19)
+LIQ_RHO, LIQ_E, LIQ_NU = 1000.0, 2.0e6, 0.3  #: water as the `fluid` default
+LIQ_C = math.sqrt(LIQ_E * (1 - LIQ_NU) / ((1 + LIQ_NU) * (1 - 2 * LIQ_NU)) / LIQ_RHO)
+WATER_MU = 1.0e-3  #: Pa s
+FLUID_ID = 4  # engine.materials.FLUID
+
+
+def _with_rho(fields, mask: np.ndarray, rho: float):
+    """The fields with density rho on the particles of mask."""
+    r = fields.rho.copy()
+    r[mask] = rho
+    return replace(fields, rho=r)
+
+
+def _hydrostatic_F(b: Built, ctrl, surface: float, rho: float = LIQ_RHO) -> np.ndarray:
+    """(N, 3, 3) F with the liquid particles at their hydrostatic compression under the bounded
+    bulk modulus K' = E' / (3 (1 - 2 nu)) of the controller (J = 1 - rho g (surface - z) / K'),
+    the others at rest: a liquid started in equilibrium, not by a pressure wave from the floor."""
+    c = ctrl.control(0.0, 1e-4)
+    x = b.particles.x.astype(np.float64)
+    F = np.tile(np.eye(3, dtype=np.float32), (b.particles.n, 1, 1))
+    liq = np.asarray(c.material) == FLUID_ID
+    K = np.asarray(c.E, np.float64) / (3.0 * (1.0 - 2.0 * np.asarray(c.nu, np.float64)))
+    J = np.clip(1.0 - rho * G * np.maximum(surface - x[:, 2], 0.0) / np.maximum(K, 1e-9), 0.2, 1.0)
+    F[liq] = (np.cbrt(J[liq])[:, None, None] * np.eye(3)).astype(np.float32)
+    return F
+
+
+def _sum_runs(runs: list) -> Any:
+    """One CaseResult for a setting that ran several scenes: the last, with the wall time and
+    the step count of all."""
+    r = runs[-1]
+    r.wall_s = float(sum(q.wall_s for q in runs))
+    r.steps = int(sum(q.steps for q in runs))
+    r.dt_min = float(min(q.dt_min for q in runs))
+    r.dt_max = float(max(q.dt_max for q in runs))
+    r.scale_min = float(min(q.scale_min for q in runs))
+    r.diverged = next((q.diverged for q in runs if q.diverged), None)
+    return r
+
+
+# floating: a slab of water (4 cells thick between slip walls: a 2D problem), a flat block (2:1,
+# stable upright at every density ratio: metacentric height > 0 needs w^2 / h^2 > 6 f (1 - f))
+# released with its bottom at the surface
+FLOAT_W, FLOAT_TOP, FLOAT_D = 0.16, 0.12, 0.06  #: domain width and height, water depth, m
+FLOAT_BW, FLOAT_BH = 0.06, 0.03  #: block width and height, m
+FLOAT_RATIOS = (0.3, 0.5, 0.8)
+FLOAT_T, FLOAT_AVG = 1.5, 0.5  #: run, and the averaging window at its end, s
+FLOAT_E = 1.0e6  #: the elastic block's E
+
+
+def _float_layout(grid: int, material: str = "elastic") -> tuple[list[Box], Any, float]:
+    dx = FLOAT_W / grid
+    T = 4 * dx
+    dom = ((-FLOAT_W / 2, 0.0, 0.0), (FLOAT_W / 2, T, FLOAT_TOP))
+    cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
+    water = Box(
+        "water", (-FLOAT_W / 2, 0.0, 0.0), (FLOAT_W / 2, T, FLOAT_D), "fluid", LIQ_E, LIQ_NU, LIQ_RHO,
+        friction=0.0, carve=True,
+    )  # fmt: skip
+    E = 1e10 if material == "rigid" else FLOAT_E
+    block = Box(
+        "block", (-FLOAT_BW / 2, 0.0, FLOAT_D), (FLOAT_BW / 2, T, FLOAT_D + FLOAT_BH), material, E, 0.3,
+        0.5 * LIQ_RHO, friction=0.0,
+    )  # fmt: skip
+    return [water, block], cfg, dx / 2
+
+
+def _float_rigid_layout(grid: int) -> tuple[list[Box], Any, float]:
+    return _float_layout(grid, "rigid")
+
+
+def _float_depth(b: Built, pos: np.ndarray) -> float:
+    """Submerged depth of the block in one frame: the water surface away from the block (the median
+    over columns of the highest particle, + spacing / 2) minus the block's bottom (the mean of its
+    lowest layer's worth of particles, - spacing / 2)."""
+    s = b.particles.spacing
+    obj = b.particles.object
+    w = pos[obj == 0]
+    far = np.abs(w[:, 0]) > FLOAT_BW
+    xs = w[far, 0]
+    bins = np.floor((xs + FLOAT_W / 2) / (2 * s)).astype(int)
+    tops = np.full(bins.max() + 1, -np.inf)
+    np.maximum.at(tops, bins, w[far, 2])
+    surface = float(np.median(tops[np.isfinite(tops)])) + 0.5 * s
+    z = np.sort(pos[obj == 1, 2])
+    layer = max(1, int(round(len(z) * s / FLOAT_BH)))  # particles in one layer of the block
+    bottom = float(np.mean(z[:layer])) - 0.5 * s
+    return surface - bottom
+
+
+def float_error(b: Built, c_max, cfl, ratios=FLOAT_RATIOS, duration: float = FLOAT_T) -> tuple[float, Any]:
+    """Archimedes: submerged fraction rho_b / rho_w, for each of FLOAT_RATIOS; the error is the
+    largest relative error of the submerged depth (time-averaged over the last FLOAT_AVG s)."""
+    block = b.particles.object == 1
+    runs: list = []
+    detail: dict[str, list] = {"ratio": [], "fraction": [], "fraction_exact": [], "error": []}
+    for ratio in ratios:
+        f = _with_rho(b.fields, block, ratio * LIQ_RHO)
+        ctrl = _static(b, c_max, f)
+        F0 = _hydrostatic_F(b, ctrl, FLOAT_D)
+        r = run(b, duration, 40.0, controller=ctrl, fields=f, F0=F0, cfl=cfl)
+        late = r.times >= r.times[-1] - FLOAT_AVG
+        d = float(np.mean([_float_depth(b, r.positions[i]) for i in np.nonzero(late)[0]]))
+        frac = d / FLOAT_BH
+        detail["ratio"].append(ratio)
+        detail["fraction"].append(frac)
+        detail["fraction_exact"].append(ratio)
+        detail["error"].append(abs(frac / ratio - 1.0))
+        runs.append(r)
+    r = _sum_runs(runs)
+    r.detail = detail
+    return float(max(detail["error"])), r
+
+
+# sinking: a quarter of a ball against two symmetry walls (slip walls through its centre) in a
+# pool 8 R wide and 8 R deep, released at rest with its centre 6 R above the floor; the time its
+# centre takes to reach 2.5 R (1.5 R above the floor) against the drag law
+SINK_R = 0.02
+SINK_RATIOS = (2.0, 4.0, 8.0)
+SINK_Z0, SINK_Z1 = 6.0 * SINK_R, 2.5 * SINK_R
+SINK_E = 1.0e6  #: the elastic ball's E (metal: steel's E with sim.bound clamp)
+
+
+def sphere_cd(re: float) -> float:
+    """Drag coefficient of a sphere (Clift & Gauvin 1970), 0 < Re < 3e5."""
+    re = max(re, 1e-9)
+    return 24.0 / re * (1.0 + 0.15 * re**0.687) + 0.42 / (1.0 + 4.25e4 * re**-1.16)
+
+
+def sink_time(
+    ratio: float, r: float = SINK_R, drop: float = SINK_Z0 - SINK_Z1, mu: float = WATER_MU
+) -> float:
+    """Time for a ball of density ratio * rho_w, released at rest, to sink by `drop` in an unbounded
+    liquid: (rho_b + rho_w / 2) V dv/dt = (rho_b - rho_w) V g - rho_w Cd(Re) pi r^2 v^2 / 2 (added
+    mass of a sphere, Clift & Gauvin drag, Re = 2 r v rho_w / mu); RK4 in time."""
+    rw = LIQ_RHO
+    rb = ratio * rw
+    V = 4.0 / 3.0 * math.pi * r**3
+    A = math.pi * r * r
+    m = (rb + 0.5 * rw) * V
+
+    def acc(v):
+        re = 2.0 * r * abs(v) * rw / mu
+        return ((rb - rw) * V * G - 0.5 * rw * sphere_cd(re) * A * v * abs(v)) / m
+
+    t, z, v, h = 0.0, 0.0, 0.0, 1e-5
+    while z < drop:
+        k1v, k1z = acc(v), v
+        k2v, k2z = acc(v + 0.5 * h * k1v), v + 0.5 * h * k1v
+        k3v, k3z = acc(v + 0.5 * h * k2v), v + 0.5 * h * k2v
+        k4v, k4z = acc(v + h * k3v), v + h * k3v
+        dz = h * (k1z + 2 * k2z + 2 * k3z + k4z) / 6.0
+        if z + dz >= drop:
+            return t + h * (drop - z) / dz
+        z += dz
+        v += h * (k1v + 2 * k2v + 2 * k3v + k4v) / 6.0
+        t += h
+    return t
+
+
+def _sink_layout(grid: int, material: str = "elastic") -> tuple[list[Box], Any, float]:
+    R = SINK_R
+    dom = ((0.0, 0.0, 0.0), (4 * R, 4 * R, 9 * R))
+    bound = "clamp" if material == "metal" else "shared"
+    cfg = sim_config(
+        grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL, bound=bound
+    )
+    water = Box(
+        "water", (0.0, 0.0, 0.0), (4 * R, 4 * R, 8 * R), "fluid", LIQ_E, LIQ_NU, LIQ_RHO, friction=0.0,
+        carve=True,
+    )  # fmt: skip
+    E = {"rigid": 1e10, "metal": 2.0e11}.get(material, SINK_E)
+    ball = Box(
+        "ball", (-R, -R, SINK_Z0 - R), (R, R, SINK_Z0 + R), material, E, 0.3, 3 * LIQ_RHO, friction=0.0,
+        shape="ball", cut_below=(0.0, 0.0, 0.0),
+    )  # fmt: skip
+    return [water, ball], cfg, 9 * R / grid / 2
+
+
+def _sink_rigid_layout(grid: int) -> tuple[list[Box], Any, float]:
+    return _sink_layout(grid, "rigid")
+
+
+def _sink_metal_layout(grid: int) -> tuple[list[Box], Any, float]:
+    return _sink_layout(grid, "metal")
+
+
+def sink_error(b: Built, c_max, cfl, ratios=SINK_RATIOS) -> tuple[float, Any]:
+    """Time for the ball's centre to sink from 6 R to 2.5 R above the floor, for each density ratio
+    of SINK_RATIOS, against `sink_time`; the error is the largest |t / t_drag - 1| (a ball that
+    never gets there counts with the run's duration, a lower bound)."""
+    ball = b.particles.object == 1
+    runs: list = []
+    detail: dict[str, list] = {"ratio": [], "time_s": [], "time_drag_law_s": [], "reached": [], "error": []}
+    for ratio in ratios:
+        t_ref = sink_time(ratio)
+        f = _with_rho(b.fields, ball, ratio * LIQ_RHO)
+        ctrl = _static(b, c_max, f)
+        F0 = _hydrostatic_F(b, ctrl, 8 * SINK_R)
+        dur = 2.5 * t_ref
+        r = run(b, dur, 400.0, controller=ctrl, fields=f, F0=F0, cfl=cfl)
+        z = r.positions[:, ball, 2].mean(axis=1)
+        below = np.nonzero(z <= SINK_Z1)[0]
+        if below.size:
+            i = int(below[0])
+            t = float(
+                r.times[i - 1] + (r.times[i] - r.times[i - 1]) * (z[i - 1] - SINK_Z1) / (z[i - 1] - z[i])
+            )
+        else:
+            t = float(r.times[-1])
+        detail["ratio"].append(ratio)
+        detail["time_s"].append(t)
+        detail["time_drag_law_s"].append(t_ref)
+        detail["reached"].append(bool(below.size))
+        detail["error"].append(abs(t / t_ref - 1.0))
+        runs.append(r)
+    r = _sum_runs(runs)
+    r.detail = detail
+    return float(max(detail["error"])), r
+
+
+# hydrostatics: a column of water at rest (started at its hydrostatic compression); the pressure
+# K' (1 - J) of each particle against rho g times the height of liquid above its starting point
+# (the weight above a particle is that of the mass above it, whatever the compression)
+HYD_W, HYD_H, HYD_TOP = 0.04, 0.12, 0.16
+HYD_T, HYD_AVG = 0.5, 0.2
+
+
+def _hydro_layout(grid: int) -> tuple[list[Box], Any, float]:
+    dom = ((0.0, 0.0, 0.0), (HYD_W, HYD_W, HYD_TOP))
+    cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
+    water = Box(
+        "water", (0.0, 0.0, 0.0), (HYD_W, HYD_W, HYD_H), "fluid", LIQ_E, LIQ_NU, LIQ_RHO, friction=0.0
+    )
+    return [water], cfg, HYD_TOP / grid / 2
+
+
+def hydro_error(b: Built, c_max, cfl) -> tuple[float, Any]:
+    """Mean |p - rho g h| / (rho g H) over the particles at the end of the run (p from each
+    particle's J and the bounded K'), with the drift (largest displacement, m) in detail."""
+    ctrl = _static(b, c_max)
+    F0 = _hydrostatic_F(b, ctrl, HYD_H)
+    x0 = b.particles.x.astype(np.float64)
+    r = run(b, HYD_T, 50.0, controller=ctrl, F0=F0, cfl=cfl)
+    c = ctrl.control(0.0, 1e-4)
+    K = np.asarray(c.E, np.float64) / (3.0 * (1.0 - 2.0 * np.asarray(c.nu, np.float64)))
+    J = np.linalg.det(b.sim.get_state()["F"].astype(np.float64))
+    p = K * (1.0 - J)
+    p_exact = LIQ_RHO * G * (HYD_H - x0[:, 2])
+    scale = LIQ_RHO * G * HYD_H
+    err = float(np.mean(np.abs(p - p_exact)) / scale)
+    drift = float(np.max(np.linalg.norm(r.positions[-1].astype(np.float64) - x0, axis=1)))
+    v = b.sim.velocities().astype(np.float64)
+    r.detail = {
+        "pressure_error": err,
+        "pressure_bottom_pa": float(np.mean(p[x0[:, 2] < x0[:, 2].min() + 1e-6])),
+        "pressure_bottom_exact_pa": float(np.mean(p_exact[x0[:, 2] < x0[:, 2].min() + 1e-6])),
+        "max_displacement_m": drift,
+        "max_speed_end_m_s": float(np.max(np.linalg.norm(v, axis=1))),
+    }
+    return err, r
 
 
 CASES: dict[str, tuple[CaseDef, Any, Any]] = {
@@ -304,8 +584,65 @@ CASES: dict[str, tuple[CaseDef, Any, Any]] = {
         _dam_layout,
         dam_error,
     ),
+    "floating_box": (
+        CaseDef(
+            "floating_box", (16, 32, 48), (16,), (10.0, 20.0, 5.0), (10.0,), LIQ_C, sweeps=("grid", "c_max")
+        ),
+        _float_layout,
+        float_error,
+    ),
+    "floating_box_rigid": (
+        CaseDef(
+            "floating_box_rigid",
+            (16, 32, 48),
+            (16,),
+            (10.0, 20.0, 5.0),
+            (10.0,),
+            LIQ_C,
+            sweeps=("grid", "c_max"),
+        ),
+        _float_rigid_layout,
+        float_error,
+    ),
+    "sinking_ball": (
+        CaseDef(
+            "sinking_ball", (18, 27, 36), (18,), (10.0, 20.0, 5.0), (10.0,), LIQ_C, sweeps=("grid", "c_max")
+        ),
+        _sink_layout,
+        sink_error,
+    ),
+    "sinking_ball_rigid": (
+        CaseDef(
+            "sinking_ball_rigid", (18, 27, 36), (18,), (10.0, 20.0), (10.0,), LIQ_C, sweeps=("grid", "c_max")
+        ),
+        _sink_rigid_layout,
+        sink_error,
+    ),
+    "sinking_ball_metal": (
+        CaseDef(
+            "sinking_ball_metal", (18, 27, 36), (18,), (10.0, 20.0), (10.0,), LIQ_C, sweeps=("grid", "c_max")
+        ),
+        _sink_metal_layout,
+        sink_error,
+    ),
+    "hydrostatic": (
+        CaseDef(
+            "hydrostatic", (16, 32, 48), (16,), (10.0, 30.0, None), (10.0,), LIQ_C, sweeps=("grid", "c_max")
+        ),
+        _hydro_layout,
+        hydro_error,
+    ),
 }
 QUICK_CASES = ("axial_bar", "free_fall", "sliding_block", "sliding_rigid_xpbd")
+#: the liquid cases (issue 19), `bench accuracy --cases` names them
+LIQUID_CASES = (
+    "floating_box",
+    "floating_box_rigid",
+    "sinking_ball",
+    "sinking_ball_rigid",
+    "sinking_ball_metal",
+    "hydrostatic",
+)
 
 
 def _settings(cd: CaseDef, quick: bool) -> list[tuple[str, int, float | None, float]]:

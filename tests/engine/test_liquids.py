@@ -1,0 +1,127 @@
+"""Liquids and coupling (issue 19): bodies sink, float and settle as Archimedes and the drag law
+say. Small grids; the sweeps are in `physchoreo bench accuracy` (app/bench/accuracy.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.bench import accuracy as A
+from app.bench._cases import Box, build, run, sim_config
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _taichi():
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+
+
+def test_light_box_floats_at_its_archimedes_depth():
+    """A block of half the water's density, released with its bottom at the surface, settles
+    with half its height under water (within 15 % at 4 cells per block height)."""
+    boxes, cfg, spacing = A._float_layout(16)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.float_error(b, 10.0, A.BASE_CFL, ratios=(0.5,), duration=1.0)
+    finally:
+        b.close()
+    assert r.finite
+    assert err < 0.15, r.detail
+
+
+def _sink(material: str, ratio: float = 4.0):
+    boxes, cfg, spacing = A._sink_layout(18, material)
+    b = build(boxes, cfg, spacing)
+    try:
+        return A.sink_error(b, 10.0, A.BASE_CFL, ratios=(ratio,))
+    finally:
+        b.close()
+
+
+def test_dense_ball_sinks_like_a_liquid_blob_of_its_density():
+    """A ball of 4x the water's density reaches the floor, and no slower than a blob of liquid
+    of the same density (within 15 %): the liquid's own transfers set the pace, not the
+    coupling. With one velocity field for both the ball had not arrived after 0.375 s; measured
+    now 0.296 s, against the drag law's 0.150 s at R = 2 cells (the excess is the liquid's
+    per-step transfer dissipation: a liquid blob took 0.273 s at CFL 0.4, 0.318 s at 0.2)."""
+    err_ball, r_ball = _sink("elastic")
+    err_blob, r_blob = _sink("fluid")
+    assert r_ball.detail["reached"] == [True], r_ball.detail
+    assert r_blob.detail["reached"] == [True], r_blob.detail
+    assert r_ball.detail["time_s"][0] < 1.15 * r_blob.detail["time_s"][0], (r_ball.detail, r_blob.detail)
+    assert err_ball < 1.2, r_ball.detail
+
+
+def test_liquid_and_body_keep_their_total_momentum():
+    """No gravity, no walls reached: an elastic ball shot into a blob of liquid; the contact
+    between the two velocity fields exchanges momentum and keeps the total."""
+    dom = ((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1))
+    cfg = sim_config(grid=16, domain=dom, ground=False, gravity=(0.0, 0.0, 0.0), c_max=10.0)
+    boxes = [
+        Box("water", (-0.04, -0.04, -0.04), (0.04, 0.04, 0.04), "fluid", 2e6, 0.3, 1000.0, carve=True),
+        Box("ball", (-0.065, -0.02, -0.02), (-0.025, 0.02, 0.02), "elastic", 1e6, 0.3, 3000.0, shape="ball"),
+    ]
+    b = build(boxes, cfg, 0.2 / 16 / 2)
+    try:
+        ball = b.particles.object == 1
+        v0 = np.zeros_like(b.particles.x)
+        v0[ball, 0] = 1.0
+        r = run(b, 0.04, 50.0, v0=v0)
+        v = b.sim.velocities().astype(np.float64)
+    finally:
+        b.close()
+    m = r.mass
+    p0 = float(np.sum(m[ball]) * 1.0)
+    p1 = np.sum(m[:, None] * v, axis=0)
+    assert r.finite
+    # the ball has hit the liquid and handed it momentum ...
+    assert float(np.sum(m[~ball] * v[~ball, 0])) > 0.05 * p0
+    # ... and the total is kept
+    assert abs(p1[0] / p0 - 1.0) < 0.02, p1
+    assert np.all(np.abs(p1[1:]) < 0.02 * p0), p1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("layout", ["_float_layout", "_float_rigid_layout"])
+def test_floating_fractions_archimedes(layout):
+    """rho_b / rho_w = 0.3, 0.5, 0.8: submerged fraction within 15 % at 6 cells per block height
+    (elastic block at 3 cells: 2.8 %, 4.3 %, 9.4 %)."""
+    boxes, cfg, spacing = getattr(A, layout)(32)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.float_error(b, 10.0, A.BASE_CFL)
+    finally:
+        b.close()
+    assert err < 0.15, r.detail
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("layout", ["_sink_layout", "_sink_rigid_layout", "_sink_metal_layout"])
+def test_sinking_times_drag_law(layout):
+    """Density ratios 2, 4, 8: each ball reaches 2.5 R above the floor within 2.3x the drag law's
+    time at R = 3 cells (the excess is the liquid's own transfer dissipation, see
+    test_dense_ball_sinks_like_a_liquid_blob_of_its_density)."""
+    boxes, cfg, spacing = getattr(A, layout)(27)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.sink_error(b, 10.0, A.BASE_CFL)
+    finally:
+        b.close()
+    assert all(r.detail["reached"]), r.detail
+    assert err < 1.3, r.detail
+
+
+@pytest.mark.slow
+def test_hydrostatic_column_pressure():
+    """A column at rest keeps p = rho g h (mean error under 10 % of rho g H; measured 9.2 % at 8
+    cells across, the particles' J noise) and does not drift (largest displacement 3.7 mm, the
+    initial settling)."""
+    boxes, cfg, spacing = A._hydro_layout(32)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.hydro_error(b, 10.0, A.BASE_CFL)
+    finally:
+        b.close()
+    assert err < 0.10, r.detail
+    assert r.detail["max_displacement_m"] < 0.005, r.detail
