@@ -40,6 +40,12 @@ class Control:
     impulse: (N, 3) float32 m/s velocity added at the start of this step, zero otherwise.
     pinned: (N,) bool, particles held fixed this step.
     scale: the wave-speed bound's s used for E (1.0 when unbounded).
+
+    Once handed to a simulation, treat the float arrays (E, nu, rho, accel, impulse) as read-only:
+    the MPM solver remembers them by identity (the same array object again costs no pass over the
+    particles) and keeps them as the reference of what it uploaded; to change values, hand new
+    arrays (``dataclasses.replace``). ``material`` and ``pinned`` are compared by value every
+    step, so switching them in place also works.
     """
 
     E: np.ndarray

@@ -65,10 +65,35 @@ def lame(E, nu):
     return mu, lam
 
 
-def wave_speed_sq(E, nu, rho):
-    """P-wave speed squared c^2 = (lambda + 2 mu) / rho, in m^2/s^2 (elementwise)."""
-    mu, lam = lame(E, nu)
-    return (lam + 2.0 * mu) / np.asarray(rho, dtype=np.float64)
+def stiffness_factor(nu) -> np.ndarray:
+    """(lambda + 2 mu) / E = (1 - nu) / ((1 + nu)(1 - 2 nu)), float64 (elementwise)."""
+    nu = np.asarray(nu, dtype=np.float64)
+    return (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+
+def wave_speed_sq(E, nu, rho, factor=None):
+    """P-wave speed squared c^2 = (lambda + 2 mu) / rho = E (1 - nu) / ((1 + nu)(1 - 2 nu) rho),
+    in m^2/s^2, float64 (elementwise). The one home of this formula: the MPM time step, the
+    wave-speed bound (shared and clamp) and the timeline's schedule all use it. `factor`: a
+    precomputed stiffness_factor(nu) (callers that keep nu fixed over many calls)."""
+    f = stiffness_factor(nu) if factor is None else factor
+    c2 = np.asarray(E, dtype=np.float64) * f
+    c2 /= np.asarray(rho, dtype=np.float64)
+    return c2
+
+
+def max_wave_speed_sq(E, nu, rho, material=None, factor=None) -> float:
+    """max_j c_j^2 (m^2/s^2) over the particles that carry stress on the MPM grid: rigid particles
+    (material == RIGID) are left out; 0.0 when none is left."""
+    E = np.asarray(E)
+    if material is not None:
+        keep = np.asarray(material) != RIGID
+        if not np.all(keep):
+            E, nu, rho = E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep]
+            factor = None if factor is None else np.asarray(factor)[keep]
+    if E.size == 0:
+        return 0.0
+    return float(np.max(wave_speed_sq(E, nu, rho, factor)))
 
 
 def scale_for(c2, c_max: float):

@@ -24,9 +24,35 @@ from .control import Control, Controller
 DT_FLOOR = 1e-9
 #: Growth limit of dt from one step to the next.
 DT_GROWTH = 1.5
-#: Key added to checkpointed sim states: the rollout's last dt, so that a resumed rollout takes
-#: the same steps (removed again before sim.set_state).
+#: Key of the rollout's last dt in sim states written by older versions (read, never written:
+#: the dt now travels in the snapshot's ``prev_dt``).
 PREV_DT_KEY = "rollout_prev_dt"
+
+
+class Snapshot(tuple):
+    """A frame-boundary record ``(frame, sim_state, controller_state)`` (unpacks as that
+    3-tuple), with the rollout's own bookkeeping beside it: ``prev_dt``, the dt of the last step
+    before the boundary (None before the first step), so that a rollout resumed from it takes
+    the same steps. The simulation's state holds only the simulation's state."""
+
+    prev_dt: float | None
+
+    def __new__(cls, frame: int, sim_state: Any, controller_state: Any, prev_dt: float | None = None):
+        self = super().__new__(cls, (frame, sim_state, controller_state))
+        self.prev_dt = None if prev_dt is None or not math.isfinite(float(prev_dt)) else float(prev_dt)
+        return self
+
+    @property
+    def frame(self) -> int:
+        return int(self[0])
+
+    @property
+    def sim_state(self) -> Any:
+        return self[1]
+
+    @property
+    def controller_state(self) -> Any:
+        return self[2]
 
 
 @dataclass
@@ -36,9 +62,9 @@ class RolloutResult:
     times: (F,) float64 s. positions: (F, N, 3) float32 m. material: (F, N) int8.
     E, nu, rho: (F, N) float32, the effective values of the Control used at the end of each
     frame (frame 0: the first step's Control). stats: steps, dt_min, dt_max, scale_min, wall_s,
-    compile_s. diverged: None or {step, time, frame, reason}. checkpoints: (frame, sim state,
-    controller state) per frame when asked. last_good_state: (frame, sim state, controller
-    state) at the last finite frame boundary. start_frame: index of the first frame here.
+    compile_s. diverged: None or {step, time, frame, reason}. checkpoints: Snapshot (frame, sim
+    state, controller state; prev_dt) per frame when asked. last_good_state: the Snapshot at the
+    last finite frame boundary. start_frame: index of the first frame here.
     """
 
     times: np.ndarray
@@ -73,18 +99,23 @@ def rollout(
     on_frame: Callable[[int, float, Any], None] | None = None,
     start_state: tuple | None = None,
 ) -> RolloutResult:
-    """Run sim from t = 0 (or from start_state = (frame, sim state, controller state)) to
-    duration, recording frames at 1/fps. progress(frame, n_frames) and on_frame(frame, t, sim)
-    are called after each recorded frame. checkpoint_every_frame: True (or 1) keeps a checkpoint
-    at every frame boundary, an integer k > 1 at the start frame and every frame divisible by k."""
+    """Run sim from t = 0 (or from start_state: a Snapshot, or a plain (frame, sim state,
+    controller state) tuple, which resumes with an unknown previous dt) to duration, recording
+    frames at 1/fps. progress(frame, n_frames) and on_frame(frame, t, sim) are called after each
+    recorded frame. checkpoint_every_frame: True (or 1) keeps a checkpoint at every frame
+    boundary, an integer k > 1 at the start frame and every frame divisible by k."""
     t_wall = time.perf_counter()
     n_frames = int(round(duration * fps)) + 1
     start = 0
     prev_dt: float | None = None
     if start_state is not None:
         start = int(start_state[0])
-        st = dict(start_state[1])
-        pd = st.pop(PREV_DT_KEY, None)
+        st = start_state[1]
+        pd = getattr(start_state, "prev_dt", None)
+        if isinstance(st, dict) and PREV_DT_KEY in st:  # a state written by an older version
+            st = dict(st)
+            old_pd = st.pop(PREV_DT_KEY)
+            pd = pd if pd is not None else old_pd
         sim.set_state(st)
         controller.set_state(start_state[2])
         if pd is not None and math.isfinite(float(pd)):
@@ -114,10 +145,8 @@ def rollout(
         nu[i] = c.nu
         rho[i] = c.rho
 
-    def snapshot(frame: int) -> tuple:
-        st = sim.get_state()
-        st[PREV_DT_KEY] = np.float64(prev_dt if prev_dt is not None else math.nan)
-        return (frame, st, controller.get_state())
+    def snapshot(frame: int) -> Snapshot:
+        return Snapshot(frame, sim.get_state(), controller.get_state(), prev_dt)
 
     t = float(frame_t[start])
     positions[0] = sim.positions()
@@ -131,6 +160,7 @@ def rollout(
     frames_done = 1
     first_control = True
     c: Control | None = None
+    checked: Control | None = None
     for f in range(start + 1, n_frames):
         t_next = float(frame_t[f])
         while t < t_next - 1e-12 * max(1.0, t_next):
@@ -139,9 +169,10 @@ def rollout(
             dt = remaining if prev_dt is None else min(remaining, prev_dt * DT_GROWTH)
             dt = remaining / math.ceil(remaining / dt - 1e-9)  # no sliver at the frame's end
             c = controller.control(t, dt)
-            if not _finite_control(c):
+            if c is not checked and not _finite_control(c):
                 diverged = {"step": step, "time": t, "frame": f, "reason": "non-finite control values"}
                 break
+            checked = c  # the same Control object handed again is not checked again
             dt_cfl = sim.max_dt(c)
             if not (dt_cfl > DT_FLOOR) or not math.isfinite(dt_cfl):
                 diverged = {

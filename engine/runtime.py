@@ -82,5 +82,29 @@ def init_taichi(arch: str = "auto") -> str:
         chosen = "cuda" if ti.lang.impl.current_cfg().arch == ti.cuda else "cpu"
         if arch == "cuda" and chosen != "cuda":
             raise RuntimeError("arch cuda was asked for but no CUDA device is available")
+    if os.environ.get("PHYSCHOREO_TAICHI_SOURCE_HINTS", "") != "1":
+        _short_source_hints()
     _BACKEND = chosen
     return chosen
+
+
+def _short_source_hints() -> None:
+    """Make Taichi's per-statement source hints one line ("file", line N, in f).
+
+    Taichi turns every kernel from Python source into its IR in each new process (its offline
+    cache skips only the machine-code step), and for every statement it formats a hint for error
+    messages: the source line wrapped with a caret line under it, about half of that start-up
+    work (seconds for the MPM step). The short hint names the same file and line. Set
+    PHYSCHOREO_TAICHI_SOURCE_HINTS=1 to keep Taichi's full hints (when debugging a kernel)."""
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:  # a Taichi without that class: nothing to shorten
+        return
+    if getattr(ASTTransformerContext, "_physchoreo_short", False):
+        return
+
+    def get_pos_info(self, node):
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
+
+    ASTTransformerContext.get_pos_info = get_pos_info
+    ASTTransformerContext._physchoreo_short = True

@@ -17,6 +17,7 @@ Numpy only; the simulation and the rollout are passed in (or imported lazily fro
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -35,8 +36,17 @@ class Checkpoint:
 
     frame: int
     t: float  #: s
-    sim_state: dict
+    sim_state: Any  #: the simulation's get_state() (engine.mpm.MPMState, or a dict)
     controller_state: dict
+    prev_dt: float | None = None  #: s, the rollout's last dt before the boundary (resume exactly)
+
+    def start_state(self, controller_state: dict | None = None) -> Any:
+        """The rollout's start_state for this checkpoint (engine.rollout.Snapshot), with another
+        controller state when given."""
+        from engine.rollout import Snapshot
+
+        cs = self.controller_state if controller_state is None else controller_state
+        return Snapshot(self.frame, self.sim_state, cs, self.prev_dt)
 
 
 @dataclass
@@ -200,9 +210,12 @@ def checkpoint_stride(state_bytes: int, n_frames: int, budget_bytes: float) -> i
 
 
 def state_nbytes(state: Any) -> int:
-    """Bytes held by the arrays of a state dict (nested dicts, lists and tuples included)."""
+    """Bytes held by the arrays of a state (a dict, a dataclass such as engine.MPMState; nested
+    dicts, lists and tuples included)."""
     if isinstance(state, np.ndarray):
         return int(state.nbytes)
+    if dataclasses.is_dataclass(state) and not isinstance(state, type):
+        return sum(state_nbytes(getattr(state, f.name)) for f in dataclasses.fields(state))
     if isinstance(state, dict):
         return sum(state_nbytes(x) for x in state.values())
     if isinstance(state, tuple | list):
@@ -214,7 +227,8 @@ def _store_from(
     result: Any, ctrl: TimelineController, timeline: Timeline, fps: float, every: int = 1
 ) -> CheckpointStore:
     cks = [
-        Checkpoint(int(f), float(f) / float(fps), s, c) for (f, s, c) in getattr(result, "checkpoints", [])
+        Checkpoint(int(r[0]), float(r[0]) / float(fps), r[1], r[2], getattr(r, "prev_dt", None))
+        for r in getattr(result, "checkpoints", [])
     ]
     return CheckpointStore(
         timeline=timeline,
@@ -310,7 +324,7 @@ def resimulate_from(
     if ck is None or ck.frame == 0:
         # from the start: restore the initial state when the store has it
         first = store.before(0.0)
-        start = None if first is None else (0, first.sim_state, ctrl.get_state())
+        start = None if first is None else first.start_state(ctrl.get_state())
         res = run(
             sim,
             ctrl,
@@ -330,7 +344,7 @@ def resimulate_from(
         scene.sim.fps,
         progress=progress,
         checkpoint_every_frame=every,
-        start_state=(ck.frame, ck.sim_state, ctrl.get_state()),
+        start_state=ck.start_state(ctrl.get_state()),
     )
     merged = _merge(store.result, res, ck.frame)
     new_store = _store_from(merged, ctrl, new_timeline, scene.sim.fps, every)

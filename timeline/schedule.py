@@ -34,7 +34,7 @@ import numpy as np
 
 from engine.control import Control, bounded_E, pinned_mask, safe_values
 from engine.fields import Fields, ParticleSet
-from engine.materials import MATERIAL_ID, RIGID, scale_for
+from engine.materials import MATERIAL_ID, RIGID, max_wave_speed_sq, scale_for, stiffness_factor, wave_speed_sq
 from engine.yamlio import InputError, Problem
 
 from .schema import SMOOTHED, Keyframe, Timeline
@@ -47,12 +47,6 @@ REWIND_MAX = 20.0
 SNAP_EVERY = 16
 #: Times within this (relative, at least absolute 1e-9 s) count as equal when firing keyframes.
 TIME_TOL = 1e-9
-
-
-def _stiff_factor(nu) -> np.ndarray:
-    """(lambda + 2 mu)/E = (1 - nu)/((1 + nu)(1 - 2 nu)), float64."""
-    nu = np.asarray(nu, dtype=np.float64)
-    return (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
 
 
 def relax(theta, target, tau, dt: float):
@@ -221,7 +215,7 @@ class TimelineController:
         self._out32 = {q: self._theta[q].astype(np.float32) for q in SMOOTHED if not self._active[q].size}
         self._fnu = None
         if "nu" in self._out32:
-            self._fnu = _stiff_factor(self._out32["nu"])
+            self._fnu = stiffness_factor(self._out32["nu"])
         self._rho64 = self._out32["rho"].astype(np.float64) if "rho" in self._out32 else None
         parts = [self._active[q] for q in SMOOTHED if self._active[q].size]
         self._union = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
@@ -239,8 +233,8 @@ class TimelineController:
         self._commits = 0
 
     def _c2(self, E, nu32, rho32, where=None, fnu=None) -> float:
-        """max c^2 = E (1 - nu) / ((1 + nu)(1 - 2 nu)) / rho over `where` (float64 math on the
-        float32 nu and rho the solver gets)."""
+        """max c^2 over `where` (engine.materials.wave_speed_sq, float64 math on the float32 nu and
+        rho the solver gets)."""
         rho64 = self._rho64 if rho32 is self._out32.get("rho") else None
         if where is not None:
             E, nu32, rho32 = E[where], nu32[where], rho32[where]
@@ -248,11 +242,7 @@ class TimelineController:
             rho64 = None if rho64 is None else rho64[where]
         if E.size == 0:
             return 0.0
-        f = _stiff_factor(nu32) if fnu is None else fnu
-        r = rho32.astype(np.float64) if rho64 is None else rho64
-        c2 = np.asarray(E, dtype=np.float64) * f
-        c2 /= r
-        return float(np.max(c2))
+        return float(np.max(wave_speed_sq(E, nu32, rho32 if rho64 is None else rho64, fnu)))
 
     # ------------------------------------------------------------------ events
     def _touching(self, trig: tuple[np.ndarray, int], contacts: Any) -> bool:
@@ -609,12 +599,7 @@ def make_controller(timeline: Timeline | None, particles: ParticleSet, fields: F
 
 def wave_speed_sq_max(control: Control) -> float:
     """max_j c_j² of a Control's effective values over the non-rigid particles (m²/s²)."""
-    from engine.materials import wave_speed_sq
-
-    keep = np.asarray(control.material) != RIGID
-    if not np.any(keep):
-        return 0.0
-    return float(np.max(wave_speed_sq(control.E[keep], control.nu[keep], control.rho[keep])))
+    return max_wave_speed_sq(control.E, control.nu, control.rho, control.material)
 
 
 __all__ = ["TimelineController", "make_controller", "relax", "wave_speed_sq_max"]

@@ -1,6 +1,8 @@
 """`physchoreo bench speed`: particle-substeps per second of our MPM solver against the minimal
 reference kernel (app/bench/_reference.py) on the same particles, grid and dt, in the same
-process; peak memory per particle; end-to-end time of the bundled demo.
+process; peak memory per particle; time per step against particle count for the uniform block
+and a mixed scene (elastic + sand + fluid + a rigid brick, a timeline smoothing E and rho), with
+the fitted intercept as the host overhead per step; end-to-end time of the bundled demo.
 
 Each particle count runs in a fresh worker process (``python -m app.bench.speed N``) so that its
 peak resident memory (VmHWM) belongs to that size alone. In a worker: an elastic block of N
@@ -21,7 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
-SIZES = (10_000, 50_000, 200_000)
+SIZES = (5_000, 10_000, 50_000, 200_000)
+#: Particle counts of the time-per-step sweep (host overhead fit), per scene.
+SCALING_SIZES = (1_000, 5_000, 10_000, 50_000, 200_000)
+QUICK_SCALING_SIZES = (1_000, 4_000)
+#: Particle-steps timed per size in the sweep (steps = this / N, at least SCALING_MIN_STEPS).
+SCALING_WORK = 1.5e6
+QUICK_SCALING_WORK = 1e5
+SCALING_MIN_STEPS = 30
+SCALING_ROUNDS = 3
+#: The sweep's scenes.
+SCALING_SCENES = ("block", "mixed")
 QUICK_SIZES = (3_000,)
 GRID = 64
 QUICK_GRID = 32
@@ -193,6 +205,188 @@ def measure(n: int, grid: int, work: float) -> dict:
     }
 
 
+def mixed_layout(n: int, grid: int):
+    """Boxes, SimConfig and spacing of the mixed scene of about n particles: an elastic cube, a
+    sand block, a water block and a rigid brick above the cube (n/4 particles each, 2 per cell
+    along each axis, cells of 1/grid m) side by side on the ground, with the wave-speed bound
+    (c_max 30 m/s, clamp) of the default scene."""
+    from ._cases import Box, sim_config
+
+    dx = 1.0 / grid
+    spacing = dx / 2
+    k = max(2, round((n / 4) ** (1 / 3)))
+    side = k * spacing
+    gap = 3 * dx
+    x0 = MARGIN * dx
+    boxes = []
+    specs = [
+        ("jelly", "elastic", 2e4, 0.3, 1000.0, 0.0),
+        ("sand", "sand", 1e5, 0.3, 1600.0, 0.0),
+        ("water", "fluid", 1e5, 0.3, 1000.0, 0.0),
+    ]
+    for i, (name, mat, E_, nu_, rho_, z0) in enumerate(specs):
+        lo = (x0 + i * (side + gap), MARGIN * dx, z0)
+        boxes.append(Box(name, lo, (lo[0] + side, lo[1] + side, z0 + side), mat, E_, nu_, rho_))
+    lo = (x0, MARGIN * dx, side + 2 * dx)
+    boxes.append(Box("brick", lo, (lo[0] + side, lo[1] + side, lo[2] + side), "rigid", 1e6, 0.3, 800.0))
+    size_x = x0 + 3 * side + 2 * gap + MARGIN * dx
+    size_y = side + 2 * MARGIN * dx
+    size_z = 2 * side + 2 * dx + MARGIN * dx + 0.1
+    cells = math.ceil(max(size_x, size_y, size_z) / dx)
+    cfg = sim_config(
+        grid=cells, domain=((0.0, 0.0, 0.0), (size_x, size_y, size_z)), ground=True, c_max=30.0, bound="clamp"
+    )
+    return boxes, cfg, spacing
+
+
+def mixed_timeline():
+    """Keyframes at t = 0 that keep the smoothing running for the whole timed window: the jelly's
+    E towards 6e4 Pa (tau 0.5 s), the sand's density towards 1800 kg/m^3 (tau 0.3 s)."""
+    from timeline.schema import Keyframe, Timeline
+
+    return Timeline(
+        keyframes=(
+            Keyframe(index=0, line=None, t=0.0, target="jelly", E=6e4, tau=0.5),
+            Keyframe(index=1, line=None, t=0.0, target="sand", rho=1800.0, tau=0.3),
+        )
+    )
+
+
+class _LaunchCounter:
+    """Counts Taichi kernel launches (plain calls and the solver's cached launches)."""
+
+    def __init__(self):
+        self.n = 0
+        self._undo = []
+        try:
+            from taichi.lang.kernel_impl import Kernel
+
+            orig = Kernel.launch_kernel
+
+            def counted(k, *a, **kw):
+                self.n += 1
+                return orig(k, *a, **kw)
+
+            Kernel.launch_kernel = counted
+            self._undo.append((Kernel, "launch_kernel", orig))
+        except Exception:  # noqa: BLE001 (a report detail)
+            pass
+        try:
+            from engine.mpm._launch import CachedLaunch
+
+            orig2 = CachedLaunch.launch
+
+            def counted2(la, *a, **kw):
+                if la.fast:
+                    self.n += 1
+                return orig2(la, *a, **kw)
+
+            CachedLaunch.launch = counted2
+            self._undo.append((CachedLaunch, "launch", orig2))
+        except Exception:  # noqa: BLE001 (older engines have no cached launch)
+            pass
+
+    def close(self):
+        for obj, name, fn in self._undo:
+            setattr(obj, name, fn)
+
+
+def scaling(kind: str, n: int, grid: int, work: float) -> dict:
+    """Time per step of one scene at about n particles, in this process: the rollout's per-step
+    calls (controller.begin_step, control, sim.max_dt, control again when the CFL dt is shorter,
+    sim.step, controller.commit, sim.finite), dt = min(CFL dt, 1/240 s), frames left out."""
+    from engine.control import StaticController
+    from engine.runtime import init_taichi
+
+    from ._cases import bench_arch, build
+
+    backend = init_taichi(bench_arch())
+    if kind == "block":
+        boxes, cfg, spacing = block_layout(n, grid)
+    elif kind == "mixed":
+        boxes, cfg, spacing = mixed_layout(n, grid)
+    else:
+        raise ValueError(f"unknown scaling scene {kind!r}")
+    b = build(boxes, cfg, spacing)
+    sim = b.sim
+    n = b.particles.n
+
+    def controller():
+        if kind == "mixed":
+            from timeline.schedule import TimelineController
+
+            return TimelineController(mixed_timeline(), b.particles, b.fields, b.scene)
+        return StaticController(b.particles, b.fields, b.scene)
+
+    def run_steps(ctrl, k: int, t: float) -> float:
+        prev = None
+        for _ in range(k):
+            ctrl.begin_step(t, sim)
+            dt = 1.0 / 240.0 if prev is None else min(1.0 / 240.0, prev * 1.5)
+            c = ctrl.control(t, dt)
+            dt_cfl = sim.max_dt(c)
+            if dt_cfl < dt:
+                dt = dt_cfl
+                c = ctrl.control(t, dt)
+            sim.step(c, dt)
+            ctrl.commit(t, dt)
+            if not sim.finite():
+                raise RuntimeError(f"{kind} scene diverged in the speed sweep")
+            t += dt
+            prev = dt
+        return t
+
+    steps = max(SCALING_MIN_STEPS, int(work / n))
+    ctrl = controller()
+    t = run_steps(ctrl, 5, 0.0)  # warm-up: every code path of a step has run once
+    counter = _LaunchCounter()
+    rounds = []
+    try:
+        for _ in range(SCALING_ROUNDS):
+            t0 = time.perf_counter()
+            t = run_steps(ctrl, steps, t)
+            sim.positions()
+            rounds.append((time.perf_counter() - t0) / steps)
+    finally:
+        counter.close()
+    b.close()
+    return {
+        "scene": kind,
+        "particles": n,
+        "steps": steps,
+        "rounds_ms_per_step": [1e3 * r for r in rounds],
+        "ms_per_step": 1e3 * min(rounds),
+        "launches_per_step": counter.n / (steps * SCALING_ROUNDS),
+        "sim_time_s": t,
+        "backend": backend,
+    }
+
+
+def fit_overhead(rows: list[dict]) -> dict:
+    """Least-squares line ms_per_step = a + b N over the sweep, weighted by 1/ms^2 (relative
+    errors, so that the small sizes, where the intercept shows, count as much as the large
+    ones). a is the host overhead per step, b the cost per particle."""
+    n = np.array([r["particles"] for r in rows], dtype=np.float64)
+    t = np.array([r["ms_per_step"] for r in rows], dtype=np.float64)
+    if len(n) < 2:
+        return {"host_overhead_ms": float(t[0]) if len(t) else None, "ms_per_1k_particles": None}
+    w = 1.0 / np.maximum(t, 1e-9)
+    A = np.stack([np.ones_like(n), n], axis=1) * w[:, None]
+    (a, b), *_ = np.linalg.lstsq(A, t * w, rcond=None)
+    return {"host_overhead_ms": float(a), "ms_per_1k_particles": float(b * 1000.0)}
+
+
+def _scaling_worker(kind: str, n: int, grid: int, work: float, timeout: float) -> dict:
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1")
+    cmd = [sys.executable, "-m", "app.bench.speed", "scale", kind, str(n), str(grid), str(work)]
+    root = Path(__file__).resolve().parents[2]
+    p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout, env=env, cwd=root)
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith("{"):
+            return json.loads(line)
+    raise RuntimeError(f"speed sweep worker ({kind}, {n}) failed (exit {p.returncode}): {p.stderr[-2000:]}")
+
+
 def _worker(n: int, grid: int, work: float, timeout: float) -> dict:
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1")
     cmd = [sys.executable, "-m", "app.bench.speed", str(n), str(grid), str(work)]
@@ -269,11 +463,37 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
             f"{row['max_position_difference_m']:.2e} m"
         )
     at50 = min(rows, key=lambda r: abs(math.log(r["particles"] / 50_000)))
+    at5 = min(rows, key=lambda r: abs(math.log(r["particles"] / 5_000)))
+    scaling_sizes = QUICK_SCALING_SIZES if quick else SCALING_SIZES
+    scaling_work = QUICK_SCALING_WORK if quick else SCALING_WORK
+    sweep: dict = {}
+    for kind in SCALING_SCENES:
+        srows = []
+        for n in scaling_sizes:
+            if quick:
+                r = scaling(kind, n, grid, scaling_work)
+            else:
+                r = _scaling_worker(kind, n, grid, scaling_work, timeout=900)
+            srows.append(r)
+            log(
+                f"  {kind:5s} {r['particles']:7d} particles: {r['ms_per_step']:8.3f} ms/step, "
+                f"{r['launches_per_step']:.1f} kernel launches/step"
+            )
+        fit = fit_overhead(srows)
+        sweep[kind] = {"rows": srows, **fit}
+        log(f"  {kind}: host overhead (fitted intercept) {fit['host_overhead_ms']:.3f} ms/step")
     report = {
         "quick": quick,
         "rows": rows,
         "ratio_vs_reference": at50["ratio_vs_reference"],
         "ratio_at_particles": at50["particles"],
+        "throughput_at_50k": at50["ours_throughput"],
+        "ratio_vs_reference_5k": at5["ratio_vs_reference"],
+        "throughput_at_5k": at5["ours_throughput"],
+        "reference_throughput_at_5k": at5["reference_throughput"],
+        "ratio_5k_at_particles": at5["particles"],
+        "scaling": sweep,
+        "host_overhead_ms": max(v["host_overhead_ms"] for v in sweep.values()),
         "grid": grid,
         "dt": DT,
     }
@@ -307,6 +527,22 @@ def table(report: dict) -> str:
     lines.append(
         f"ratio_vs_reference at {report['ratio_at_particles']} particles: {report['ratio_vs_reference']:.2f}"
     )
+    if "ratio_vs_reference_5k" in report:
+        ours5, ref5 = report["throughput_at_5k"] / 1e6, report["reference_throughput_at_5k"] / 1e6
+        lines.append(
+            f"at {report['ratio_5k_at_particles']} particles: ours {ours5:.2f} M/s, reference {ref5:.2f} M/s,"
+            " "
+            f"ratio {report['ratio_vs_reference_5k']:.2f}"
+        )
+    for kind, sw in (report.get("scaling") or {}).items():
+        cells = ", ".join(f"{r['particles']}: {r['ms_per_step']:.2f}" for r in sw["rows"])
+        per_k = sw.get("ms_per_1k_particles")
+        lines.append(
+            f"{kind} ms/step ({cells}); host overhead {sw['host_overhead_ms']:.3f} ms/step"
+            + ("" if per_k is None else f", {per_k:.3f} ms per 1k particles")
+        )
+    if "host_overhead_ms" in report:
+        lines.append(f"host_overhead_ms (largest of the scenes): {report['host_overhead_ms']:.3f}")
     d = report.get("end_to_end")
     if d and "total_s" in d:
         rep = d.get("report", {})
@@ -328,7 +564,26 @@ def plot(report: dict, path) -> None:
 
     rows = report["rows"]
     n = [r["particles"] for r in rows]
-    fig, ax = plt.subplots(figsize=(6.5, 4.5), dpi=120)
+    sweep = report.get("scaling") or {}
+    if sweep:
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.5), dpi=120)
+        for kind, sw in sweep.items():
+            sn = np.array([r["particles"] for r in sw["rows"]], dtype=float)
+            st = [r["ms_per_step"] for r in sw["rows"]]
+            (line,) = ax2.plot(sn, st, "o", label=f"{kind}: host overhead {sw['host_overhead_ms']:.3f} ms")
+            if sw.get("ms_per_1k_particles") is not None:
+                xs = np.geomspace(max(sn.min() / 2, 1.0), sn.max(), 50)
+                ax2.plot(xs, sw["host_overhead_ms"] + sw["ms_per_1k_particles"] * xs / 1000.0, "--",
+                         color=line.get_color(), alpha=0.7)  # fmt: skip
+        ax2.set_xscale("log")
+        ax2.set_yscale("log")
+        ax2.set_xlabel("particles")
+        ax2.set_ylabel("ms per step")
+        ax2.set_title("Time per step (points) and the fitted a + b N (dashed)", fontsize=10)
+        ax2.grid(True, which="both", alpha=0.3)
+        ax2.legend(fontsize=8)
+    else:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5), dpi=120)
     ax.plot(n, [r["ours_throughput"] for r in rows], "o-", label="PhysChoreo MPM")
     ax.plot(n, [r["reference_throughput"] for r in rows], "s--", label="minimal MLS-MPM reference")
     ax.set_xscale("log")
@@ -342,7 +597,11 @@ def plot(report: dict, path) -> None:
     plt.close(fig)
 
 
-if __name__ == "__main__":  # worker: python -m app.bench.speed N GRID WORK
+if __name__ == "__main__":  # worker: python -m app.bench.speed N GRID WORK | scale KIND N GRID WORK
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    n_, grid_, work_ = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
-    print(json.dumps(measure(n_, grid_, work_)))
+    if sys.argv[1] == "scale":  # python -m app.bench.speed scale KIND N GRID WORK
+        kind_, n_, grid_, work_ = sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5])
+        print(json.dumps(scaling(kind_, n_, grid_, work_)))
+    else:
+        n_, grid_, work_ = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+        print(json.dumps(measure(n_, grid_, work_)))

@@ -9,40 +9,48 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 
 import numpy as np
 
+from .. import domain as _domain
 from ..control import ContactInfo, Control, safe_values
 from ..fields import Fields, ParticleSet
-from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID
+from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, max_wave_speed_sq
 from ..runtime import init_taichi
 from ..scene import Scene
+from ..simulation import MPMState
+from .slots import (
+    EX_DP_ALPHA,
+    EX_HARDENING,
+    EX_VISCOSITY,
+    EX_YIELD,
+    EXTRA_SIZE,
+    RED_BAD,
+    RED_HI,
+    RED_LO,
+    RED_V2,
+)
 
-#: Fitted domain padding (fractions of the objects' largest extent), as engine.particles.
-DOMAIN_PAD_SIDE = 0.35
-DOMAIN_PAD_TOP = 0.25
+#: Fitted domain padding (fractions of the objects' largest extent): engine.domain's.
+DOMAIN_PAD_SIDE = _domain.PAD_SIDE
+DOMAIN_PAD_TOP = _domain.PAD_TOP
 #: Default yield stress / E when a part gives none (engine.materials.derived_defaults).
 DEFAULT_YIELD_STRAIN = {"plastic": 1e-3, "metal": 2e-3}
 
 
-def fit_domain(x: np.ndarray, spacing: float, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """scene.sim.domain, or the box engine.particles.scene_domain fits (so that the grid's dx
-    matches the fill's spacing): the objects' bounds (particles +- spacing/2) padded by
-    DOMAIN_PAD_SIDE of their largest extent sideways, DOMAIN_PAD_TOP above, starting at the
-    ground (z = min(0, lowest point)) when there is one."""
-    if scene.sim.domain is not None:
-        lo = np.asarray(scene.sim.domain[0], dtype=np.float64)
-        hi = np.asarray(scene.sim.domain[1], dtype=np.float64)
-        return lo, hi
-    lo = x.min(axis=0).astype(np.float64) - 0.5 * spacing
-    hi = x.max(axis=0).astype(np.float64) + 0.5 * spacing
-    size = max(float(np.max(hi - lo)), 1e-3)
-    out_lo = lo - DOMAIN_PAD_SIDE * size
-    out_hi = hi + DOMAIN_PAD_SIDE * size
-    out_hi[2] = hi[2] + DOMAIN_PAD_TOP * size
-    if scene.sim.ground:
-        out_lo[2] = min(0.0, float(lo[2]))
-    return out_lo, out_hi
+def fit_domain(
+    x: np.ndarray, spacing: float, scene: Scene, domain: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """scene.sim.domain, else `domain` (the box the particles were filled for, ParticleSet.domain),
+    else the box engine.domain fits around the particles (+- spacing/2): one rule, engine.domain."""
+    box = _domain.solver_domain(x, spacing, scene, domain)
+    return box[0], box[1]
+
+
+#: Control arrays compared by value every step (one byte per particle: a memcmp-speed pass),
+#: so that a material or pin switch made in place in a handed-over Control still takes effect.
+_BY_VALUE = frozenset({"material", "pinned"})
 
 
 def _identity_quats(n: int) -> np.ndarray:
@@ -83,9 +91,8 @@ class MPMSimulation:
         self.materials = mats
         self.cfl = float(scene.sim.cfl)
         x = np.ascontiguousarray(particles.x, dtype=np.float32)
-        lo, hi = fit_domain(x, float(particles.spacing), scene)
-        size = float(np.max(hi - lo))
-        dx = size / int(scene.sim.grid)
+        lo, hi = fit_domain(x, float(particles.spacing), scene, particles.domain)
+        dx = _domain.cell_size(np.stack([lo, hi]), float(particles.spacing), scene.sim, x)
         cells = np.maximum(np.ceil((hi - lo) / dx - 1e-6).astype(int), 1)
         self.domain = (lo, lo + cells * dx)
         shape = tuple(int(c) + 2 * PAD + 1 for c in cells)
@@ -140,17 +147,13 @@ class MPMSimulation:
             fields.material == METAL, DEFAULT_YIELD_STRAIN["metal"], DEFAULT_YIELD_STRAIN["plastic"]
         )
         yield_stress = np.where(ys > 0, ys, default_ys * E0)
-        extra = np.stack(
-            [
-                yield_stress,
-                np.asarray(fields.hardening, np.float64) * E0,
-                _dp_alpha(np.asarray(fields.friction_angle, np.float64)),
-                np.maximum(np.asarray(fields.viscosity, np.float64), 0.0),
-            ],
-            axis=1,
-        ).astype(np.float32)
-        s.extra.from_numpy(np.ascontiguousarray(extra))
-        self._viscosity = extra[:, 3].copy()
+        extra = np.zeros((self.n, EXTRA_SIZE), np.float32)
+        extra[:, EX_YIELD] = yield_stress
+        extra[:, EX_HARDENING] = np.asarray(fields.hardening, np.float64) * E0
+        extra[:, EX_DP_ALPHA] = _dp_alpha(np.asarray(fields.friction_angle, np.float64))
+        extra[:, EX_VISCOSITY] = np.maximum(np.asarray(fields.viscosity, np.float64), 0.0)
+        s.extra.from_numpy(extra)
+        self._viscosity = extra[:, EX_VISCOSITY].copy()
         s.acc.from_numpy(np.zeros((self.n, 3), np.float32))
         s.imp.from_numpy(np.zeros((self.n, 3), np.float32))
         s.pin.from_numpy(np.zeros(self.n, np.int32))
@@ -163,9 +166,12 @@ class MPMSimulation:
         # Control cache: the last uploaded arrays (uploads happen only on change).
         self._c_raw: dict[str, np.ndarray | None] = {"E": None, "nu": None, "rho": None}
         self._c2 = 0.0  # max P-wave speed^2 over stress-carrying particles, m^2/s^2
-        self._pending_c2: tuple | None = None  # (E, nu, rho, material, c2) seen by max_dt
+        self._pending_c2: tuple | None = None  # ((E, nu, rho, material), safe values, c2) of max_dt
         self._visc_limit = math.inf
         self._pin_raw: np.ndarray | None = None
+        self._ident: dict[str, object] = {}  # key -> the array object known to hold those values
+        self._g_obj: object = None
+        self._g3 = (0.0, 0.0, 0.0)
         self._has_pin = 0
         self._acc_raw: np.ndarray | None = None
         self._has_accel = 0
@@ -194,7 +200,6 @@ class MPMSimulation:
             scale=1.0,
         )
         self.step(warm, 0.0)
-        s.add_impulse()  # imp is zero
         self.set_state(saved)
         self.steps = 0
         self.compile_s = time.perf_counter() - t0
@@ -211,24 +216,9 @@ class MPMSimulation:
         }
 
     # ------------------------------------------------------------------ control upload
-    @staticmethod
-    def _max_c2(E, nu, rho, material) -> float:
-        """max over stress-carrying (non-rigid) particles of c^2 = (lambda + 2 mu) / rho
-        = E (1 - nu) / ((1 + nu)(1 - 2 nu) rho), float32 math on safe values."""
-        c2 = E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu) * rho)
-        rigid = material == RIGID
-        if np.any(rigid):
-            c2 = c2[~rigid]
-        return float(np.max(c2)) if c2.size else 0.0
-
-    def _update_wave_speed(self, E, nu, rho, material) -> None:
-        pend = self._pending_c2
-        if pend is not None and all(
-            np.array_equal(a, b) for a, b in zip(pend[:4], (E, nu, rho, material), strict=True)
-        ):
-            self._c2 = pend[4]
-        else:
-            self._c2 = self._max_c2(E, nu, rho, material)
+    def _update_wave_speed(self, E, nu, rho, material, c2: float | None = None) -> None:
+        """The largest wave speed (c2 when max_dt already found it) and the viscous limit."""
+        self._c2 = max_wave_speed_sq(E, nu, rho, material) if c2 is None else c2
         fl = material == FLUID
         if np.any(fl) and np.any(self._viscosity[fl] > 0):
             nu_k = self._viscosity[fl] / rho[fl]
@@ -236,34 +226,70 @@ class MPMSimulation:
         else:
             self._visc_limit = math.inf
 
+    def _unchanged(self, key: str, arr, ref) -> bool:
+        """True when `arr` holds the values `ref` the solver has for `key`: either the very array
+        object last found (or uploaded) so, or equal values (then that object is remembered).
+        A Control's arrays are not changed in place once handed to the simulation, so a
+        controller that hands the same arrays again costs no pass over the particles."""
+        if ref is None:
+            return False
+        if key not in _BY_VALUE and self._ident.get(key) is arr:
+            return True
+        if np.array_equal(arr, ref):
+            self._ident[key] = arr
+            return True
+        return False
+
     def _apply_control(self, c: Control) -> None:
         s = self.solver
-        mat_changed = not np.array_equal(c.material, self._mat_last)
+        mat_changed = not self._unchanged("material", c.material, self._mat_last)
         if mat_changed:
             self._switch_materials(np.asarray(c.material, dtype=np.int8))
+            self._ident["material"] = c.material
         changed = mat_changed
         for k in ("E", "nu", "rho"):
-            last = self._c_raw[k]
-            if last is None or not np.array_equal(getattr(c, k), last):
+            if not self._unchanged(k, getattr(c, k), self._c_raw[k]):
                 changed = True
         if changed:
             for k in ("E", "nu", "rho"):
-                self._c_raw[k] = np.array(getattr(c, k), dtype=np.float32, copy=True)
-            E, nu, rho = safe_values(c.E, c.nu, c.rho)
-            s.prm.from_numpy(np.ascontiguousarray(np.stack([E, nu, rho], axis=1)))
-            self._update_wave_speed(E, nu, rho, self._mat_last)
-        if self._pin_raw is None or not np.array_equal(c.pinned, self._pin_raw):
+                # kept by reference: a Control's arrays are not changed in place (see Control)
+                self._c_raw[k] = getattr(c, k)
+                self._ident[k] = getattr(c, k)
+            pend = self._pending_c2
+            if pend is not None and all(
+                a is b for a, b in zip(pend[0], (c.E, c.nu, c.rho, c.material), strict=True)
+            ):
+                (E, nu, rho), c2 = pend[1], pend[2]  # max_dt saw this very control
+            else:
+                E, nu, rho = safe_values(c.E, c.nu, c.rho)
+                c2 = None
+            self._pending_c2 = None
+            E, nu, rho = (np.ascontiguousarray(a, dtype=np.float32) for a in (E, nu, rho))
+            s.set_prm(E, nu, rho)
+            self._update_wave_speed(E, nu, rho, self._mat_last, c2 if not mat_changed else None)
+        if not self._unchanged("pinned", c.pinned, self._pin_raw):
             self._pin_raw = np.array(c.pinned, dtype=bool, copy=True)
+            self._ident["pinned"] = c.pinned
             self._has_pin = int(np.any(self._pin_raw))
             s.pin.from_numpy(self._pin_raw.astype(np.int32))
-        if self._acc_raw is None or not np.array_equal(c.accel, self._acc_raw):
+        if not self._unchanged("accel", c.accel, self._acc_raw):
             self._acc_raw = np.array(c.accel, dtype=np.float32, copy=True).reshape(self.n, 3)
+            self._ident["accel"] = c.accel
             self._has_accel = int(np.any(self._acc_raw))
             self._acc_max = (
                 float(np.sqrt(np.max(np.sum(self._acc_raw**2, axis=1)))) if self._has_accel else 0.0
             )
             if self._has_accel:
                 s.acc.from_numpy(self._acc_raw)
+
+    def _impulse_zero(self, imp) -> bool:
+        """True when the step's impulse is zero (remembered per array object, as above)."""
+        if self._ident.get("impulse0") is imp:
+            return True
+        if not np.any(imp):
+            self._ident["impulse0"] = imp
+            return True
+        return False
 
     def _switch_materials(self, new: np.ndarray) -> None:
         """Keep the state consistent when particles change material between steps."""
@@ -312,89 +338,90 @@ class MPMSimulation:
         F <- (I + dt C) F never inverts F; also keeps the displacement from gravity and accel
         within cfl dx per step and the viscous diffusion limit."""
         E, nu, rho = control.E, control.nu, control.rho
-        same = all(
-            (last := self._c_raw[k]) is not None and np.array_equal(getattr(control, k), last)
-            for k in ("E", "nu", "rho")
-        ) and np.array_equal(control.material, self._mat_last)
+        same = all(self._unchanged(k, getattr(control, k), self._c_raw[k]) for k in ("E", "nu", "rho"))
+        same = same and self._unchanged("material", control.material, self._mat_last)
         if same:
             c2 = self._c2
         else:
             Es, nus, rhos = safe_values(E, nu, rho)
-            mat = np.asarray(control.material)
-            c2 = self._max_c2(Es, nus, rhos, mat)
-            # the step that follows with this control reuses c2
-            self._pending_c2 = (Es, nus, rhos, mat.copy(), c2)
+            c2 = max_wave_speed_sq(Es, nus, rhos, control.material)
+            # the step that follows with this very control reuses the safe values and c2
+            self._pending_c2 = ((E, nu, rho, control.material), (Es, nus, rhos), c2)
         vmax = math.sqrt(max(self._v2, 0.0))
         dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + 1e-12)
         acc = float(np.linalg.norm(np.asarray(control.gravity, dtype=np.float64)))
-        acc += (
-            self._acc_max if same else float(np.sqrt(np.max(np.sum(np.asarray(control.accel) ** 2, axis=1))))
-        )
+        if self._unchanged("accel", control.accel, self._acc_raw):
+            acc += self._acc_max
+        else:
+            acc += float(np.sqrt(np.max(np.sum(np.asarray(control.accel) ** 2, axis=1))))
         if acc > 0:
             dt = min(dt, math.sqrt(2.0 * self.cfl * self.dx / acc))
         return float(min(dt, self._visc_limit))
 
     def step(self, control: Control, dt: float) -> None:
-        """Advance by dt seconds with this step's control. No I/O."""
+        """Advance by dt seconds with this step's control: one kernel launch (engine/mpm/solver.py
+        `step`), which also returns the reductions the next max_dt needs. No I/O."""
         s = self.solver
         self._apply_control(control)
         dt = float(dt)
         imp = control.impulse
-        if np.any(imp):
+        has_imp = not self._impulse_zero(imp)
+        if has_imp:
             s.imp.from_numpy(np.ascontiguousarray(imp, dtype=np.float32).reshape(self.n, 3))
-            s.add_impulse()
-        g = np.asarray(control.gravity, dtype=np.float64).reshape(3)
+        g = control.gravity
+        if self._g_obj is not g:
+            gg = np.asarray(g, dtype=np.float64).reshape(3)
+            self._g_obj, self._g3 = g, (float(gg[0]), float(gg[1]), float(gg[2]))
         has_rigid = int(s.has_rigid and self._n_rigid > 0)
-        s.substep(
-            dt, (float(g[0]), float(g[1]), float(g[2])), self._box, self._has_accel, self._has_pin, has_rigid
-        )
-        self._read()
+        r = s.step(dt, self._g3, self._box, self._has_accel, self._has_pin, has_rigid, has_imp)
+        self._read(r)
         self.steps += 1
 
-    def _read(self) -> None:
-        r = self.solver.read_reductions()
+    def _read(self, r=None) -> None:
+        """Active box, max speed and the non-finite flag from the reductions r (read them from
+        the device when None)."""
+        if r is None:
+            r = self.solver.read_reductions()
         shape = self.grid_shape
-        lo = [max(int(r[d]) - 1, 0) for d in range(3)]
-        hi = [min(int(r[3 + d]) + 4, shape[d]) for d in range(3)]
+        lo = [max(int(r[RED_LO + d]) - 1, 0) for d in range(3)]
+        hi = [min(int(r[RED_HI + d]) + 4, shape[d]) for d in range(3)]
         if any(h <= l for l, h in zip(lo, hi, strict=True)):
             lo, hi = [0, 0, 0], list(shape)
         self._box = (lo[0], lo[1], lo[2], hi[0], hi[1], hi[2])
-        self._v2 = float(r[6])
-        self._bad = bool(r[7] > 0) or not math.isfinite(self._v2)
+        self._v2 = float(r[RED_V2])
+        self._bad = bool(r[RED_BAD] > 0) or not math.isfinite(self._v2)
 
-    def get_state(self) -> dict:
-        """Copies of the state arrays: x, v (N,3) float32; C, F (N,3,3) float32; q (N,) float32;
-        rot (N,4) float32 (elastic particles' rotation quaternion, the warm start of the next
-        step); material (N,) int8 (the material the state was last stepped with)."""
+    def get_state(self) -> MPMState:
+        """Copies of the state arrays (engine.simulation.MPMState: x, v, C, F, q, rot, material)."""
         s = self.solver
-        return {
-            "x": s.x.to_numpy(),
-            "v": s.v.to_numpy(),
-            "C": s.C.to_numpy(),
-            "F": s.F.to_numpy(),
-            "q": s.q.to_numpy(),
-            "rot": s.rq.to_numpy(),
-            "material": self._mat_last.copy(),
-        }
-
-    def set_state(self, state: dict) -> None:
-        """Restore a state returned by get_state()."""
-        s = self.solver
-        s.x.from_numpy(np.ascontiguousarray(state["x"], dtype=np.float32))
-        s.v.from_numpy(np.ascontiguousarray(state["v"], dtype=np.float32))
-        s.C.from_numpy(np.ascontiguousarray(state["C"], dtype=np.float32))
-        s.F.from_numpy(np.ascontiguousarray(state["F"], dtype=np.float32))
-        s.q.from_numpy(np.ascontiguousarray(state["q"], dtype=np.float32))
-        rot = state.get("rot")
-        s.rq.from_numpy(
-            _identity_quats(self.n) if rot is None else np.ascontiguousarray(rot, dtype=np.float32)
+        return MPMState(
+            x=s.x.to_numpy(),
+            v=s.v.to_numpy(),
+            C=s.C.to_numpy(),
+            F=s.F.to_numpy(),
+            q=s.q.to_numpy(),
+            rot=s.rq.to_numpy(),
+            material=self._mat_last.copy(),
         )
-        mat = np.asarray(state["material"], dtype=np.int8)
+
+    def set_state(self, state: MPMState | Mapping) -> None:
+        """Restore a state returned by get_state() (or a mapping with its keys)."""
+        if not isinstance(state, MPMState):
+            state = MPMState.from_mapping(state)
+        s = self.solver
+        s.x.from_numpy(np.ascontiguousarray(state.x, dtype=np.float32))
+        s.v.from_numpy(np.ascontiguousarray(state.v, dtype=np.float32))
+        s.C.from_numpy(np.ascontiguousarray(state.C, dtype=np.float32))
+        s.F.from_numpy(np.ascontiguousarray(state.F, dtype=np.float32))
+        s.q.from_numpy(np.ascontiguousarray(state.q, dtype=np.float32))
+        s.rq.from_numpy(np.ascontiguousarray(state.rot, dtype=np.float32))
+        mat = np.asarray(state.material, dtype=np.int8)
         if not np.array_equal(mat, self._mat_last):
             self._mat_last = mat.copy()
             s.mat.from_numpy(mat.astype(np.int32))
             self._n_rigid = int(np.count_nonzero(mat == RIGID))
             self._c_raw = {"E": None, "nu": None, "rho": None}
+            self._ident.clear()
         s.read_reductions()
         s.reduce_all()
         self._read()
@@ -416,12 +443,12 @@ class MPMSimulation:
         objects whose particles are within about two grid cells."""
         s = self.solver
         z_touch = self.dx + 0.5 * float(self.particles.spacing)
-        s.contacts(self._box, z_touch)
+        touch_all, ground_all = s.contacts(self._box, z_touch)
         n_obj = len(self.particles.object_names)
-        ground = s.b_ground.to_numpy()[:n_obj].astype(bool)
+        ground = ground_all[:n_obj].astype(bool)
         if not self.scene.sim.ground:
             ground[:] = False
-        touch = s.touch.to_numpy()[:n_obj, :n_obj]
+        touch = touch_all[:n_obj, :n_obj]
         touch = (touch + touch.T) > 0
         np.fill_diagonal(touch, False)
         return ContactInfo(

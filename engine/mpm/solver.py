@@ -13,8 +13,10 @@ One step (``MPMSimulation.step`` drives it):
    CFL dt, non-finite flag);
 5. rigid bodies (only when some particle is rigid): momentum projection per body.
 
-All arrays are Taichi ndarrays passed as arguments, so one compiled kernel serves every particle
-count and grid size (and Taichi's offline cache keeps it between runs). What a scene uses is a
+A step is ONE launch of the `step` kernel (its stages are separate parallel loops, run in order;
+it returns the reductions), through a cached launch (engine/mpm/_launch.py). All arrays are
+Taichi ndarrays passed as arguments, so one compiled kernel serves every particle count and grid
+size (and Taichi's offline cache keeps it between runs). What a scene uses is a
 compile-time bit set ``cfg`` (``ti.static``): the material models present, single-material,
 ground, per-particle friction. Everything the user may change every step (E, nu, rho, material,
 pinned, accel) is an array, never a constant.
@@ -22,9 +24,9 @@ pinned, accel) is an array, never a constant.
 Array layout (N particles, B body slots, grid X x Y x Z nodes):
   x, v: (N,) vec3 m, m/s; C: (N,) mat3 1/s; F: (N,) mat3; q: (N,) f32 plastic state (sand volume
   correction, metal accumulated plastic strain); rq: (N,) vec4 elastic rotation quaternion;
-  vol0: (N,) f32 m^3; extra: (N,) vec4 (yield stress Pa, hardening modulus Pa, Drucker-Prager
-  alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
-  prm: (N,) vec3 (E Pa, nu, rho kg/m^3); mat, pin: (N,) i32; acc, imp: (N,) vec3;
+  vol0: (N,) f32 m^3; extra: (N,) vec4, slots EX_* (yield stress Pa, hardening modulus Pa,
+  Drucker-Prager alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
+  prm: (N,) vec3, slots PRM_* (E Pa, nu, rho kg/m^3); mat, pin: (N,) i32; acc, imp: (N,) vec3;
   grid: (X,Y,Z) vec4 (momentum or velocity xyz, mass); gpin: (X,Y,Z) i32; gmu: (X,Y,Z) f32;
   geo: (16,) f32, see GEO_*. The G2P reductions are 0-D fields (R_*).
 """
@@ -36,7 +38,9 @@ import taichi as ti  # noqa: E402
 
 from ..materials import ELASTIC, FLUID, METAL, PLASTIC, RIGID, SAND  # noqa: E402
 from . import elastic, fluid, metal, plastic, sand  # noqa: E402
+from ._launch import CachedLaunch  # noqa: E402
 from .rigid import point_inertia, skew  # noqa: E402
+from .slots import EX_DP_ALPHA, EX_HARDENING, EX_VISCOSITY, EX_YIELD, PRM_E, PRM_NU, PRM_RHO  # noqa: E402
 
 #: Padding nodes on every side of the domain box (walls live there).
 PAD = 2
@@ -48,6 +52,7 @@ BIG = 1 << 29
 CFG_SINGLE = 1 << 6
 CFG_GROUND = 1 << 7
 CFG_PP_FRICTION = 1 << 8
+CFG_SERIAL = 1 << 9  # CPU: P2G as parallel stress + serial scatter
 
 # geo layout
 GEO_ORIGIN = 0  # 3 floats
@@ -93,7 +98,7 @@ def _is(m, mid: ti.template(), cfg: ti.template()):
 
 @ti.func
 def _origin(geo: ti.template()):
-    return ti.Vector([geo[0], geo[1], geo[2]])
+    return ti.Vector([geo[GEO_ORIGIN], geo[GEO_ORIGIN + 1], geo[GEO_ORIGIN + 2]])
 
 
 @ti.func
@@ -157,9 +162,9 @@ def reduce_all(x: nd, v: nd, C: nd, geo: nd, n: ti.i32):
         _reduce(x[p], _speed2(v[p], C[p], dx), origin, inv_dx)
 
 
-@ti.kernel
-def read_reductions() -> ti.types.vector(8, ti.f32):
-    """(lo xyz, hi xyz, max |v|^2, non-finite) and reset them for the next step."""
+@ti.func
+def _read_reductions():
+    """(lo xyz, hi xyz, max |v|^2, non-finite), and reset them for the next step."""
     out = ti.Vector(
         [
             ti.cast(R_LO[0][None], ti.f32),
@@ -181,23 +186,29 @@ def read_reductions() -> ti.types.vector(8, ti.f32):
 
 
 @ti.kernel
-def add_impulse(v: nd, imp: nd, n: ti.i32):
+def read_reductions() -> ti.types.vector(8, ti.f32):
+    """The reductions accumulated since the last read (see _read_reductions), reset."""
+    return _read_reductions()
+
+
+@ti.func
+def _add_impulse(v: ti.template(), imp: ti.template(), n):
     for p in range(n):
         v[p] += imp[p]
 
 
-@ti.kernel
-def clear_grid(
-    grid: nd,
-    gpin: nd,
-    gmu: nd,
-    l0: ti.i32,
-    l1: ti.i32,
-    l2: ti.i32,
-    h0: ti.i32,
-    h1: ti.i32,
-    h2: ti.i32,
-    has_pin: ti.i32,
+@ti.func
+def _clear_grid(
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    has_pin,
     cfg: ti.template(),
 ):
     for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
@@ -230,10 +241,10 @@ def _constitutive(
     """F <- (I + dt C) F, the material's return mapping and Kirchhoff stress tau; returns the
     particle's MLS-APIC affine matrix m C - dt V0 4/dx^2 tau, its momentum m v and mass m."""
     pr = prm[p]
-    E = pr[0]
-    nu = pr[1]
+    E = pr[PRM_E]
+    nu = pr[PRM_NU]
     vol = vol0[p]
-    mass = pr[2] * vol
+    mass = pr[PRM_RHO] * vol
     Cp = C[p]
     m = 0
     if ti.static(not (cfg & CFG_SINGLE)):
@@ -251,21 +262,21 @@ def _constitutive(
     if ti.static(cfg & (1 << PLASTIC)):
         if _is(m, PLASTIC, cfg):
             ex = extra[p]
-            Fp, tau, _dg = plastic.von_mises(Fp, mu, la, ex[0])
+            Fp, tau, _dg = plastic.von_mises(Fp, mu, la, ex[EX_YIELD])
     if ti.static(cfg & (1 << METAL)):
         if _is(m, METAL, cfg):
             ex = extra[p]
             qn = 0.0
-            Fp, tau, qn = metal.hardening_von_mises(Fp, mu, la, ex[0], ex[1], q[p])
+            Fp, tau, qn = metal.hardening_von_mises(Fp, mu, la, ex[EX_YIELD], ex[EX_HARDENING], q[p])
             q[p] = qn
     if ti.static(cfg & (1 << SAND)):
         if _is(m, SAND, cfg):
             qn = 0.0
-            Fp, tau, qn = sand.drucker_prager(Fp, mu, la, extra[p][2], q[p])
+            Fp, tau, qn = sand.drucker_prager(Fp, mu, la, extra[p][EX_DP_ALPHA], q[p])
             q[p] = qn
     if ti.static(cfg & (1 << FLUID)):
         if _is(m, FLUID, cfg):
-            Fp, tau = fluid.weakly_compressible(Fp, Cp, E, nu, extra[p][3])
+            Fp, tau = fluid.weakly_compressible(Fp, Cp, E, nu, extra[p][EX_VISCOSITY])
     if ti.static(cfg & (1 << RIGID)):
         if _is(m, RIGID, cfg):
             Fp = I3
@@ -318,29 +329,29 @@ def _scatter(
                 gpin[base + ti.Vector([i, j, k])] = 1
 
 
-@ti.kernel
-def p2g(
-    x: nd,
-    v: nd,
-    C: nd,
-    F: nd,
-    q: nd,
-    rq: nd,
-    vol0: nd,
-    extra: nd,
-    fric: nd,
-    prm: nd,
-    mat: nd,
-    pin: nd,
-    acc: nd,
-    grid: nd,
-    gpin: nd,
-    gmu: nd,
-    geo: nd,
-    n: ti.i32,
-    dt: ti.f32,
-    has_accel: ti.i32,
-    has_pin: ti.i32,
+@ti.func
+def _p2g(
+    x: ti.template(),
+    v: ti.template(),
+    C: ti.template(),
+    F: ti.template(),
+    q: ti.template(),
+    rq: ti.template(),
+    vol0: ti.template(),
+    extra: ti.template(),
+    fric: ti.template(),
+    prm: ti.template(),
+    mat: ti.template(),
+    pin: ti.template(),
+    acc: ti.template(),
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    geo: ti.template(),
+    n,
+    dt,
+    has_accel,
+    has_pin,
     cfg: ti.template(),
 ):
     """Fused P2G (one parallel loop, atomic scatter): the GPU path."""
@@ -357,24 +368,24 @@ def p2g(
         )
 
 
-@ti.kernel
-def p2g_stress(
-    v: nd,
-    C: nd,
-    F: nd,
-    q: nd,
-    rq: nd,
-    vol0: nd,
-    extra: nd,
-    prm: nd,
-    mat: nd,
-    acc: nd,
-    A: nd,
-    P4: nd,
-    geo: nd,
-    n: ti.i32,
-    dt: ti.f32,
-    has_accel: ti.i32,
+@ti.func
+def _p2g_stress(
+    v: ti.template(),
+    C: ti.template(),
+    F: ti.template(),
+    q: ti.template(),
+    rq: ti.template(),
+    vol0: ti.template(),
+    extra: ti.template(),
+    prm: ti.template(),
+    mat: ti.template(),
+    acc: ti.template(),
+    A: ti.template(),
+    P4: ti.template(),
+    geo: ti.template(),
+    n,
+    dt,
+    has_accel,
     cfg: ti.template(),
 ):
     """CPU path, part 1 (parallel): constitutive update; A = affine, P4 = (m v, m)."""
@@ -387,19 +398,19 @@ def p2g_stress(
         P4[p] = ti.Vector([mv[0], mv[1], mv[2], mass])
 
 
-@ti.kernel
-def p2g_scatter(
-    x: nd,
-    A: nd,
-    P4: nd,
-    fric: nd,
-    pin: nd,
-    grid: nd,
-    gpin: nd,
-    gmu: nd,
-    geo: nd,
-    n: ti.i32,
-    has_pin: ti.i32,
+@ti.func
+def _p2g_scatter(
+    x: ti.template(),
+    A: ti.template(),
+    P4: ti.template(),
+    fric: ti.template(),
+    pin: ti.template(),
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    geo: ti.template(),
+    n,
+    has_pin,
     cfg: ti.template(),
 ):
     """CPU path, part 2 (one thread, plain adds): on a CPU the atomic adds of a parallel
@@ -434,23 +445,23 @@ def _walls(I, v, hi_wall):
     return v
 
 
-@ti.kernel
-def grid_update(
-    grid: nd,
-    gpin: nd,
-    gmu: nd,
-    geo: nd,
-    l0: ti.i32,
-    l1: ti.i32,
-    l2: ti.i32,
-    h0: ti.i32,
-    h1: ti.i32,
-    h2: ti.i32,
-    dt: ti.f32,
-    gx: ti.f32,
-    gy: ti.f32,
-    gz: ti.f32,
-    has_pin: ti.i32,
+@ti.func
+def _grid_update(
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    geo: ti.template(),
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    dt,
+    gx,
+    gy,
+    gz,
+    has_pin,
     cfg: ti.template(),
 ):
     g = ti.Vector([gx, gy, gz])
@@ -545,19 +556,19 @@ def grid_update(
 
 
 # ---------------------------------------------------------------------- G2P
-@ti.kernel
-def g2p(
-    x: nd,
-    v: nd,
-    C: nd,
-    mat: nd,
-    pin: nd,
-    grid: nd,
-    geo: nd,
-    n: ti.i32,
-    dt: ti.f32,
-    has_pin: ti.i32,
-    has_rigid: ti.i32,
+@ti.func
+def _g2p(
+    x: ti.template(),
+    v: ti.template(),
+    C: ti.template(),
+    mat: ti.template(),
+    pin: ti.template(),
+    grid: ti.template(),
+    geo: ti.template(),
+    n,
+    dt,
+    has_pin,
+    has_rigid,
     cfg: ti.template(),
 ):
     origin = _origin(geo)
@@ -598,29 +609,29 @@ def g2p(
 
 
 # ---------------------------------------------------------------------- rigid bodies
-@ti.kernel
-def rigid_sums(
-    x: nd,
-    v: nd,
-    prm: nd,
-    vol0: nd,
-    mat: nd,
-    body: nd,
-    pin: nd,
-    b_m: nd,
-    b_mx: nd,
-    b_mv: nd,
-    b_L: nd,
-    b_I: nd,
-    b_pin: nd,
-    b_c: nd,
-    b_V: nd,
-    b_W: nd,
-    C: nd,
-    geo: nd,
-    n: ti.i32,
-    nb: ti.i32,
-    has_pin: ti.i32,
+@ti.func
+def _rigid_sums(
+    x: ti.template(),
+    v: ti.template(),
+    prm: ti.template(),
+    vol0: ti.template(),
+    mat: ti.template(),
+    body: ti.template(),
+    pin: ti.template(),
+    b_m: ti.template(),
+    b_mx: ti.template(),
+    b_mv: ti.template(),
+    b_L: ti.template(),
+    b_I: ti.template(),
+    b_pin: ti.template(),
+    b_c: ti.template(),
+    b_V: ti.template(),
+    b_W: ti.template(),
+    C: ti.template(),
+    geo: ti.template(),
+    n,
+    nb,
+    has_pin,
 ):
     """Per body: mass, centre of mass, momentum, angular momentum and inertia about the centre;
     V = P / M, omega = I^-1 L (zero for a body with a pinned particle); sums reset.
@@ -632,7 +643,7 @@ def rigid_sums(
     for p in range(n):
         if mat[p] == RIGID:
             b = body[p]
-            m = prm[p][2] * vol0[p]
+            m = prm[p][PRM_RHO] * vol0[p]
             b_m[b] += m
             b_mx[b] += m * x[p]
             b_mv[b] += m * v[p]
@@ -645,7 +656,7 @@ def rigid_sums(
     for p in range(n):
         if mat[p] == RIGID:
             b = body[p]
-            m = prm[p][2] * vol0[p]
+            m = prm[p][PRM_RHO] * vol0[p]
             r = x[p] - b_c[b]
             Cp = C[p]
             axial = ti.Vector([Cp[2, 1] - Cp[1, 2], Cp[0, 2] - Cp[2, 0], Cp[1, 0] - Cp[0, 1]])
@@ -667,21 +678,21 @@ def rigid_sums(
         b_pin[b] = 0
 
 
-@ti.kernel
-def rigid_apply(
-    x: nd,
-    v: nd,
-    C: nd,
-    mat: nd,
-    body: nd,
-    pin: nd,
-    b_c: nd,
-    b_V: nd,
-    b_W: nd,
-    geo: nd,
-    n: ti.i32,
-    dt: ti.f32,
-    has_pin: ti.i32,
+@ti.func
+def _rigid_apply(
+    x: ti.template(),
+    v: ti.template(),
+    C: ti.template(),
+    mat: ti.template(),
+    body: ti.template(),
+    pin: ti.template(),
+    b_c: ti.template(),
+    b_V: ti.template(),
+    b_W: ti.template(),
+    geo: ti.template(),
+    n,
+    dt,
+    has_pin,
 ):
     """v_p = V + omega x r_p, C_p = [omega]x, x_p += dt v_p for every rigid particle."""
     origin = _origin(geo)
@@ -702,6 +713,125 @@ def rigid_apply(
                 xp = _clamp_x(xp + dt * vp, geo)
                 x[p] = xp
             _reduce(xp, _speed2(vp, C[p], geo[GEO_DX]), origin, inv_dx)
+
+
+@ti.kernel
+def upload_prm(E: nd, nu: nd, rho: nd, prm: nd, n: ti.i32):
+    """prm[p] = (E, nu, rho) from three (N,) float32 host arrays, in one launch."""
+    for p in range(n):
+        prm[p] = ti.Vector([E[p], nu[p], rho[p]])
+
+
+# ---------------------------------------------------------------------- one step, one launch
+@ti.kernel
+def step(
+    x: nd,
+    v: nd,
+    C: nd,
+    F: nd,
+    q: nd,
+    rq: nd,
+    vol0: nd,
+    extra: nd,
+    fric: nd,
+    prm: nd,
+    mat: nd,
+    pin: nd,
+    acc: nd,
+    imp: nd,
+    A: nd,
+    P4: nd,
+    grid: nd,
+    gpin: nd,
+    gmu: nd,
+    geo: nd,
+    body: nd,
+    b_m: nd,
+    b_mx: nd,
+    b_mv: nd,
+    b_L: nd,
+    b_I: nd,
+    b_pin: nd,
+    b_c: nd,
+    b_V: nd,
+    b_W: nd,
+    n: ti.i32,
+    has_imp: ti.i32,
+    nb_rigid: ti.i32,
+    dt: ti.f32,
+    gx: ti.f32,
+    gy: ti.f32,
+    gz: ti.f32,
+    l0: ti.i32,
+    l1: ti.i32,
+    l2: ti.i32,
+    h0: ti.i32,
+    h1: ti.i32,
+    h2: ti.i32,
+    has_accel: ti.i32,
+    has_pin: ti.i32,
+    cfg: ti.template(),
+) -> ti.types.vector(8, ti.f32):
+    """One whole step in one launch (each stage is its own parallel loop, run in order): the
+    impulse (when has_imp), clear, P2G (fused, or parallel stress + serial scatter
+    with CFG_SERIAL), grid update, G2P, the rigid projection (nb_rigid body slots when some
+    particle is rigid, else 0); returns the reductions (see _read_reductions) and resets them."""
+    _add_impulse(v, imp, n * has_imp)
+    _clear_grid(grid, gpin, gmu, l0, l1, l2, h0, h1, h2, has_pin, cfg)
+    if ti.static(cfg & CFG_SERIAL):
+        _p2g_stress(v, C, F, q, rq, vol0, extra, prm, mat, acc, A, P4, geo, n, dt, has_accel, cfg)
+        _p2g_scatter(x, A, P4, fric, pin, grid, gpin, gmu, geo, n, has_pin, cfg)
+    else:
+        _p2g(
+            x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, grid, gpin, gmu, geo, n, dt,
+            has_accel, has_pin, cfg,
+        )  # fmt: skip
+    _grid_update(grid, gpin, gmu, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
+    has_rigid = 0
+    if nb_rigid > 0:
+        has_rigid = 1
+    _g2p(x, v, C, mat, pin, grid, geo, n, dt, has_pin, has_rigid, cfg)
+    if ti.static(cfg & (1 << RIGID)):
+        n_r = n * has_rigid
+        _rigid_sums(
+            x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
+            n_r, nb_rigid, has_pin,
+        )  # fmt: skip
+        _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin)
+    return _read_reductions()
+
+
+@ti.kernel
+def rigid(
+    x: nd,
+    v: nd,
+    C: nd,
+    prm: nd,
+    vol0: nd,
+    mat: nd,
+    body: nd,
+    pin: nd,
+    b_m: nd,
+    b_mx: nd,
+    b_mv: nd,
+    b_L: nd,
+    b_I: nd,
+    b_pin: nd,
+    b_c: nd,
+    b_V: nd,
+    b_W: nd,
+    geo: nd,
+    n: ti.i32,
+    nb: ti.i32,
+    dt: ti.f32,
+    has_pin: ti.i32,
+):
+    """The rigid projection alone (new rigid bodies after a material switch)."""
+    _rigid_sums(
+        x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo, n, nb,
+        has_pin,
+    )  # fmt: skip
+    _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n, dt, has_pin)
 
 
 # ---------------------------------------------------------------------- contacts
@@ -817,6 +947,10 @@ class MPMSolver:
         if self.serial_scatter:
             self.A = M3()
             self.P4 = ti.Vector.ndarray(4, f32, N)
+        self._dummy_m3 = ti.Matrix.ndarray(3, 3, f32, 1)  # A, P4 of the fused (GPU) P2G: unused
+        self._dummy_v4 = ti.Vector.ndarray(4, f32, 1)
+        self._launch: dict = {}  # cached launches: True/False (serial P2G), 'prm'
+        self.liquid = None  # scenes with a liquid step through engine/mpm/liquid.py (issue 19)
         # Grid
         self.grid = ti.Vector.ndarray(4, f32, self.shape)
         self.gpin = ti.ndarray(i32, self.shape)
@@ -829,8 +963,6 @@ class MPMSolver:
         self.b_I = ti.Matrix.ndarray(3, 3, f32, nb)
         self.b_pin = ti.ndarray(i32, nb)
         self.b_c, self.b_V, self.b_W = (ti.Vector.ndarray(3, f32, nb) for _ in range(3))
-        self.touch = ti.ndarray(i32, (nb, nb))
-        self.b_ground = ti.ndarray(i32, nb)
         for a in (
             self.grid,
             self.gpin,
@@ -851,173 +983,85 @@ class MPMSolver:
     def read_reductions(self):
         return read_reductions()
 
-    def add_impulse(self):
-        add_impulse(self.v, self.imp, self.n)
+    def _step_args(self, serial: bool) -> list:
+        """The full argument list of the fused `step` kernel (scalars at rest values)."""
+        A = self.A if serial else self._dummy_m3
+        P4 = self.P4 if serial else self._dummy_v4
+        cfg = self.cfg | (CFG_SERIAL if serial else 0)
+        return [
+            self.x, self.v, self.C, self.F, self.q, self.rq, self.vol0, self.extra, self.fric,
+            self.prm, self.mat, self.pin, self.acc, self.imp, A, P4, self.grid, self.gpin, self.gmu,
+            self.geo, self.body, self.b_m, self.b_mx, self.b_mv, self.b_L, self.b_I, self.b_pin,
+            self.b_c, self.b_V, self.b_W,
+            self.n, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0, cfg,
+        ]  # fmt: skip
+
+    def _launcher(self):
+        serial = bool(self.serial_scatter)
+        la = self._launch.get(serial)
+        if la is None:
+            if serial and not hasattr(self, "A"):
+                self.A = ti.Matrix.ndarray(3, 3, ti.f32, self.n)
+                self.P4 = ti.Vector.ndarray(4, ti.f32, self.n)
+            la = self._launch[serial] = CachedLaunch(step, self._step_args(serial))
+        return la
+
+    def step(self, dt, g, box, has_accel, has_pin, has_rigid, has_impulse=False):
+        """One step, one launch; returns the reductions (lo xyz, hi xyz, max speed^2, bad)."""
+        l0, l1, l2, h0, h1, h2 = box
+        nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
+        vals = {
+            31: int(bool(has_impulse)), 32: nb_rigid, 33: dt, 34: g[0], 35: g[1], 36: g[2],
+            37: l0, 38: l1, 39: l2, 40: h0, 41: h1, 42: h2, 43: has_accel, 44: has_pin,
+        }  # fmt: skip
+        if FLUID in self.materials and len(self.materials) > 1:  # two velocity fields: engine/mpm/liquid.py
+            if self.liquid is None:
+                from .liquid import LiquidStep
+
+                self.liquid = LiquidStep(self)
+            return self.liquid.step(dt, g, box, has_accel, has_pin, has_rigid, has_impulse)
+        return self._launcher().launch(vals)
+
+    def set_prm(self, E, nu, rho) -> None:
+        """Upload E, nu, rho ((N,) float32, C-contiguous) as the per-particle values."""
+        la = self._launch.get("prm")
+        if la is None:
+            la = self._launch["prm"] = CachedLaunch(upload_prm, [E, nu, rho, self.prm, self.n])
+        la.launch({0: E, 1: nu, 2: rho})
 
     def substep(self, dt, g, box, has_accel, has_pin, has_rigid):
-        l0, l1, l2, h0, h1, h2 = box
-        cfg = self.cfg
-        clear_grid(self.grid, self.gpin, self.gmu, l0, l1, l2, h0, h1, h2, has_pin, cfg)
-        if self.serial_scatter:
-            p2g_stress(
-                self.v,
-                self.C,
-                self.F,
-                self.q,
-                self.rq,
-                self.vol0,
-                self.extra,
-                self.prm,
-                self.mat,
-                self.acc,
-                self.A,
-                self.P4,
-                self.geo,
-                self.n,
-                dt,
-                has_accel,
-                cfg,
-            )
-            p2g_scatter(
-                self.x,
-                self.A,
-                self.P4,
-                self.fric,
-                self.pin,
-                self.grid,
-                self.gpin,
-                self.gmu,
-                self.geo,
-                self.n,
-                has_pin,
-                cfg,
-            )
-        else:
-            p2g(
-                self.x,
-                self.v,
-                self.C,
-                self.F,
-                self.q,
-                self.rq,
-                self.vol0,
-                self.extra,
-                self.fric,
-                self.prm,
-                self.mat,
-                self.pin,
-                self.acc,
-                self.grid,
-                self.gpin,
-                self.gmu,
-                self.geo,
-                self.n,
-                dt,
-                has_accel,
-                has_pin,
-                cfg,
-            )
-        grid_update(
-            self.grid,
-            self.gpin,
-            self.gmu,
-            self.geo,
-            l0,
-            l1,
-            l2,
-            h0,
-            h1,
-            h2,
-            dt,
-            g[0],
-            g[1],
-            g[2],
-            has_pin,
-            cfg,
-        )
-        g2p(
-            self.x,
-            self.v,
-            self.C,
-            self.mat,
-            self.pin,
-            self.grid,
-            self.geo,
-            self.n,
-            dt,
-            has_pin,
-            has_rigid,
-            cfg,
-        )
-        if has_rigid:
-            self.rigid(dt, has_pin)
+        """Same as step() (the older name)."""
+        return self.step(dt, g, box, has_accel, has_pin, has_rigid)
 
     def rigid(self, dt, has_pin):
-        rigid_sums(
-            self.x,
-            self.v,
-            self.prm,
-            self.vol0,
-            self.mat,
-            self.body,
-            self.pin,
-            self.b_m,
-            self.b_mx,
-            self.b_mv,
-            self.b_L,
-            self.b_I,
-            self.b_pin,
-            self.b_c,
-            self.b_V,
-            self.b_W,
-            self.C,
-            self.geo,
-            self.n,
-            self.n_bodies,
-            has_pin,
-        )
-        rigid_apply(
-            self.x,
-            self.v,
-            self.C,
-            self.mat,
-            self.body,
-            self.pin,
-            self.b_c,
-            self.b_V,
-            self.b_W,
-            self.geo,
-            self.n,
-            dt,
-            has_pin,
-        )
+        rigid(
+            self.x, self.v, self.C, self.prm, self.vol0, self.mat, self.body, self.pin, self.b_m,
+            self.b_mx, self.b_mv, self.b_L, self.b_I, self.b_pin, self.b_c, self.b_V, self.b_W,
+            self.geo, self.n, self.n_bodies, dt, has_pin,
+        )  # fmt: skip
 
     def contacts(self, box, z_touch):
-        if self.cell_lo is None:
+        """Contacts at the current positions, one cached launch that writes straight into two
+        numpy arrays: returns (touch (B, B) int32, ground (B,) int32), reused by the next call."""
+        import numpy as np
+
+        la = self._launch.get("contacts")
+        if la is None:
             self.cell_lo = ti.ndarray(ti.i32, self.shape)
             self.cell_hi = ti.ndarray(ti.i32, self.shape)
+            nb = self.n_bodies
+            self._touch_np = np.zeros((nb, nb), np.int32)
+            self._ground_np = np.zeros(nb, np.int32)
+            args = [self.x, self.body, self.cell_lo, self.cell_hi, self._touch_np, self._ground_np, self.geo]
+            args += [0, 0, 0, 1, 1, 1, self.n, nb, 0.0]
+            la = self._launch["contacts"] = CachedLaunch(contacts, args)
         l0, l1, l2, h0, h1, h2 = box
-        contacts(
-            self.x,
-            self.body,
-            self.cell_lo,
-            self.cell_hi,
-            self.touch,
-            self.b_ground,
-            self.geo,
-            l0,
-            l1,
-            l2,
-            h0,
-            h1,
-            h2,
-            self.n,
-            self.n_bodies,
-            z_touch,
-        )
+        la.launch({7: l0, 8: l1, 9: l2, 10: h0, 11: h1, 12: h2, 15: float(z_touch)})
+        return self._touch_np, self._ground_np
 
     def destroy(self):
         """Drop the arrays (memory is returned when they are collected)."""
+        self._launch = {}
         for k in list(self.__dict__):
             if isinstance(self.__dict__[k], ti.Ndarray):
                 self.__dict__[k] = None

@@ -48,10 +48,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import domain as _domain
 from ..control import ContactInfo as _ControlContactInfo
 from ..fields import Fields, ParticleSet
 from ..materials import MATERIALS, RIGID
 from ..scene import Scene
+from ..simulation import RigidState
 from ._bodies import BodyGeometry, build_geometry, mass_properties, particle_masses
 from ._contacts import (
     BODY,
@@ -107,18 +109,9 @@ class ContactInfo(_ControlContactInfo):
 
 
 def _fitted_domain(x: np.ndarray, spacing: float, ground: bool) -> np.ndarray:
-    """(2, 3) box fitted around the particles the way engine.mpm.sim.fit_domain does (kept in step
-    with it by hand, since importing that module would import taichi): bounds +- spacing/2,
-    padded by 0.35 of the largest extent sideways and below, 0.25 above, starting at
-    z = min(0, lowest point) when there is a ground."""
-    lo = x.min(axis=0).astype(np.float64) - 0.5 * spacing
-    hi = x.max(axis=0).astype(np.float64) + 0.5 * spacing
-    size = max(float(np.max(hi - lo)), 1e-3)
-    out_lo, out_hi = lo - 0.35 * size, hi + 0.35 * size
-    out_hi[2] = hi[2] + 0.25 * size
-    if ground:
-        out_lo[2] = min(0.0, float(lo[2]))
-    return np.stack([out_lo, out_hi])
+    """(2, 3) box fitted around the particles (bounds +- spacing/2) by engine.domain's rule, the
+    one engine.mpm.sim.fit_domain and the fill use."""
+    return _domain.fit_domain(_domain.particle_bounds(x, None, 1, spacing), ground)
 
 
 class RigidSimulation:
@@ -232,6 +225,8 @@ class RigidSimulation:
         if walls:
             given = domain if domain is not None else scene.sim.domain
             dom = np.asarray(given, dtype=np.float64) if given is not None else None
+            if dom is None and particles.domain is not None:
+                dom = np.asarray(particles.domain, dtype=np.float64)
             if dom is None and self._n:
                 dom = _fitted_domain(x0, self.spacing, bool(scene.sim.ground))
             if dom is not None:
@@ -349,22 +344,24 @@ class RigidSimulation:
             and np.isfinite(self.body_omega).all()
         )
 
-    def get_state(self) -> dict:
+    def get_state(self) -> RigidState:
+        """Copies of the evolving state (engine.simulation.RigidState; reads like a dict too)."""
         pairs = np.array(sorted(self._contact_pairs), dtype=np.int32).reshape(-1, 2)
-        return {
-            "t": np.array(self.t),
-            "steps": np.array(self.steps),
-            "body_x": self.body_x.copy(),
-            "body_q": self.body_q.copy(),
-            "body_v": self.body_v.copy(),
-            "body_omega": self.body_omega.copy(),
-            "body_pinned": self.body_pinned.copy(),
-            "rho": self.rho.astype(np.float32),
-            "contact_ground": self._contact_ground.copy(),
-            "contact_pairs": pairs,
-        }
+        return RigidState(
+            t=np.array(self.t),
+            steps=np.array(self.steps),
+            body_x=self.body_x.copy(),
+            body_q=self.body_q.copy(),
+            body_v=self.body_v.copy(),
+            body_omega=self.body_omega.copy(),
+            body_pinned=self.body_pinned.copy(),
+            rho=self.rho.astype(np.float32),
+            contact_ground=self._contact_ground.copy(),
+            contact_pairs=pairs,
+        )
 
-    def set_state(self, s: dict) -> None:
+    def set_state(self, s: RigidState | dict) -> None:
+        """Restore a state returned by get_state() (or a mapping with its keys)."""
         rho = np.asarray(s["rho"], dtype=np.float64)
         if not np.array_equal(rho.astype(np.float32), self.rho.astype(np.float32)):
             self._mass_from_rho(rho, move=False)

@@ -108,11 +108,54 @@ def test_checkpoints_and_resume():
     ctl = StaticController(p, f, sc)
     full = rollout(sim, ctl, 0.4, 10, checkpoint_every_frame=True)
     assert [c[0] for c in full.checkpoints] == list(range(5))
-    frame, state, cstate = full.checkpoints[2]
-    again = rollout(sim, ctl, 0.4, 10, start_state=(frame, state, cstate))
+    again = rollout(sim, ctl, 0.4, 10, start_state=full.checkpoints[2])
     assert again.start_frame == 2
     np.testing.assert_allclose(again.times, full.times[2:])
-    assert np.abs(again.positions - full.positions[2:]).max() < 1e-4
+    np.testing.assert_array_equal(again.positions, full.positions[2:])
+    # a plain (frame, sim state, controller state) tuple resumes too, with the first dt unknown
+    frame, state, cstate = full.checkpoints[2]
+    plain = rollout(sim, ctl, 0.4, 10, start_state=(frame, state, cstate))
+    assert plain.diverged is None and np.abs(plain.positions - full.positions[2:]).max() < 1e-3
+
+
+def test_snapshot_keeps_the_rollout_bookkeeping_out_of_the_sim_state():
+    """Checkpoints are Snapshots: (frame, sim state, controller state) with the last dt beside
+    them; the sim state is the solver's MPMState alone, and a rollout resumed from a Snapshot
+    takes the same steps as the uninterrupted one (same positions, bit for bit)."""
+    from engine.rollout import PREV_DT_KEY, Snapshot
+    from engine.simulation import MPMState
+
+    p, f, sc = _small(E=1e5, material="plastic")
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    ctl = StaticController(p, f, sc)
+    full = rollout(sim, ctl, 0.3, 10, checkpoint_every_frame=True)
+    ck = full.checkpoints[1]
+    assert isinstance(ck, Snapshot) and isinstance(ck.sim_state, MPMState)
+    assert ck.frame == 1 and ck.prev_dt is not None and ck.prev_dt > 0
+    assert full.checkpoints[0].prev_dt is None  # before the first step
+    assert PREV_DT_KEY not in ck.sim_state
+    assert set(ck.sim_state) == {"x", "v", "C", "F", "q", "rot", "material"}
+    frame, state, cstate = ck  # still unpacks as the 3-tuple
+    assert frame == 1 and state is ck.sim_state
+    again = rollout(sim, ctl, 0.3, 10, start_state=ck)
+    np.testing.assert_array_equal(again.positions, full.positions[1:])
+    assert again.stats["steps"] < full.stats["steps"]
+
+
+def test_solvers_implement_the_simulation_protocol():
+    from engine.simulation import RigidState, Simulation
+    from tests.conftest import FakeSim
+
+    p, f, sc = _small(E=1e5)
+    sim = make_simulation(p, f, sc, arch="cpu")
+    assert isinstance(sim, Simulation)
+    pr, fr, scr = _small(E=1e9, material="rigid")
+    rs = make_simulation(pr, fr, scr, arch="cpu")
+    assert isinstance(rs, Simulation)
+    st = rs.get_state()
+    assert isinstance(st, RigidState) and st["body_x"].shape[1] == 3
+    rs.set_state(dict(st))  # a plain mapping restores too
+    assert isinstance(FakeSim(p, f, sc), Simulation)
 
 
 def test_make_simulation_picks_solver():

@@ -109,23 +109,7 @@ def targets_of(scene):
     return {o.name: [p.name for p in o.parts] for o in scene.objects}
 
 
-class FakeContacts:
-    def __init__(self, ground, touching):
-        self.ground = np.asarray(ground, bool)
-        self.touching = [set(s) for s in touching]
-
-
-class FakeSim:
-    """Stands in for engine.simulation.Simulation in schedule-only tests: scripted contacts."""
-
-    def __init__(self, n_objects, script=None):
-        self.n_objects = n_objects
-        self.script = script or (lambda t: (np.zeros(n_objects, bool), [set() for _ in range(n_objects)]))
-        self.t = 0.0
-
-    def contacts(self):
-        g, touch = self.script(self.t)
-        return FakeContacts(g, touch)
+from tests.conftest import FakeSim  # noqa: E402,F401  (the one fake simulation of the tests)
 
 
 def run(ctrl, t_end, dt, sim=None, record=None):

@@ -1,0 +1,142 @@
+"""A kernel launch with its argument block kept between calls (the per-step fast path).
+
+Taichi's ``kernel(*args)`` re-checks and re-packs every argument, looks the compiled kernel up in
+its cache and builds a fresh launch context on each call: about 0.3-0.5 ms for a kernel with 30
+ndarray arguments, far more than the work of a step at a few thousand particles.
+:class:`CachedLaunch` does that once: it compiles the kernel for one set of template values,
+keeps the compiled kernel and the argument slots, and per call fills a fresh launch context with
+plain setter calls (a context cannot be reused: its launch rewrites its argument block).
+
+It relies on Taichi 1.7's Python launch internals (``Kernel.ensure_compiled``,
+``make_launch_context``, ``Program.compile_kernel`` / ``launch_kernel``). When any of them is
+missing or fails at set-up, the launch falls back to the plain ``kernel(*args)`` call, which
+gives the same results, only slower.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class CachedLaunch:
+    """``CachedLaunch(kernel, args)``: args is a full argument list of the kernel (templates
+    included). ``launch(values)`` takes a dict {argument position: new value} for the scalar or
+    numpy arguments that change, launches, and returns the kernel's return value as a tuple of
+    Python numbers (vector returns flattened), or None.
+
+    Template arguments are fixed at construction (they chose the compiled kernel); numpy arguments
+    are passed by pointer, so the array must stay alive and keep its shape, dtype and
+    C-contiguity while the launch may run (the call is synchronous up to the return)."""
+
+    def __init__(self, kernel: Any, args: list):
+        self.kernel = kernel
+        self.args = list(args)
+        self.fast = False
+        self._ret_n = 0
+        self._ret_float = True
+        try:
+            self._setup()
+            self.fast = True
+        except Exception:  # noqa: BLE001  (Taichi internals changed: use the plain call)
+            self.fast = False
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self) -> None:
+        from taichi.lang import impl
+        from taichi.lang._ndarray import Ndarray
+        from taichi.lang.matrix import VectorType
+        from taichi.types import primitive_types as pt
+        from taichi.types import template
+
+        primal = self.kernel._primal
+        key = primal.ensure_compiled(*self.args)
+        self._t_kernel = t_kernel = primal.compiled_kernels[key]
+        prog = impl.get_runtime().prog
+        self._prog = prog
+        self._compiled = prog.compile_kernel(prog.config(), prog.get_device_caps(), t_kernel)
+        self._runtime = impl.get_runtime()
+        # (argument position, setter kind, launch-context index) of every non-template argument
+        self._slots: list[tuple[int, str, tuple[int, ...]]] = []
+        self._ann: dict[int, Any] = {}
+        k = 0
+        for i, a in enumerate(primal.arguments):
+            ann = a.annotation
+            if isinstance(ann, template):
+                continue
+            idx = (k,)
+            k += 1
+            v = self.args[i]
+            if isinstance(v, Ndarray):
+                kind = "nd"
+            elif isinstance(v, np.ndarray):
+                kind = "np"
+                self._ann[i] = ann
+            elif id(ann) in pt.real_type_ids:
+                kind = "f"
+            elif id(ann) in pt.integer_type_ids:
+                kind = "i"
+            else:
+                raise TypeError(f"argument {a.name}: no fast path for {type(v).__name__}")
+            self._slots.append((i, kind, idx))
+        ret = primal.return_type
+        if ret:
+            if len(ret) != 1:
+                raise TypeError("one return value at most")
+            r = ret[0]
+            if isinstance(r, VectorType):
+                self._ret_n = int(r.n)
+                self._ret_float = r.dtype in pt.real_types
+                self._ret_vec = True
+            else:
+                self._ret_n = 1
+                self._ret_float = r in pt.real_types
+                self._ret_vec = False
+
+    def _set_np(self, ctx: Any, idx: tuple[int, ...], v: np.ndarray, ann: Any) -> None:
+        if not v.flags.c_contiguous:
+            raise ValueError("numpy arguments must be C-contiguous")
+        ed = 0
+        dt = getattr(ann, "dtype", None)
+        if dt is not None and hasattr(dt, "ndim"):
+            ed = int(dt.ndim)
+        shape = v.shape[: v.ndim - ed] if ed else v.shape
+        ctx.set_arg_external_array_with_shape(idx, int(v.ctypes.data), v.nbytes, list(shape), 0)
+
+    # ------------------------------------------------------------------ call
+    def launch(self, values: dict[int, Any] | None = None) -> tuple | None:
+        """Launch with the arguments in `values` replaced (by position)."""
+        if values:
+            for i, v in values.items():
+                self.args[i] = v
+        if not self.fast:
+            out = self.kernel(*self.args)
+            if out is None:
+                return None
+            try:
+                return tuple(float(x) for x in out)
+            except TypeError:
+                return (float(out),)
+        # A launch context is consumed by its launch (its argument block is rewritten), so each
+        # launch fills a fresh one: a few dozen plain setter calls, no checks, no cache lookup.
+        ctx = self._t_kernel.make_launch_context()
+        args = self.args
+        for i, kind, idx in self._slots:
+            v = args[i]
+            if kind == "nd":
+                ctx.set_arg_ndarray(idx, v.arr)
+            elif kind == "f":
+                ctx.set_arg_float(idx, float(v))
+            elif kind == "i":
+                ctx.set_arg_int(idx, int(v))
+            else:
+                self._set_np(ctx, idx, v, self._ann[i])
+        self._prog.launch_kernel(self._compiled, ctx)
+        if not self._ret_n:
+            return None
+        self._runtime.sync()
+        get = ctx.get_struct_ret_float if self._ret_float else ctx.get_struct_ret_int
+        if self._ret_vec:
+            return tuple(get((0, j)) for j in range(self._ret_n))
+        return (get((0,)),)

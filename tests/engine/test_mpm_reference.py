@@ -1,0 +1,105 @@
+"""The step's fast path keeps the physics: a short mixed rollout (elastic, sand, plastic and a
+rigid brick thrown onto the jelly; per-particle friction; clamp bound) against a committed
+reference written by the engine before the step was fused into one launch
+(tests/engine/data/mpm_reference.npz: every 4th particle's positions at 6 frames, the step
+count and dt range), and the cached launch against Taichi's plain kernel call."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from engine.control import StaticController
+from engine.mpm.boxes import make_scene
+from engine.rollout import rollout
+from engine.scene import SimConfig
+from engine.simulation import make_simulation
+
+REFERENCE = Path(__file__).parent / "data" / "mpm_reference.npz"
+#: Positions tolerance against the reference, m (the cells are 1/32 m; the fused step was
+#: bit-identical to the reference when it was written, this leaves room for float reordering).
+POSITION_ATOL = 1e-5
+
+
+def _box(name, lo, hi, material, E, rho, **kw):
+    return dict(name=name, lo=lo, hi=hi, material=material, E=E, nu=0.3, rho=rho, **kw)
+
+
+BOXES = [
+    _box("jelly", (0.30, 0.30, 0.05), (0.45, 0.45, 0.20), "elastic", 2e4, 1000, friction=0.6),
+    _box("sand", (0.55, 0.30, 0.0), (0.75, 0.50, 0.12), "sand", 1e5, 1600),
+    _box("clay", (0.30, 0.55, 0.02), (0.45, 0.70, 0.14), "plastic", 5e4, 1200),
+    _box("brick", (0.33, 0.33, 0.30), (0.42, 0.42, 0.36), "rigid", 1e6, 800, velocity=(0.5, 0.0, -1.0)),
+]
+
+
+def _scene():
+    cfg = SimConfig(grid=32, domain=((0, 0, 0), (1, 1, 0.5)), c_max=30.0, bound="clamp")
+    return make_scene(BOXES, 1 / 64, cfg)
+
+
+def test_mixed_rollout_matches_committed_reference():
+    ref = np.load(REFERENCE)
+    p, f, sc = _scene()
+    assert p.n == int(ref["n"])
+    sim = make_simulation(p, f, sc)
+    assert sim.solver._launcher().fast, "the cached launch fell back to the plain kernel call"
+    res = rollout(sim, StaticController(p, f, sc), 0.1, 50.0)
+    assert res.diverged is None
+    assert res.stats["steps"] == int(ref["steps"])
+    assert abs(res.stats["dt_min"] - float(ref["dt_min"])) <= 1e-9 * float(ref["dt_min"]) + 1e-12
+    x = res.positions[:, ref["index"]]
+    err = float(np.abs(x - ref["positions"]).max())
+    moved = float(np.abs(ref["positions"][-1] - ref["positions"][0]).max())
+    print(f"max |x - x_ref| = {err:.3g} m over {len(x)} frames (largest motion {moved:.3f} m)")
+    assert moved > 0.02  # the reference moves: the comparison means something
+    assert err <= POSITION_ATOL
+
+
+def test_cached_launch_matches_plain_call():
+    """The same steps through the cached launch and through Taichi's own kernel call (the
+    fallback) give bit-identical states, impulses and pins included."""
+    p, f, sc = _scene()
+    sim = make_simulation(p, f, sc)
+    c = StaticController(p, f, sc).control(0.0, 0.0)
+    imp = np.zeros((p.n, 3), np.float32)
+    imp[p.object == 0] = (0.0, 0.0, 1.0)
+    kick = type(c)(**{**c.__dict__, "impulse": imp})
+    s0 = sim.get_state()
+    out = []
+    for fast in (True, False):
+        sim.set_state(s0)
+        la = sim.solver._launcher()
+        la.fast = fast
+        for i in range(12):
+            sim.step(kick if i == 3 else c, sim.max_dt(c))
+        out.append(sim.get_state())
+        la.fast = True
+    for k in ("x", "v", "C", "F", "q"):
+        np.testing.assert_array_equal(out[0][k], out[1][k], err_msg=k)
+    assert np.abs(out[0]["x"] - s0["x"]).max() > 1e-4
+
+
+def test_one_kernel_launch_per_step_and_no_reupload():
+    """Without a timeline a step is one launch (no uploads: the controller hands the same arrays
+    again); a new E array with new values costs one more launch (its upload)."""
+    from app.bench.speed import _LaunchCounter
+
+    p, f, sc = _scene()
+    sim = make_simulation(p, f, sc)
+    ctl = StaticController(p, f, sc)
+    c = ctl.control(0.0, 0.0)
+    sim.step(c, sim.max_dt(c))
+    counter = _LaunchCounter()
+    try:
+        for _ in range(10):
+            sim.step(ctl.control(0.0, 0.0), sim.max_dt(c))
+        assert counter.n == 10
+        counter.n = 0
+        c2 = type(c)(**{**c.__dict__, "E": c.E * np.float32(0.5)})
+        sim.step(c2, sim.max_dt(c2))
+        sim.step(c2, sim.max_dt(c2))
+        assert counter.n == 3  # one upload, two steps
+    finally:
+        counter.close()
