@@ -583,11 +583,16 @@ class ViewerApp:
         if st.result is None or not self.auto_resim.value:
             return
         self.edit_at = time.monotonic()
-        if st.sim_job.running:
-            self._resim_pending = True
-            st.cancel()
-        else:
-            self._start_sim()
+        if not st.sim_job.running:
+            try:
+                self._start_sim()
+                return
+            except InputError:
+                if not st.sim_job.running:  # refused for another reason
+                    raise
+                # a queued re-run started between the check and the start: run again after it
+        self._resim_pending = True
+        st.cancel()
 
     # --- undo / redo (every edit of the Studio)
     def undo(self) -> None:
@@ -783,7 +788,8 @@ class ViewerApp:
                 try:
                     self._start_sim()
                 except Exception as exc:  # noqa: BLE001
-                    self._say(_err_text(exc), error=True)
+                    if not st.sim_job.running:  # else an edit started the run with every change
+                        self._say(_err_text(exc), error=True)
         else:
             self.exp_bar.value = 100.0 * job.progress
             self.exp_md.content = f"{job.state}: {job.message}"
