@@ -7,9 +7,11 @@ export TI_SKIP_VERSION_CHECK := ON
 export HF_HUB_OFFLINE := 1
 export TOKENIZERS_PARALLELISM := false
 
-.PHONY: setup demo test test-all check clean-cache
+.PHONY: setup browser demo test test-all check clean-cache
 
-setup: $(STAMP)
+# Everything `make test` needs: the venv with the project, and Debian's Chromium for the
+# end-to-end viewer test (tests/app/test_viewer_e2e.py drives /usr/bin/chromium).
+setup: $(STAMP) browser
 
 # Idempotent: the venv is created once; the install re-runs only when pyproject.toml changes.
 $(STAMP): pyproject.toml
@@ -20,7 +22,25 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[dev,sweep,generate]'
 	@touch $(STAMP)
 
-demo: setup
+# Installs Chromium with apt-get when it is missing and we are root; otherwise says how, and the
+# end-to-end test is skipped. PHYSCHOREO_REQUIRE_BROWSER=1 (set by .ci/run) makes a missing
+# browser an error instead.
+browser:
+	@if [ -x /usr/bin/chromium ]; then \
+	  :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing chromium (apt-get) for the end-to-end viewer test"; \
+	  DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium fonts-dejavu-core >/dev/null || \
+	  { echo "apt-get could not install chromium: the end-to-end viewer test will be skipped" >&2; \
+	    [ -z "$$PHYSCHOREO_REQUIRE_BROWSER" ]; }; \
+	else \
+	  echo "note: /usr/bin/chromium is missing, so the end-to-end viewer test will be skipped;" >&2; \
+	  echo "      install it with: sudo apt-get install chromium fonts-dejavu-core" >&2; \
+	  [ -z "$$PHYSCHOREO_REQUIRE_BROWSER" ]; \
+	fi
+
+demo: $(STAMP)
 	$(BIN)/physchoreo view --host 127.0.0.1 --port 8080
 
 test: setup
@@ -29,9 +49,9 @@ test: setup
 test-all: setup
 	$(BIN)/python -m pytest -q -m ''
 
-check: setup
-	$(BIN)/ruff check app engine timeline tests
-	$(BIN)/ruff format --check app engine timeline tests
+check: $(STAMP)
+	$(BIN)/ruff check app engine timeline tests docs/examples
+	$(BIN)/ruff format --check app engine timeline tests docs/examples
 	$(BIN)/mypy app engine timeline
 
 clean-cache:

@@ -1,7 +1,9 @@
 """Measured reports: `physchoreo bench accuracy|stability|speed --out DIR [--quick]`.
 
 Each command writes DIR/<name>.json and DIR/<name>.png (matplotlib, Agg) atomically and prints
-a table. --quick runs tiny grids and few cases (seconds to tens of seconds, for tests).
+a table. --quick runs tiny grids and few cases (seconds to tens of seconds, for tests). Each run
+also writes DIR/benchmarks.md from every bench JSON in DIR; `physchoreo bench docs --from DIR
+--out FILE.md` renders a folder of them (app.bench.report_md).
 Public surface: add_bench_args(parser), run_bench(args) -> exit code, and run_report(name, out,
 quick) -> the report dict.
 """
@@ -14,13 +16,21 @@ import time
 from pathlib import Path
 from typing import Any
 
-BENCHES = ("accuracy", "stability", "speed")
+BENCHES = ("accuracy", "stability", "speed", "fill")
 
 
 def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the bench command's arguments to `parser` (a subparser)."""
-    parser.add_argument("which", choices=BENCHES, help="which report")
-    parser.add_argument("--out", required=True, metavar="DIR", help="folder for <which>.json and <which>.png")
+    parser.add_argument(
+        "which", choices=(*BENCHES, "docs"), help="which report (docs: render JSON to markdown)"
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="folder for <which>.json and <which>.png (docs: the .md file)",
+    )
+    parser.add_argument("--from", dest="from_dir", metavar="DIR", help="docs: folder of bench JSON files")
     parser.add_argument("--quick", action="store_true", help="tiny grids, few cases (for tests)")
     parser.add_argument(
         "--arch", choices=("cpu", "cuda", "auto"), default="cpu", help="Taichi backend (default cpu)"
@@ -48,14 +58,20 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print) -> di
         report = mod.run_accuracy(quick=quick, log=log)
     elif name == "stability":
         report = mod.run_stability(quick=quick, log=log)
+    elif name == "fill":
+        report = mod.run_fill(quick=quick, log=log)
     else:
         report = mod.run_speed(quick=quick, out=out, log=log)
     report["command"] = f"physchoreo bench {name} --out {out}" + (" --quick" if quick else "")
     report["wall_s"] = time.perf_counter() - t0
-    report["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
+    report["date"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    from .report_md import machine, write_benchmarks_md
+
+    report["machine"] = machine()
     write_json_atomic(out / f"{name}.json", report)
     with atomic_path(out / f"{name}.png") as tmp:
         mod.plot(report, tmp)
+    write_benchmarks_md(out)  # DIR/benchmarks.md from every bench JSON in DIR
     report["table"] = mod.table(report)
     return report
 
@@ -64,6 +80,10 @@ def run_bench(args: argparse.Namespace) -> int:
     """Run the bench command; exit 0 done, 1 when a stability case ends non-finite or outside."""
     import os
 
+    if args.which == "docs":
+        from .report_md import run_docs
+
+        return run_docs(args)
     os.environ["PHYSCHOREO_BENCH_ARCH"] = getattr(args, "arch", "cpu") or "cpu"
     report = run_report(args.which, args.out, quick=args.quick, log=lambda s: print(s, flush=True))
     print(report["table"])

@@ -138,3 +138,18 @@ def test_accuracy_error_falls_with_run_time(tmp_path):
         )
         errs = [r["error"] for r in g]
         assert len(errs) >= 3 and all(b < a for a, b in zip(errs, errs[1:], strict=False)), (case, errs)
+
+
+def test_fill_quick(tmp_path, capsys):
+    """bench fill: every kind of generated mesh is filled, the rows and the goal are in the JSON, and
+    the particle sweep's counts grow with the target (the spacing follows it)."""
+    rc, rep, out = _run(tmp_path, "fill", capsys)
+    assert rc == 0
+    kinds = {r["kind"] for r in rep["rows_triangles"]}
+    assert kinds == {"closed", "open", "soup", "multibody"}
+    assert all(r["particles"] > 0 and r["fill_s"] > 0 for r in rep["rows_triangles"] + rep["rows_particles"])
+    counts = [r["particles"] for r in rep["rows_particles"]]
+    assert counts == sorted(counts) and counts[-1] > 2.5 * counts[0]
+    g = rep["goal"]
+    assert g["limit_s"] == 3.0 and isinstance(g["met"], bool) and g["fill_s"] > 0
+    assert "goal: open" in out
