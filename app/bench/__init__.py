@@ -33,13 +33,45 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--from", dest="from_dir", metavar="DIR", help="docs: folder of bench JSON files")
     parser.add_argument("--quick", action="store_true", help="tiny grids, few cases (for tests)")
     parser.add_argument(
+        "--cases",
+        metavar="NAMES",
+        help="accuracy: comma-separated case names, or 'liquids' for the liquid validations "
+        "(written as liquids.json/.png; they take tens of minutes on a CPU); default: the other cases",
+    )
+    parser.add_argument(
         "--arch", choices=("cpu", "cuda", "auto"), default="cpu", help="Taichi backend (default cpu)"
     )
     return parser
 
 
-def run_report(name: str, out: str | Path, quick: bool = False, log=print) -> dict:
-    """Run one benchmark, write out/<name>.json and out/<name>.png; returns the report."""
+def accuracy_cases(spec: str | None) -> tuple[str | None, tuple[str, ...] | None]:
+    """`--cases` of bench accuracy -> (report name, case names); (None, None) for the default.
+    Raises InputError naming the allowed cases."""
+    if not spec:
+        return None, None
+    from engine.yamlio import InputError, Problem
+
+    from .accuracy import CASES, LIQUID_CASES
+
+    if spec.strip() == "liquids":
+        return "liquids", LIQUID_CASES
+    names = tuple(n.strip() for n in spec.split(",") if n.strip())
+    bad = [n for n in names if n not in CASES]
+    if bad or not names:
+        allowed = "liquids, or any of " + ", ".join(CASES)
+        raise InputError(
+            [
+                Problem(
+                    "--cases", None, "cases", f"unknown case {', '.join(bad) or '(none)'}; allowed: {allowed}"
+                )
+            ]
+        )
+    return None, names
+
+
+def run_report(name: str, out: str | Path, quick: bool = False, log=print, cases: str | None = None) -> dict:
+    """Run one benchmark, write out/<name>.json and out/<name>.png; returns the report.
+    cases: bench accuracy's --cases (the liquid set writes out/liquids.json)."""
     import os
 
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
@@ -54,22 +86,31 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print) -> di
     if name not in BENCHES:
         raise ValueError(f"unknown benchmark {name!r}; one of {', '.join(BENCHES)}")
     mod: Any = importlib.import_module(f"app.bench.{name}")
+    stem = name
     if name == "accuracy":
-        report = mod.run_accuracy(quick=quick, log=log)
+        alias, names = accuracy_cases(cases)
+        stem = alias or name
+        if names is None:  # the default: every case but the long liquid validations
+            names = tuple(n for n in mod.CASES if n not in mod.LIQUID_CASES) if not quick else None
+        report = mod.run_accuracy(quick=quick, cases=names, log=log)
     elif name == "stability":
         report = mod.run_stability(quick=quick, log=log)
     elif name == "fill":
         report = mod.run_fill(quick=quick, log=log)
     else:
         report = mod.run_speed(quick=quick, out=out, log=log)
-    report["command"] = f"physchoreo bench {name} --out {out}" + (" --quick" if quick else "")
+    report["command"] = (
+        f"physchoreo bench {name} --out {out}"
+        + (f" --cases {cases}" if cases else "")
+        + (" --quick" if quick else "")
+    )
     report["wall_s"] = time.perf_counter() - t0
     report["date"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     from .report_md import machine, write_benchmarks_md
 
     report["machine"] = machine()
-    write_json_atomic(out / f"{name}.json", report)
-    with atomic_path(out / f"{name}.png") as tmp:
+    write_json_atomic(out / f"{stem}.json", report)
+    with atomic_path(out / f"{stem}.png") as tmp:
         mod.plot(report, tmp)
     write_benchmarks_md(out)  # DIR/benchmarks.md from every bench JSON in DIR
     report["table"] = mod.table(report)
@@ -85,7 +126,12 @@ def run_bench(args: argparse.Namespace) -> int:
 
         return run_docs(args)
     os.environ["PHYSCHOREO_BENCH_ARCH"] = getattr(args, "arch", "cpu") or "cpu"
-    report = run_report(args.which, args.out, quick=args.quick, log=lambda s: print(s, flush=True))
+    if getattr(args, "cases", None) and args.which != "accuracy":
+        print(f"error: --cases: only bench accuracy takes it, not {args.which}", file=sys.stderr)
+        return 2
+    report = run_report(  # a bad --cases raises InputError: the CLI's exit 2
+        args.which, args.out, quick=args.quick, log=lambda s: print(s, flush=True), cases=args.cases
+    )
     print(report["table"])
     out = Path(args.out)
     print(

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 #: Known benchmarks in the order the page shows them; other JSON files with ``rows`` follow.
-ORDER = ("accuracy", "stability", "speed", "fill")
+ORDER = ("accuracy", "liquids", "stability", "speed", "fill")
 #: Keys of a report that describe the run rather than its results.
 RUN_KEYS = ("command", "date", "machine", "wall_s", "backend", "quick", "table")
 
@@ -461,6 +461,7 @@ INTRO = {
 #: Keys each section renders itself; any other list of rows in a report is shown after it.
 HANDLED = {
     "accuracy": {"rows", "bound_price", "references", "layouts"},
+    "liquids": {"rows", "bound_price", "references", "layouts"},
     "stability": {"rows"},
     "speed": {"rows", "scaling"},
     "fill": {"rows_triangles", "rows_particles"},
@@ -468,6 +469,7 @@ HANDLED = {
 
 SECTIONS: dict[str, tuple[str, Callable[[dict], list[str]]]] = {
     "accuracy": ("Accuracy: error against run time", _accuracy),
+    "liquids": ("Liquids: floating, sinking and hydrostatics (bench accuracy --cases liquids)", _accuracy),
     "stability": ("Stability: extreme parameters, impacts and material swaps", _stability),
     "speed": ("Speed: throughput against a minimal MLS-MPM kernel", _speed),
     "fill": ("Fill: interior-fill time against triangles and particles", _fill),

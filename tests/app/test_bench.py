@@ -153,3 +153,15 @@ def test_fill_quick(tmp_path, capsys):
     g = rep["goal"]
     assert g["limit_s"] == 3.0 and isinstance(g["met"], bool) and g["fill_s"] > 0
     assert "goal: open" in out
+
+
+def test_accuracy_cases_option():
+    from app.bench import accuracy_cases
+    from app.bench.accuracy import LIQUID_CASES
+    from engine.yamlio import InputError
+
+    assert accuracy_cases(None) == (None, None)
+    assert accuracy_cases("liquids") == ("liquids", LIQUID_CASES)
+    assert accuracy_cases("free_fall, axial_bar") == (None, ("free_fall", "axial_bar"))
+    with pytest.raises(InputError, match="unknown case nope; allowed: liquids"):
+        accuracy_cases("free_fall,nope")
