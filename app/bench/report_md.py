@@ -354,6 +354,63 @@ def _speed(rep: dict) -> list[str]:
         ]
     elif d:
         lines += ["End to end: failed (see the JSON's `end_to_end.error`).", ""]
+    sw = rep.get("sweep")
+    if isinstance(sw, dict) and sw.get("runs"):
+        ratio = sw.get("ratio")
+        lines += [
+            f"`physchoreo sweep` of {_num(sw.get('variants'))} variants "
+            f"({sw.get('scene', 'a tiny scene')}) on a local Ray instance, 1 CPU per task"
+            + (
+                ""
+                if ratio is None
+                else f": **{ratio:.2f}x** variants per minute with {sw['ratio_workers'][1]} workers "
+                f"against {sw['ratio_workers'][0]}"
+            )
+            + (
+                ""
+                if sw.get("ratio_after_start") is None
+                else f" ({sw['ratio_after_start']:.2f}x without the Ray start)"
+            )
+            + ". Task overhead is the task's wall time less the variant's own simulate wall time; "
+            "first variant is the extra compile time of a worker process's first variant (kernel "
+            "cache warm); scheduling is the sweep's wall time less the Ray start and the busiest "
+            "worker's task time, per variant.",
+            "",
+        ]
+        lines += _table(
+            [
+                "workers",
+                "variants",
+                "done",
+                "wall_s",
+                "variants/min",
+                "after Ray start",
+                "Ray start (s)",
+                "task overhead (s)",
+                "first variant (+s)",
+                "scheduling (s/variant)",
+                "simulate (s, mean)",
+            ],
+            (
+                [
+                    r.get("workers"),
+                    r.get("variants"),
+                    r.get("done"),
+                    r.get("wall_s"),
+                    r.get("variants_per_minute"),
+                    r.get("variants_per_minute_after_start"),
+                    r.get("ray_start_s"),
+                    r.get("task_overhead_s"),
+                    r.get("first_variant_extra_s"),
+                    r.get("scheduling_s"),
+                    r.get("mean_simulate_wall_s"),
+                ]
+                for r in sw["runs"]
+            ),
+        )
+        lines.append("")
+    elif isinstance(sw, dict) and sw.get("error"):
+        lines += [f"Sweep: failed ({sw['error'][:200]}).", ""]
     return lines
 
 

@@ -2,7 +2,9 @@
 reference kernel (app/bench/_reference.py) on the same particles, grid and dt, in the same
 process; peak memory per particle; time per step against particle count for the uniform block
 and a mixed scene (elastic + sand + fluid + a rigid brick, a timeline smoothing E and rho), with
-the fitted intercept as the host overhead per step; end-to-end time of the bundled demo.
+the fitted intercept as the host overhead per step; end-to-end time of the bundled demo; and
+(not in --quick) a tiny `physchoreo sweep` on a local Ray instance with 1 and 2 workers:
+variants per minute, their ratio, and the per-task overheads.
 
 Each particle count runs in a fresh worker process (``python -m app.bench.speed N``) so that its
 peak resident memory (VmHWM) belongs to that size alone. In a worker: an elastic block of N
@@ -439,6 +441,164 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
     return {"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode, "process_wall_s": wall}
 
 
+#: The sweep section: a tiny elastic cube (grid 12, 0.2 s), trajectory only, each worker count.
+SWEEP_VARIANTS = 6
+SWEEP_WORKERS = (1, 2)
+SWEEP_SCENE = """objects:
+  - name: cube
+    mesh: box.obj
+    parts:
+      body: {material: elastic, E: 2.0e4, nu: 0.3, rho: 1000}
+    position: [0, 0, 0.06]
+sim: {duration: 0.2, fps: 20, grid: 12, c_max: null, domain: [[-0.15, -0.15, 0.0], [0.15, 0.15, 0.3]]}
+"""
+
+
+def _sweep_files(folder: Path, n_variants: int) -> Path:
+    """A sweep file of n_variants stiffnesses of the tiny cube (outputs: trajectory only)."""
+    import trimesh
+
+    folder.mkdir(parents=True, exist_ok=True)
+    trimesh.creation.box(extents=(0.06, 0.06, 0.06)).export(folder / "box.obj")
+    (folder / "scene.yaml").write_text(SWEEP_SCENE)
+    values = ", ".join(f"{2.0e4 * (1.0 + 0.25 * i):.4g}" for i in range(n_variants))
+    text = f"scene: scene.yaml\nvary:\n  objects.cube.parts.body.E: [{values}]\noutputs: [trajectory]\n"
+    (folder / "sweep.yaml").write_text(text)
+    return folder / "sweep.yaml"
+
+
+def _sweep_run(sweep_path: Path, out: Path, workers: int) -> dict:
+    """One sweep on a local Ray instance of ``workers`` CPUs (1 CPU per task), and its overheads:
+    task_overhead_s = mean(task wall - the variant's own simulate wall); first_variant_extra_s =
+    mean compile_s of each worker process's first variant - mean compile_s of the later ones, the
+    kernel cache warm of a fresh process; scheduling_s = (sweep wall - Ray start -
+    the busiest worker's task time) / variants: worker start, task dispatch, tables, shutdown."""
+    from app.sweep import run_sweep
+
+    res = run_sweep(sweep_path, out, cpus_per_task=1.0, progress=False, ray_init={"num_cpus": int(workers)})
+    recs = res["variants"]
+    rows = []
+    for r in recs:
+        try:
+            rep = json.loads((out / r["dir"] / "report.json").read_text())
+        except (OSError, ValueError):
+            rep = {}
+        rows.append(
+            {
+                "id": r["id"],
+                "status": r["status"],
+                "pid": r.get("pid"),
+                "task_wall_s": r.get("wall_s"),
+                "simulate_wall_s": rep.get("wall_s"),
+                "compile_s": rep.get("compile_s"),
+                "build_s": rep.get("build_s"),
+            }
+        )
+    timed = [x for x in rows if x["task_wall_s"] is not None and x["simulate_wall_s"] is not None]
+    task_overhead = (
+        float(np.mean([x["task_wall_s"] - x["simulate_wall_s"] for x in timed])) if timed else None
+    )
+    by_pid: dict = {}
+    for x in rows:
+        by_pid.setdefault(x["pid"], []).append(x)
+    # the records do not keep the order a process ran them in: its first variant is taken to be
+    # the one that compiled longest (the later ones find the kernels in the process's cache)
+    firsts, rest = [], []
+    for xs in by_pid.values():
+        cs = [x["compile_s"] for x in xs if x["compile_s"] is not None]
+        if cs:
+            i = int(np.argmax(cs))
+            firsts.append(cs[i])
+            rest += cs[:i] + cs[i + 1 :]
+    first_extra = float(np.mean(firsts) - (np.mean(rest) if rest else 0.0)) if firsts else None
+    busiest = max(
+        (sum(x["task_wall_s"] or 0.0 for x in xs) for xs in by_pid.values()),
+        default=0.0,
+    )
+    n = len(recs)
+    wall = float(res["wall_s"])
+    return {
+        "workers": int(workers),
+        "variants": n,
+        "done": sum(r["status"] == "done" for r in recs),
+        "exit_code": res["exit_code"],
+        "worker_processes": len(by_pid),
+        "wall_s": wall,
+        "variants_per_minute": 60.0 * n / wall if wall > 0 else None,
+        # the same without the Ray start, which a long sweep (or a running cluster) pays once
+        "variants_per_minute_after_start": (
+            60.0 * n / (wall - float(res["ray_start_s"])) if wall > float(res["ray_start_s"]) else None
+        ),
+        "ray_start_s": float(res["ray_start_s"]),
+        "task_overhead_s": task_overhead,
+        "first_variant_extra_s": first_extra,
+        "first_variant_compile_s": float(np.mean(firsts)) if firsts else None,
+        "later_variant_compile_s": float(np.mean(rest)) if rest else None,
+        "scheduling_s": (wall - float(res["ray_start_s"]) - busiest) / n if n else None,
+        "mean_simulate_wall_s": float(np.mean([x["simulate_wall_s"] for x in timed])) if timed else None,
+        "rows": rows,
+    }
+
+
+def sweep_section(
+    n_variants: int = SWEEP_VARIANTS, workers: tuple[int, ...] = SWEEP_WORKERS, log=print
+) -> dict:
+    """`physchoreo sweep` of a tiny scene on a local Ray instance with each worker count (each
+    into a fresh folder, Ray stopped after each): variants per minute, the ratio of the last
+    worker count to the first, and the per-task overheads of :func:`_sweep_run`."""
+    import tempfile
+
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="physchoreo-bench-sweep-") as tmp:
+        path = _sweep_files(Path(tmp) / "files", n_variants)
+        for w in workers:
+            r = _sweep_run(path, Path(tmp) / f"out_{w}", w)
+            runs.append(r)
+            log(
+                f"  sweep, {w} worker(s): {r['variants']} variants in {r['wall_s']:.1f} s = "
+                f"{r['variants_per_minute']:.1f} variants/min (Ray start {r['ray_start_s']:.1f} s, "
+                f"task overhead {_f(r['task_overhead_s'])} s, first variant "
+                f"+{_f(r['first_variant_extra_s'])} s compile, scheduling {_f(r['scheduling_s'])} s/variant)"
+            )
+    a, b = runs[0], runs[-1]
+    ratio = (
+        b["variants_per_minute"] / a["variants_per_minute"]
+        if len(runs) > 1 and a["variants_per_minute"] and b["variants_per_minute"]
+        else None
+    )
+    after = (
+        b["variants_per_minute_after_start"] / a["variants_per_minute_after_start"]
+        if len(runs) > 1 and a["variants_per_minute_after_start"] and b["variants_per_minute_after_start"]
+        else None
+    )
+    if ratio is not None:
+        log(
+            f"  sweep: {b['workers']} vs {a['workers']} worker(s): {ratio:.2f}x variants per minute"
+            + ("" if after is None else f" ({after:.2f}x without the Ray start)")
+        )
+    return {
+        "variants": n_variants,
+        "scene": "elastic cube, grid 12, 0.2 s, outputs [trajectory]",
+        "runs": runs,
+        "ratio": ratio,
+        "ratio_after_start": after,
+        "ratio_workers": [a["workers"], b["workers"]],
+        "ray_start_s": float(np.mean([r["ray_start_s"] for r in runs])),
+        "task_overhead_s": _mean_of(runs, "task_overhead_s"),
+        "first_variant_extra_s": _mean_of(runs, "first_variant_extra_s"),
+        "scheduling_s": _mean_of(runs, "scheduling_s"),
+    }
+
+
+def _f(v) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
+def _mean_of(runs: list[dict], key: str) -> float | None:
+    vals = [r[key] for r in runs if r.get(key) is not None]
+    return float(np.mean(vals)) if vals else None
+
+
 def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool | None = None) -> dict:
     sizes = QUICK_SIZES if quick else SIZES
     grid = QUICK_GRID if quick else GRID
@@ -510,6 +670,13 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
             )
         else:
             log(f"  end-to-end failed: {d.get('error', '')[-300:]}")
+    if not quick:  # a Ray start and two small sweeps: left out of the quick run
+        log("  sweep on a local Ray instance (1 and 2 workers) ...")
+        try:
+            report["sweep"] = sweep_section(log=log)
+        except Exception as exc:  # noqa: BLE001 (a report detail, the other figures stand)
+            report["sweep"] = {"error": f"{exc.__class__.__name__}: {' '.join(str(exc).split())[:500]}"}
+            log(f"  sweep failed: {report['sweep']['error']}")
     report["total_s"] = time.perf_counter() - t_start
     return report
 
@@ -553,6 +720,24 @@ def table(report: dict) -> str:
         )
     elif d:
         lines.append("end-to-end demo: failed (see speed.json)")
+    sw = report.get("sweep")
+    if sw and sw.get("runs"):
+        per = ", ".join(f"{r['workers']} worker(s) {r['variants_per_minute']:.1f}" for r in sw["runs"])
+        lines.append(
+            f"sweep of {sw['variants']} variants: variants/min {per}"
+            + ("" if sw.get("ratio") is None else f" (ratio {sw['ratio']:.2f}")
+            + (
+                ""
+                if sw.get("ratio_after_start") is None
+                else f", {sw['ratio_after_start']:.2f} after Ray start"
+            )
+            + ("" if sw.get("ratio") is None else ")")
+            + f"; Ray start {sw['ray_start_s']:.1f} s, task overhead {_f(sw['task_overhead_s'])} s, "
+            f"first variant +{_f(sw['first_variant_extra_s'])} s, "
+            f"scheduling {_f(sw['scheduling_s'])} s/variant"
+        )
+    elif sw:
+        lines.append("sweep: failed (see speed.json)")
     return "\n".join(lines)
 
 

@@ -165,3 +165,45 @@ def test_accuracy_cases_option():
     assert accuracy_cases("free_fall, axial_bar") == (None, ("free_fall", "axial_bar"))
     with pytest.raises(InputError, match="unknown case nope; allowed: liquids"):
         accuracy_cases("free_fall,nope")
+
+
+def test_speed_sweep_section_two_variants_one_worker(capsys):
+    """bench speed's sweep section on a 2-variant sweep, one worker: every variant done, the
+    figures consistent with one another, the section rendered, no Ray process left."""
+    import psutil
+
+    from app.bench.report_md import _speed
+    from app.bench.speed import sweep_section, table
+
+    sec = sweep_section(n_variants=2, workers=(1,))
+    print(json.dumps({k: v for k, v in sec.items() if k != "runs"}))
+    (run,) = sec["runs"]
+    print(json.dumps({k: v for k, v in run.items() if k != "rows"}))
+    assert run["variants"] == 2 and run["done"] == 2 and run["exit_code"] == 0
+    assert run["worker_processes"] == 1
+    assert run["variants_per_minute"] == pytest.approx(120.0 / run["wall_s"])
+    assert 0 < run["ray_start_s"] < run["wall_s"]
+    assert run["variants_per_minute_after_start"] == pytest.approx(
+        120.0 / (run["wall_s"] - run["ray_start_s"])
+    )
+    # the task does more than simulate (imports, folder, strip), and a process compiles once
+    assert run["task_overhead_s"] > 0
+    assert run["first_variant_compile_s"] >= run["later_variant_compile_s"]
+    assert run["first_variant_extra_s"] == pytest.approx(
+        run["first_variant_compile_s"] - run["later_variant_compile_s"]
+    )
+    for r in run["rows"]:
+        assert r["task_wall_s"] > r["simulate_wall_s"] >= r["compile_s"] > 0
+    assert sec["ratio"] is None  # a single worker count: no ratio
+    line = table({"rows": [], "ratio_at_particles": 0, "ratio_vs_reference": 1.0, "sweep": sec})
+    assert "sweep of 2 variants" in line and f"{run['variants_per_minute']:.1f}" in line
+    md = "\n".join(_speed({"sweep": sec}))
+    assert "| workers | variants |" in md and "physchoreo sweep" in md
+    left = []
+    for c in psutil.Process().children(recursive=True):
+        try:
+            if "ray" in " ".join(c.cmdline()) and c.status() != psutil.STATUS_ZOMBIE:
+                left.append(c.pid)
+        except psutil.NoSuchProcess:
+            continue
+    assert left == [], left
