@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -86,6 +87,19 @@ STACK_ITERATIONS = 8
 DT_CAP = 1.0 / 240.0
 #: max_dt keeps every body point moving at most this many particle spacings per step.
 MOTION_FRACTION = 0.5
+
+
+class ContactPoint(NamedTuple):
+    """One contact point of a group (a tuple: the solver's loops unpack it in this order)."""
+
+    a: int  #: body index (the first body)
+    b: int  #: the other body's index, or a plane's
+    ra: tuple  #: contact point relative to a's centre of mass, m (world frame)
+    rb: tuple  #: the same relative to b's centre
+    n: tuple  #: unit normal, from b towards a
+    mu: float  #: Coulomb friction of the pair
+    e: float  #: restitution of the pair
+    kind: int  #: BODY, GROUND or WALL
 
 
 @dataclass
@@ -616,7 +630,10 @@ class RigidSimulation:
             a, b = int(A[k0]), int(Bd[k0])
             mu, ee, kind = float(cd.mu[k0]), float(cd.e[k0]), int(cd.kind[k0])
             ra, rb, nn = RA[idx].tolist(), RB[idx].tolist(), N[idx].tolist()
-            grp = [(a, b, tuple(ra[q]), tuple(rb[q]), tuple(nn[q]), mu, ee, kind) for q in range(len(idx))]
+            grp = [
+                ContactPoint(a, b, tuple(ra[q]), tuple(rb[q]), tuple(nn[q]), mu, ee, kind)
+                for q in range(len(idx))
+            ]
             out.append((centroid, grp))
         return out
 
@@ -667,7 +684,7 @@ class RigidSimulation:
             II = Iinv_w.tolist()
             passes = self.iterations
             if passes is None:
-                stacked = any(grp[0][7] == BODY for _cen, grp in contacts)
+                stacked = any(grp[0].kind == BODY for _cen, grp in contacts)
                 passes = STACK_ITERATIONS if stacked else 1
             lam = _solve_positions(contacts, X, Q, Xp, Qp, self._IM, II, passes)
 
@@ -686,7 +703,7 @@ class RigidSimulation:
         for (_cen, grp), lk in zip(contacts, lam, strict=True):
             if max(lk) <= 0.0:
                 continue
-            a, b, kind = grp[0][0], grp[0][1], grp[0][7]
+            a, b, kind = grp[0].a, grp[0].b, grp[0].kind
             if kind == GROUND:
                 self._contact_ground[a] = True
             elif kind == BODY:
@@ -849,7 +866,7 @@ def _solve_positions(groups, X, Q, Xp, Qp, IM, II, iterations: int = 1) -> list[
     for _ in range(iterations):
         for (cen, grp), lam, lt in zip(groups, lams, lts, strict=True):
             m = len(grp)
-            a, b, mu = grp[0][0], grp[0][1], grp[0][5]
+            a, b, mu = grp[0].a, grp[0].b, grp[0].mu
             if cen is not None:
                 dl = _push(a, b, cen[0], cen[1], cen[2], X, Q, IM, II) / m
                 for k in range(m):
@@ -913,8 +930,8 @@ def _solve_velocities(groups, lams, Q, V, Wv, Vp, Wp, IM, II, h: float, v_rest: 
         cen = cen0 if cen0 is not None else _centroid(grp, lam, total)
         if cen is None:
             continue
-        a, b = grp[0][0], grp[0][1]
-        mu, e = grp[0][5], grp[0][6]
+        a, b = grp[0].a, grp[0].b
+        mu, e = grp[0].mu, grp[0].e
         pn = _restitute(a, b, cen, e, Q, V, Wv, Vp, Wp, IM, II, v_rest)
         # dynamic friction, bounded by mu times the contact's whole normal impulse of the substep
         # (positions: lambda_n / h; velocities: its share of pn, which carries part of the
