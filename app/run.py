@@ -145,37 +145,29 @@ def run_rollout(
     if on_sim is not None:
         on_sim(sim)
     start_frame = 0
-    if store is not None:
-        from timeline.checkpoints import resimulate_from
+    if store is not None or checkpoints:
+        from timeline.checkpoints import resimulate_from, run_with_checkpoints
         from timeline.loader import empty_timeline
 
-        sim.set_state(store.checkpoints[0].sim_state)  # a restart from frame 0 needs the initial state
-        res, store, start_frame = resimulate_from(
-            store,
-            sim,
-            timeline if timeline is not None else empty_timeline(scene),
-            particles,
-            fields,
-            scene,
-            rollout_fn=roll,
-            progress=progress,
-        )
-        if start_frame < 0:  # nothing changed
-            start_frame = len(res.times)
-    elif checkpoints:
-        from timeline.checkpoints import run_with_checkpoints
-        from timeline.loader import empty_timeline
-
-        res, store = run_with_checkpoints(
-            sim,
-            timeline if timeline is not None else empty_timeline(scene),
-            particles,
-            fields,
-            scene,
-            rollout_fn=roll,
-            progress=progress,
-            budget_bytes=budget_bytes,
-        )
+        tl = timeline if timeline is not None else empty_timeline(scene)
+        if store is not None:
+            sim.set_state(store.checkpoints[0].sim_state)  # a restart from frame 0 needs the initial state
+            res, store, start_frame = resimulate_from(
+                store, sim, tl, particles, fields, scene, rollout_fn=roll, progress=progress
+            )
+            if start_frame < 0:  # nothing changed
+                start_frame = len(res.times)
+        else:
+            res, store = run_with_checkpoints(
+                sim,
+                tl,
+                particles,
+                fields,
+                scene,
+                rollout_fn=roll,
+                progress=progress,
+                budget_bytes=budget_bytes,
+            )
     else:
         from timeline.schedule import make_controller
 

@@ -921,7 +921,8 @@ class ViewerApp:
             sv.flush()
             self._streamed_now.add(f)
         self.stream_shown.append((f, time.monotonic()))
-        if self.tl.follow.value and not self.tl.playing:
+        job = self.studio.sim_job
+        if self.tl.follow.value and not self.tl.playing and self.tl.user_seek_t < job.started:
             self.tl.seek(f)
 
     def _update_rest_visibility(self) -> None:

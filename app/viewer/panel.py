@@ -92,6 +92,7 @@ class TimelinePanel:
         self._lock = threading.RLock()
         self.actions_run: list[str] = []  # every hotkey action run (for tests and the status)
         self.action_at = 0.0  # when the last one arrived (monotonic s)
+        self.user_seek_t = 0.0  # when the user last moved the playhead by a key (time.time())
 
         self.panel = gui.add_panel()
         with self.panel.add_tab("Timeline", viser.Icon.TIMELINE):
@@ -279,6 +280,10 @@ class TimelinePanel:
             return
         self.actions_run.append(action)
         self.action_at = time.monotonic()
+        if action in ("prev", "next", "home", "end"):
+            self.user_seek_t = (
+                time.time()
+            )  # the user moved the playhead: a running re-simulation stops pulling it
         self.app._guard(fn)()
 
     def key_at_playhead(self) -> None:
