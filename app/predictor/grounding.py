@@ -570,7 +570,7 @@ def ground_prompts(
     # materials the object prompt names: which parts they go to
     assign: dict[int, int] = {}
     clause = bool(g and _PART_CLAUSE.search(object_tail(g)))
-    if g_named and clause:
+    if g and g_named and clause:
         # the object prompt names the parts' materials itself: "a pencil with ... an aluminum collar"
         for j in implicit:
             m = _material_before_part(g, g_named, prompts[j])
