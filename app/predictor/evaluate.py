@@ -476,7 +476,7 @@ def run_evaluation(
     else:
         bl = {"temp": BLEND_TEMP, "alpha": BLEND_ALPHA, "split": "api defaults", "n": 0, "grid": []}
     res: dict[str, Any] = {
-        "checkpoint": str(checkpoint),
+        "checkpoint": _shown_path(checkpoint),
         "command": f"physchoreo eval --max-samples {max_samples}"
         + (f" --ablations --ablation-epochs {ablation_epochs}" if ablations else "")
         + (f" --ablations-from {ablations_from}" if ablations_from else ""),
@@ -560,6 +560,16 @@ def _write(res: dict, out_dir: Path) -> None:
     tmp.replace(out_dir / "predictor_metrics.md")
 
 
+def _shown_path(path: Path) -> str:
+    """A checkpoint path as the metrics files show it: relative to the repository when inside it
+    (so a committed metrics file names no machine's folders), else as given."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        return Path(path).resolve().relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def run_knowledge_only(checkpoint: Path, out_dir: Path, seed: int = 0, threads: int = 2, log=print) -> dict:
     """Recompute only the object-knowledge section of an existing predictor_metrics.json."""
     from app.predictor.eval_knowledge import evaluate_knowledge
@@ -567,7 +577,9 @@ def run_knowledge_only(checkpoint: Path, out_dir: Path, seed: int = 0, threads: 
     torch.set_num_threads(threads)
     path = Path(out_dir) / "predictor_metrics.json"
     res: dict[str, Any] = (
-        json.loads(path.read_text()) if path.exists() else {"checkpoint": str(checkpoint), "splits": {}}
+        json.loads(path.read_text())
+        if path.exists()
+        else {"checkpoint": _shown_path(checkpoint), "splits": {}}
     )
     res.setdefault("command", "physchoreo eval")
     res["knowledge"] = evaluate_knowledge(checkpoint, seed=seed, log=log)

@@ -219,3 +219,14 @@ def test_direct_minilm_matches_sentence_transformers():
         texts, normalize_embeddings=True, convert_to_numpy=True, show_progress_bar=False
     )
     assert np.abs(a - b).max() < 1e-5
+
+
+def test_metrics_name_the_checkpoint_relative_to_the_repository(tmp_path):
+    from pathlib import Path
+
+    from app.predictor.evaluate import _shown_path
+
+    root = Path(__file__).resolve().parents[2]
+    assert _shown_path(root / "assets" / "predictor" / "predictor.pt") == "assets/predictor/predictor.pt"
+    outside = tmp_path / "p.pt"
+    assert _shown_path(outside) == str(outside)
