@@ -49,6 +49,7 @@ import taichi as ti  # noqa: E402
 
 from ..materials import FLUID, RIGID  # noqa: E402
 from . import solver as S  # noqa: E402
+from .slots import EX_VISCOSITY  # noqa: E402
 
 nd = ti.types.ndarray()
 
@@ -230,7 +231,7 @@ def liquid_step(
                 has_pin, cfg,
             )  # fmt: skip
             base, _fx, w = _weights(x[p], origin, inv_dx)
-            mvisc = pv[3] * extra[p][3]
+            mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
             for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
                 gvisc[base + ti.Vector([a, b, c])] += w[a][0] * w[b][1] * w[c][2] * mvisc
         else:
