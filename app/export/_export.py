@@ -15,7 +15,7 @@ import numpy as np
 from app.io import atomic_path, write_json_atomic
 
 from ._camera import Camera, camera_from_scene, default_camera
-from ._render import SPLAT_FRACTION, SplatRenderer, depth_range, depth_to_gray, tracking_colors
+from ._render import SPLAT_FRACTION, SplatRenderer, depth_range, depth_to_levels, tracking_colors
 from ._trajectory import (
     Trajectory,
     estimate_spacing,
@@ -152,6 +152,12 @@ def render_videos(
         a, b = traj.positions[i0[k]], traj.positions[i1[k]]
         return a + np.float32(w[k]) * (b - a)
 
+    def frame_key(k: int) -> tuple[int, int, float]:
+        """Frames with the same key show the same instant (the same positions)."""
+        return (int(i0[k]), int(i1[k]), round(float(w[k]), 9))
+
+    pre: dict[tuple[int, int, float], tuple[np.ndarray, np.ndarray]] = {}  # renders made early
+
     drawer = None
     if trajectory_video is not None:
         # tracked points: well spread among the surface particles seen in the first frame
@@ -173,7 +179,9 @@ def render_videos(
         ks = np.unique(np.linspace(0, frames - 1, 6).round().astype(int))
         zs = []
         for k in ks:
-            d = renderer.render(frame_positions(k), colors)[1]
+            img = renderer.render(frame_positions(k), colors)
+            pre[frame_key(int(k))] = img  # drawn again below: kept instead
+            d = img[1]
             zs.append(d[np.isfinite(d)][::7])
         near, far = depth_range(np.concatenate(zs))
 
@@ -184,7 +192,7 @@ def render_videos(
         atomic_path(trajectory_video) if trajectory_video is not None else _Null() as jv,
     ):
         wt = VideoWriter(tv, W, H, fps) if tv is not None else None
-        wd = VideoWriter(dv, W, H, fps) if dv is not None else None
+        wd = VideoWriter(dv, W, H, fps, gray=True) if dv is not None else None
         wj = VideoWriter(jv, W, H, fps) if jv is not None else None
         try:
             last_key = None
@@ -192,11 +200,11 @@ def render_videos(
                 t0 = time.perf_counter()
                 # a frame that shows the same instant as the previous one (the held last frame of a
                 # shorter rollout) reuses its images
-                key = (int(i0[k]), int(i1[k]), round(float(w[k]), 9))
+                key = frame_key(k)
                 if key != last_key:
                     xk = frame_positions(k)
-                    rgb, depth = renderer.render(xk, colors)
-                    gray = depth_to_gray(depth, near, far) if wd is not None else None
+                    rgb, depth = pre.pop(key) if key in pre else renderer.render(xk, colors)
+                    gray = depth_to_levels(depth, near, far) if wd is not None else None
                     if drawer is not None:
                         blobs, vis = drawer.draw(xk, depth)
                     last_key = key

@@ -67,6 +67,12 @@ class SplatRenderer:
 
     def __post_init__(self) -> None:
         self._f = self.camera.focal_px(self.height)
+        # padded z-buffer and winner buffer, kept between frames: each render resets only the
+        # pixels its fragments touched, instead of filling two buffers of the whole frame
+        self._pad = 2 * MAX_RADIUS_PX
+        n = (self.width + 2 * self._pad) * (self.height + 2 * self._pad)
+        self._zbuf = np.full(n, np.inf, dtype=np.float32)
+        self._wbuf = np.full(n, -1, dtype=np.int64)
 
     def render(self, x: np.ndarray, colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Render points x (N, 3) m with colours (N, 3) uint8.
@@ -85,7 +91,7 @@ class SplatRenderer:
         # pixels outside the image and its splat reaches m further): no per-fragment bounds test,
         # and no splat wraps into the next row.
         pad = 2 * m
-        Wp, Hp = W + 2 * pad, H + 2 * pad
+        Wp = W + 2 * pad
         base = (np.floor(v[idx]).astype(np.int64) + pad) * Wp + (np.floor(u[idx]).astype(np.int64) + pad)
         rad = np.clip(np.rint(self._f * self.splat_radius / z - 0.5), 0, MAX_RADIUS_PX).astype(np.int8)
 
@@ -96,26 +102,28 @@ class SplatRenderer:
             off = dy.astype(np.int64) * Wp + dx
             pix_parts.append((base[sel, None] + off[None, :]).ravel())
             src_parts.append(np.repeat(sel, off.size))
-        depth = np.full(Hp * Wp, np.inf, dtype=np.float32)
-        winner = np.full(Hp * Wp, -1, dtype=np.int64)
+        depth = np.full((H, W), np.inf, dtype=np.float32)
+        rgb = np.empty((H, W, 3), dtype=np.uint8)
+        rgb[...] = np.asarray(self.background, dtype=np.uint8)
         if pix_parts:
+            zbuf, wbuf = self._zbuf, self._wbuf
             pix = np.concatenate(pix_parts)
             src = np.concatenate(src_parts)
             zz = z[src]
             # Z-buffer: nearest depth per pixel, then a fragment that reaches it names the winner.
-            np.minimum.at(depth, pix, zz)
-            win = zz <= depth[pix]
-            winner[pix[win]] = idx[src[win]]
-        depth = depth.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
-        winner = winner.reshape(Hp, Wp)[pad : pad + H, pad : pad + W]
-        palette = np.concatenate(
-            [
-                np.asarray(colors, dtype=np.uint8).reshape(-1, 3),
-                np.asarray(self.background, dtype=np.uint8)[None],
-            ]
-        )
-        rgb = palette[winner]  # winner -1 picks the background row
-        return rgb, np.ascontiguousarray(depth)
+            np.minimum.at(zbuf, pix, zz)
+            win = zz <= zbuf[pix]
+            q = pix[win]
+            wbuf[q] = idx[src[win]]
+            # the won pixels inside the frame (several fragments may share one: same values)
+            row, col = q // Wp - pad, q % Wp - pad
+            inside = (row >= 0) & (row < H) & (col >= 0) & (col < W)
+            q, row, col = q[inside], row[inside], col[inside]
+            depth[row, col] = zbuf[q]
+            rgb[row, col] = np.asarray(colors, dtype=np.uint8).reshape(-1, 3)[wbuf[q]]
+            zbuf[pix] = np.inf
+            wbuf[pix] = -1
+        return rgb, depth
 
 
 def depth_range(depths: np.ndarray) -> tuple[float, float]:
@@ -133,7 +141,11 @@ def depth_range(depths: np.ndarray) -> tuple[float, float]:
 
 def depth_to_gray(depth: np.ndarray, near: float, far: float) -> np.ndarray:
     """(H, W) depth in m -> (H, W, 3) uint8 grey: near = 255 (white), far = 1, empty = 0."""
+    return np.repeat(depth_to_levels(depth, near, far)[..., None], 3, axis=2)
+
+
+def depth_to_levels(depth: np.ndarray, near: float, far: float) -> np.ndarray:
+    """(H, W) depth in m -> (H, W) uint8 grey levels, as one channel of ``depth_to_gray``."""
     t = (far - depth) / (far - near)
     g = np.clip(np.rint(1.0 + 254.0 * t), 1, 255)
-    g = np.where(np.isfinite(depth), g, 0).astype(np.uint8)
-    return np.repeat(g[..., None], 3, axis=2)
+    return np.where(np.isfinite(depth), g, 0).astype(np.uint8)

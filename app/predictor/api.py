@@ -305,7 +305,44 @@ def network_outputs(
     seed: int = 0,
 ) -> dict:
     """The network on a point subset: logits (n, 6), val (n, 3) raw, A (n, K), sub (n,) indices
-    into x, xn (N, 3) normalized points, norm. Inputs as ``predict_object`` after its checks."""
+    into x, xn (N, 3) normalized points, norm. Inputs as ``predict_object`` after its checks.
+
+    Runs the checkpoint's torch modules; with ``PHYSCHOREO_PREDICTOR_BACKEND=numpy`` the numpy copy
+    of the network (``infer.py``: no torch import, kNN ties broken differently)."""
+    from app.predictor import infer
+
+    if infer.backend() == "torch":
+        return _network_outputs_torch(x, pi, prompts, g, checkpoint, seed)
+    from app.predictor.dataset import normalize_points
+
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    if not path.exists():
+        raise FileNotFoundError(f"predictor checkpoint {path} not found (train one with `physchoreo train`)")
+    net, norm = infer.load_numpy(path)
+    emb = default_text_encoder().encode(prompts + [g])
+    K, N = len(prompts), len(x)
+    xn = normalize_points(x)
+    n = min(int(net.cfg.n_points), N)
+    rng = np.random.default_rng(seed)
+    sub = infer.stratified_subset(np.where(pi >= 0, pi, K), n, rng) if N > n else np.arange(N)
+    xs = xn[sub]
+    s = net.seg(xs) if (net.s is not None and net.cfg.use_seg_prior) else None
+    out = net.forward(xs, s, emb[:K], emb[K], pi[sub])
+    logits = out["logits"].astype(np.float64)
+    val = norm.decode(out["reg"].astype(np.float32)).astype(np.float64)
+    A = out["assignment"].astype(np.float32)
+    return {"logits": logits, "val": val, "A": A, "sub": sub, "xn": xn, "norm": norm}
+
+
+def _network_outputs_torch(
+    x: np.ndarray,
+    pi: np.ndarray,
+    prompts: list[str],
+    g: str,
+    checkpoint=None,
+    seed: int = 0,
+) -> dict:
+    """``network_outputs`` through the checkpoint's torch modules."""
     import torch
 
     from app.predictor.dataset import normalize_points
@@ -325,13 +362,32 @@ def network_outputs(
     T = torch.from_numpy(emb[:K]).unsqueeze(0)
     t0 = torch.from_numpy(emb[K]).unsqueeze(0)
     mask = torch.ones(1, K, dtype=torch.bool)
-    with torch.no_grad():
-        s = seg(xs) if (seg is not None and model.cfg.use_seg_prior) else None
-        out = model(xs, s, T, mask, t0, region)
-        logits = out["logits"][0].numpy().astype(np.float64)
-        val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
-        A = out["assignment"][0].numpy().astype(np.float32)
+    # one object of n_points: torch's thread pool costs more than it gains (several times more
+    # on a busy machine, where its spinning threads wait for a core)
+    threads = torch.get_num_threads()
+    want = inference_threads()
+    if want != threads:
+        torch.set_num_threads(want)
+    try:
+        with torch.no_grad():
+            s = seg(xs) if (seg is not None and model.cfg.use_seg_prior) else None
+            out = model(xs, s, T, mask, t0, region)
+            logits = out["logits"][0].numpy().astype(np.float64)
+            val = norm.decode(out["reg"][0]).numpy().astype(np.float64)
+            A = out["assignment"][0].numpy().astype(np.float32)
+    finally:
+        if want != threads:
+            torch.set_num_threads(threads)
     return {"logits": logits, "val": val, "A": A, "sub": sub, "xn": xn, "norm": norm}
+
+
+def inference_threads() -> int:
+    """Torch threads for one ``predict_object`` forward: $PHYSCHOREO_PREDICTOR_THREADS, default 1
+    (the caller's setting is restored after)."""
+    try:
+        return max(1, int(os.environ.get("PHYSCHOREO_PREDICTOR_THREADS", "1")))
+    except ValueError:
+        return 1
 
 
 def experts(
@@ -388,6 +444,46 @@ def predict_object(
     "object material" or "model"), material (TABLE name), model (simulator material),
     probability, model_probability, alternatives [(name, p), (name, p)], matched).
     """
+    with blas_threads():
+        return _predict_object(
+            points,
+            part_index,
+            part_prompts,
+            global_prompt,
+            checkpoint,
+            seed,
+            mode,
+            blend_temp,
+            blend_alpha,
+            grounding,
+        )
+
+
+def blas_threads():
+    """A context that runs numpy's BLAS on ``inference_threads()`` threads (threadpoolctl, when
+    installed): the predictor's matrix products are small, and a thread pool that has to wait
+    for busy cores makes each one many times slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover (threadpoolctl comes with scipy's usual installs)
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(inference_threads(), user_api="blas")
+
+
+def _predict_object(
+    points,
+    part_index,
+    part_prompts,
+    global_prompt,
+    checkpoint,
+    seed,
+    mode,
+    blend_temp,
+    blend_alpha,
+    grounding,
+) -> dict:
     x = np.asarray(points, dtype=np.float32)
     if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
         raise ValueError(f"points must be (N, 3) with N > 0, got {x.shape}")
