@@ -307,8 +307,10 @@ def network_outputs(
     """The network on a point subset: logits (n, 6), val (n, 3) raw, A (n, K), sub (n,) indices
     into x, xn (N, 3) normalized points, norm. Inputs as ``predict_object`` after its checks.
 
-    Runs the checkpoint's torch modules; with ``PHYSCHOREO_PREDICTOR_BACKEND=numpy`` the numpy copy
-    of the network (``infer.py``: no torch import, kNN ties broken differently)."""
+    Runs the numpy copy of the network (``infer.py``: no torch import) when ``infer.supported``
+    accepts the checkpoint's network, else (with a warning) the checkpoint's torch modules;
+    ``PHYSCHOREO_PREDICTOR_BACKEND=torch`` selects the torch modules. Both pick the same kNN
+    neighbours and agree to ~1e-5."""
     from app.predictor import infer
 
     if infer.backend() == "torch":
@@ -319,6 +321,13 @@ def network_outputs(
     if not path.exists():
         raise FileNotFoundError(f"predictor checkpoint {path} not found (train one with `physchoreo train`)")
     net, norm = infer.load_numpy(path)
+    if net.unsupported is not None:
+        import warnings
+
+        warnings.warn(
+            f"predictor {path.name}: {net.unsupported}; running the torch modules", RuntimeWarning, 2
+        )
+        return _network_outputs_torch(x, pi, prompts, g, checkpoint, seed)
     emb = default_text_encoder().encode(prompts + [g])
     K, N = len(prompts), len(x)
     xn = normalize_points(x)

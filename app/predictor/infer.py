@@ -8,11 +8,13 @@ a hash of the checkpoint file: the first process that meets a new checkpoint con
 one imports torch); every later process reads the ``.npz``. ``tests/app/test_predictor_infer.py``
 checks it against the torch modules.
 
-Opt-in: ``PHYSCHOREO_PREDICTOR_BACKEND=numpy``; the default stays the torch modules. The two agree
-to ~1e-5 given the same neighbours, but the segmentation prior's kNN (``model.knn_indices``:
-torch's cdist and topk) breaks exact distance ties between lattice points its own way and numpy
-breaks them differently, so on filled scenes a few per cent of the points get another neighbour
-set and the outputs move (default scene: materials unchanged, E up to ~2 %).
+The default for inference: ``predict_object`` runs this network whenever ``supported`` accepts
+the checkpoint's (every setting and every weight tensor is one this module implements), else the
+torch modules; ``PHYSCHOREO_PREDICTOR_BACKEND=torch`` asks for the torch modules. Training always
+uses torch. The two agree to ~1e-5: the segmentation prior's kNN is defined exactly (float64
+squared distances, ties broken by the lower index; ``knn_indices`` here and ``model.knn_indices``
+implement the same rule), so both pick the same neighbours even on lattice points, where many
+distances tie.
 """
 
 from __future__ import annotations
@@ -35,9 +37,10 @@ LN_EPS = 1e-5  # torch.nn.LayerNorm's default, used by every LayerNorm of the mo
 
 
 def backend() -> str:
-    """ "torch" (default) or "numpy", from $PHYSCHOREO_PREDICTOR_BACKEND."""
-    b = os.environ.get("PHYSCHOREO_PREDICTOR_BACKEND", "torch").strip().lower()
-    return "numpy" if b == "numpy" else "torch"
+    """ "numpy" (default) or "torch", from $PHYSCHOREO_PREDICTOR_BACKEND ("torch" selects torch;
+    anything else, or unset, the numpy network where ``supported`` accepts the checkpoint)."""
+    b = os.environ.get("PHYSCHOREO_PREDICTOR_BACKEND", "numpy").strip().lower()
+    return "torch" if b == "torch" else "numpy"
 
 
 # ---------------------------------------------------------------------------------- building blocks
@@ -76,13 +79,17 @@ def softmax(z: np.ndarray) -> np.ndarray:
 
 
 def knn_indices(x: np.ndarray, k: int) -> np.ndarray:
-    """(N, 3) -> (N, k) indices of the k nearest points (self included), as model.knn_indices:
-    squared distances as |x|^2 + |y|^2 - 2 x.y (torch.cdist's matrix-product form)."""
-    sq = (x * x).sum(-1)
-    d2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * (x @ x.T), 0.0)
-    k = min(k, len(x))
-    part = np.argpartition(d2, k - 1, axis=1)[:, :k]
-    return part
+    """(N, 3) -> (N, k) indices of the k nearest points, self first: the rule of
+    ``model.knn_indices`` step for step (float64 squared distances summed as (dx² + dy²) + dz²,
+    own distance below all others, stable sort by (distance, index)), so both pick the same set."""
+    x64 = np.asarray(x, np.float64)
+    d2 = np.zeros((len(x64), len(x64)), np.float64)
+    for c in range(x64.shape[-1]):
+        dc = x64[:, c, None] - x64[None, :, c]
+        d2 = d2 + dc * dc
+    np.fill_diagonal(d2, -1.0)
+    k = min(k, len(x64))
+    return np.argsort(d2, axis=1, kind="stable")[:, :k]
 
 
 def stratified_subset(
@@ -127,6 +134,8 @@ class NumpyPredictor:
         self.seg_cfg = SimpleNamespace(**seg_cfg) if seg_cfg is not None else None
         self.w = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in w.items()}
         self.s = None if s is None else {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in s.items()}
+        #: None, or why this module cannot run the network (``supported``); set by ``load_numpy``.
+        self.unsupported: str | None = None
 
     # -- segmentation prior
     def _mlp2(self, prefix: str, x: np.ndarray, p: dict) -> np.ndarray:
@@ -264,6 +273,78 @@ class NumpyPredictor:
         return {"logits": logits, "reg": reg, "assignment": A}
 
 
+#: The settings this module implements (model.ModelConfig's and model.SegConfig's fields); a
+#: checkpoint with any other goes to the torch modules.
+MODEL_CONFIG_KEYS = frozenset(
+    "text_dim point_dim seg_dim align_dim d_model heads enc_heads layers ff_mult dropout tau "
+    "region_bias n_points knn use_cross_attn dual_stage use_assignment use_seg_prior use_text "
+    "use_retrieval n_ret_keys ret_temp".split()
+)
+SEG_CONFIG_KEYS = frozenset("out_dim hidden knn n_points".split())
+
+
+class _Seen(dict):
+    """A weights dict that records which keys were read."""
+
+    def __init__(self, *a) -> None:
+        super().__init__(*a)
+        self.read: set[str] = set()
+
+    def __getitem__(self, k):
+        self.read.add(k)
+        return super().__getitem__(k)
+
+
+def _unused_allowed(cfg) -> tuple[str, ...]:
+    """Prefixes of modules torch builds whatever the settings, which these settings leave unused."""
+    out: list[str] = []
+    if not cfg.use_cross_attn:
+        out += ["txt.", "ca_global.", "ca_part."]
+    elif not cfg.dual_stage:
+        out.append("ca_global.")
+    if not (cfg.use_assignment and cfg.use_text):
+        out.append("W.")
+    if not cfg.use_retrieval:
+        out += ["ret_keys", "ret_vals"]
+    return tuple(out)
+
+
+def supported(net: NumpyPredictor) -> str | None:
+    """None when this module runs ``net``'s network as torch would; else why not (an unknown
+    setting, a weight tensor the forward pass does not read, or a forward pass that fails)."""
+    extra = set(vars(net.cfg)) - MODEL_CONFIG_KEYS
+    if net.seg_cfg is not None:
+        extra |= set(vars(net.seg_cfg)) - SEG_CONFIG_KEYS
+    if extra:
+        return f"settings this network does not implement: {sorted(extra)}"
+    w, s = net.w, net.s
+    sw, ss = _Seen(w), _Seen(s or {})
+    try:
+        net.w, net.s = sw, (ss if s is not None else None)
+        rng = np.random.default_rng(0)
+        x = rng.uniform(-1.0, 1.0, size=(16, 3)).astype(np.float32)
+        dt = int(net.cfg.text_dim)
+        T = rng.normal(size=(2, dt)).astype(np.float32)
+        use_seg = s is not None and net.cfg.use_seg_prior
+        if net.cfg.use_seg_prior and s is None:
+            return "the checkpoint has no segmentation prior"
+        seg = net.seg(x) if use_seg else None
+        out = net.forward(x, seg, T, T[0], np.array([-1, 0, 1, -1] * 4))
+        if not all(np.isfinite(v).all() for v in out.values()):
+            return "the forward pass gives non-finite values"
+    except (KeyError, ValueError, IndexError, AttributeError) as e:  # a missing or misshaped tensor
+        return f"the forward pass fails: {type(e).__name__}: {e}"
+    finally:
+        net.w, net.s = w, s
+    skip = _unused_allowed(net.cfg)
+    unused = [k for k in set(w) - sw.read if not k.startswith(skip)]
+    if s is not None and use_seg:
+        unused += ["seg:" + k for k in set(s) - ss.read]
+    if unused:
+        return f"weights the numpy forward pass does not read: {sorted(unused)[:5]}"
+    return None
+
+
 # ---------------------------------------------------------------------------------- weights file
 def _file_digest(path: Path) -> str:
     return hashlib.sha1(path.read_bytes()).hexdigest()[:16]
@@ -320,7 +401,8 @@ def load_arrays(path: Path) -> tuple[NumpyPredictor, NormArrays]:
 
 
 def load_numpy(checkpoint: Path) -> tuple[NumpyPredictor, NormArrays]:
-    """The numpy network of ``checkpoint`` (converted once, then read from the cache), memoized."""
+    """The numpy network of ``checkpoint`` (converted once, then read from the cache), memoized;
+    its ``unsupported`` says whether ``supported`` accepts it."""
     st = checkpoint.stat()
     key = (str(checkpoint.resolve()), st.st_mtime, st.st_size)
     with _LOCK:
@@ -340,6 +422,7 @@ def load_numpy(checkpoint: Path) -> tuple[NumpyPredictor, NormArrays]:
             res = load_arrays(out)
         except OSError:  # a cache folder that cannot be written: convert in memory
             res = _from_arrays(checkpoint_arrays(checkpoint))
+    res[0].unsupported = supported(res[0])
     with _LOCK:
         _NETS.clear()
         _NETS[key] = res

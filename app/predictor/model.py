@@ -67,10 +67,25 @@ class SegConfig:
 
 
 def knn_indices(x: torch.Tensor, k: int) -> torch.Tensor:
-    """(B, N, 3) -> (B, N, k) indices of the k nearest points (self included)."""
-    d = torch.cdist(x, x)
+    """(B, N, 3) -> (B, N, k) indices of the k nearest points, self first.
+
+    The neighbour set is defined exactly, so that ``app.predictor.infer.knn_indices`` (numpy)
+    picks the same one: squared distances in float64 summed as (dx² + dy²) + dz² (every step
+    an IEEE operation, the same in torch and numpy), each point's own distance set below all
+    others, then ordered by (distance, index) with a stable sort. On lattice points many distances
+    tie to float32 precision (the float64 distances of the stored coordinates decide those) and
+    some tie exactly (the lower index wins)."""
     k = min(k, x.shape[1])
-    return d.topk(k, dim=-1, largest=False).indices
+    out = []
+    for b in range(0, x.shape[0], 64):  # bounds the (b, N, N) float64 temporaries
+        xb = x[b : b + 64].detach().to(torch.float64)
+        d2 = torch.zeros(xb.shape[0], xb.shape[1], xb.shape[1], dtype=torch.float64, device=x.device)
+        for c in range(xb.shape[-1]):
+            dc = xb[..., c].unsqueeze(-1) - xb[..., c].unsqueeze(-2)
+            d2 = d2 + dc * dc
+        d2.diagonal(dim1=-2, dim2=-1).fill_(-1.0)
+        out.append(torch.sort(d2, dim=-1, stable=True).indices[..., :k])
+    return torch.cat(out) if out else torch.zeros(0, x.shape[1], k, dtype=torch.long, device=x.device)
 
 
 def gather_neighbors(f: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
