@@ -108,6 +108,7 @@ def predict_particles(scene: Scene, particles: ParticleSet, checkpoint=None) -> 
     }
     assign_blocks = []
     all_prompts: list[str] = []
+    prompt_rows: list[dict] = []
     for oi, oname in enumerate(particles.object_names):
         sel = np.flatnonzero(particles.object == oi)
         obj_parts = [k for k, pn in enumerate(particles.part_names) if pn.startswith(oname + "/")]
@@ -125,11 +126,16 @@ def predict_particles(scene: Scene, particles: ParticleSet, checkpoint=None) -> 
             out[key][sel] = res[key]
         assign_blocks.append((sel, len(all_prompts), res["assignment"]))
         all_prompts += prompts[oname]
+        rows = list(res.get("parts") or [])  # per prompt: material, probability, alternatives
+        prompt_rows += rows if len(rows) == len(prompts[oname]) else [{}] * len(prompts[oname])
     A = np.zeros((n, len(all_prompts)), np.float32)
     for sel, off, a in assign_blocks:
         A[sel, off : off + a.shape[1]] = a
     out["assignment"] = A
     out["prompts"] = np.array(all_prompts)
+    from app.predictor.grounding import prompt_arrays
+
+    out.update(prompt_arrays(prompt_rows))  # how sure the predictor is, per prompt
     return out
 
 
@@ -185,6 +191,7 @@ def predict(scene_path: str | Path, out: str | Path, arch=None, checkpoint=None)
         rho=f.rho.astype(np.float32),
         assignment=pred["assignment"].astype(np.float32),
         prompts=pred["prompts"],
+        **{k: v for k, v in pred.items() if k.startswith("prompt_")},
     )
     write_npz_atomic(out, **arrays)  # type: ignore[arg-type]  # keys never include 'compressed'
     return arrays

@@ -174,6 +174,7 @@ def evaluate_knowledge(
     for split in splits:
         samples = build_samples(split, seed, max_categories=max_categories)
         rows: dict[tuple[str, str, str], list[np.ndarray]] = {}
+        per_cat: dict[tuple[str, str, str, str], list[np.ndarray]] = {}
         for s in samples:
             lk_after, parts = experts(s["prompts"], s["global"], True)
             lk_before, _ = experts(s["prompts"], s["global"], False)
@@ -185,7 +186,9 @@ def evaluate_knowledge(
                     tag, val = blend(
                         net["logits"], net["val"], net["A"].astype(np.float64), lk, net["norm"], BLEND_ALPHA
                     )
-                    rows.setdefault((s["style"], known, when), []).append(_score(tag, val, s))
+                    sc = _score(tag, val, s)
+                    rows.setdefault((s["style"], known, when), []).append(sc)
+                    per_cat.setdefault((s["category"], s["style"], known, when), []).append(sc)
             if (
                 split == "heldout"
                 and s["style"] in ("implicit", "counterfactual")
@@ -222,11 +225,30 @@ def evaluate_knowledge(
         res["splits"][split] = {
             "categories": len(objects_in(split)[: max_categories or None]),
             "styles": summ,
+            "per_category": per_category(per_cat),
         }
         a = summ.get("implicit", {}).get("known", {}).get("after")
         log(f"knowledge {split}: {len(samples)} samples; implicit, parts known, after: {a}")
     res["wall_s"] = time.time() - t0
     return res
+
+
+def per_category(per_cat: dict[tuple[str, str, str, str], list[np.ndarray]]) -> dict[str, Any]:
+    """Per category and style, parts known: [Mat.Acc before, Mat.Acc after, log10 E error after,
+    samples] (so a subset of categories can be scored from the metrics file)."""
+    out: dict[str, Any] = {}
+    for (cat, style, known, when), r in per_cat.items():
+        if known != "known" or when != "after":
+            continue
+        before = per_cat[(cat, style, known, "before")]
+        a = np.mean(r, 0)
+        out.setdefault(cat, {})[style] = [
+            round(float(np.mean(before, 0)[0]), 4),
+            round(float(a[0]), 4),
+            round(float(a[1]), 4),
+            len(r),
+        ]
+    return out
 
 
 def markdown_knowledge(k: dict) -> list[str]:
@@ -329,3 +351,70 @@ def tune_knobs(seed: int = 1, log=print, grid: dict | None = None) -> dict[str, 
     best = max(rows, key=lambda r: r["score"])
     log(f"knobs tuned (train, leave-one-out, {len(pre)} part prompts): {best}")
     return {"best": best, "n": len(pre), "grid": rows}
+
+
+def cv_probe(
+    seed: int = 1,
+    folds: int = 5,
+    weight_decays: tuple[float, ...] = (1e-4, 1e-5),
+    mixes: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0),
+    log=print,
+) -> dict[str, Any]:
+    """Choose ``knowledge_probe.WEIGHT_DECAY`` and ``grounding.KNOBS["w_probe"]`` (the share for an
+    object the knowledge does not hold) on the TRAIN categories only: the categories are dealt into
+    folds; the probe is trained on the other folds'
+    categories and scored on this fold's implicit and description prompts, mixed with the knowledge
+    prior of a lookup that leaves the prompt's own category out. Score: Mat.Acc - 0.1 x log10 E
+    error (as ``tune_knobs``). Returns the best pair and every row."""
+    from app.predictor import grounding as gm
+    from app.predictor import knowledge_probe as kp
+    from app.predictor.api import split_vague
+    from app.predictor.encoders import default_text_encoder
+
+    enc = default_text_encoder()
+    idx = gm.knowledge_index(enc)
+    train = objects_in("train")
+    fold_of = {o.name: zlib.crc32(("probe-fold:" + o.name).encode()) % folds for o in train}
+    rows_q = []  # (category, knn prior, (object words, part words), truth)
+    for s in build_samples("train", seed):
+        if s["style"] not in ("implicit", "description"):
+            continue
+        g = s["global"]
+        _, named = gm.material_sims([g], enc)
+        osim = gm.object_sims(g, named[0], idx, enc)
+        live = np.array([o.name != s["category"] for o in idx.objects], bool)
+        oc = gm.object_words(g, named[0])
+        for p, t in zip(s["prompts"], s["truth"], strict=True):
+            ps = gm.part_sims(gm._without(p, g), idx, enc)
+            js = gm.joint_sims(p, g, named[0], idx, enc)
+            pm, _ = gm.knowledge_prior(osim, ps, js, idx, None, live)
+            pc = gm._content(split_vague(gm._without(p, g))[0])
+            w_known = gm.probe_weight(float(np.max(np.where(live, osim, -1.0))), {"w_probe": -1.0})
+            rows_q.append((s["category"], pm, (oc, pc), _truth(t), w_known))
+    pairs, y, cats = kp.training_pairs(train)
+    x = kp.features(enc, pairs)
+    xq = kp.features(enc, [r[2] for r in rows_q])
+    fq = np.array([fold_of[r[0]] for r in rows_q])
+    fk = np.array([fold_of[c] for c in cats])
+    out = []
+    for wd in weight_decays:
+        pq = np.zeros((len(rows_q), y.shape[1]))
+        for f in range(folds):
+            w, b = kp.fit(x[fk != f], y[fk != f], wd)
+            z = xq[fq == f] @ w + b
+            z = np.exp(z - z.max(1, keepdims=True))
+            pq[fq == f] = z / z.sum(1, keepdims=True)
+        for a in mixes:
+            acc, le = [], []
+            for r, pp in zip(rows_q, pq, strict=True):
+                share = a if r[4] < 0 else r[4]  # a near-synonym category is still looked up
+                pm = (1 - share) * r[1] + share * pp if r[2][0] and r[2][1] else r[1]
+                vals, probs = gm._expert_from_p(pm, [])
+                acc.append(int(np.argmax(probs)) == r[3][0])
+                le.append(abs(vals[0] - r[3][1][0]))
+            am, em = float(np.mean(acc)), float(np.mean(le))
+            out.append({"weight_decay": wd, "w_probe": a, "acc": am, "logE": em, "score": am - 0.1 * em})
+            log(f"probe cv: weight decay {wd:g}, w_probe {a}: acc {am:.3f}, log10 E {em:.3f}")
+    best = max(out, key=lambda r: r["score"])
+    log(f"probe cv best ({len(rows_q)} part prompts, {folds} folds over the train categories): {best}")
+    return {"best": best, "rows": out, "n": len(rows_q)}

@@ -52,12 +52,21 @@ KNOBS = {
     "w_joint": 2.0,
     "w_group": 0.25,
     "sharpen": 4.0,
+    # the learned part prior's share (``knowledge_probe``) for an object the knowledge does not
+    # hold (no category name within PROBE_KNOWN_SIM), chosen by 5-fold cross-validation over the
+    # train categories (``eval_knowledge.cv_probe``), and for one it holds (chosen on the train
+    # categories' own prompts)
+    "w_probe": 1.0,
+    "w_probe_known": 0.0,
 }
 OBJECT_SUBPHRASES = True  # match the object prompt's 1-3 word phrases too (noisier: "hand" of "hand trowel")
 WHOLE_PROMPT_PENALTY = 0.05  # the whole object prompt competes with its phrases, a little lower
 COMPAT_P = 0.1  # a named material is plausible for a part when the part's prior gives it this much
 COMPAT_TAG = 0.5  # ... or gives its simulator model this much (and the material itself >= 2 %)
 KNOWN_OBJECT_SIM = 0.8  # the object prompt is (nearly) the name of a category the knowledge holds
+#: ... and for the learned part prior's share: every train category's own prompts reach it, four
+#: in five train prompts with their own category left out do not (measured on the train split)
+PROBE_KNOWN_SIM = 0.9
 PART_WORD_SIM = 0.95  # "the lead" of a pencil: a part name that is also a material name
 MAIN_PART_BONUS = 0.02  # with no part words, the object's first (main) part counts a little more
 MADE_OF = re.compile(
@@ -470,6 +479,24 @@ def knowledge_prior(
     return w @ pr, w
 
 
+def probe_weight(osim_max: float, knobs: dict | None = None) -> float:
+    """The learned part prior's share: larger for an object the knowledge does not hold."""
+    k = dict(KNOBS, **(knobs or {}))
+    return float(k["w_probe_known"] if osim_max >= PROBE_KNOWN_SIM else k["w_probe"])
+
+
+def mix_probe(pm: np.ndarray, part: str, g: str | None, named, enc, w: float) -> np.ndarray:
+    """The knowledge prior mixed with the learned part prior (``knowledge_probe``) of the part's
+    and the object's words, ``w`` its share; unchanged when either is empty or ``w`` is 0."""
+    from app.predictor.api import split_vague
+    from app.predictor.knowledge_probe import probe_prior
+
+    if w <= 0 or not part:
+        return pm
+    pp = probe_prior(enc, object_words(g, named), _content(split_vague(_without(part, g))[0]))
+    return pm if pp is None else (1.0 - w) * pm + w * pp
+
+
 @dataclass
 class Grounded:
     """One part prompt's grounding: an expert for ``api.blend`` plus where it came from."""
@@ -562,6 +589,9 @@ def ground_prompts(
         ps = None if same_as_global else part_sims(_without(p, g), idx, enc)
         js = None if same_as_global else joint_sims(p, g, g_named, idx, enc)
         pm, w = knowledge_prior(osim, ps, js, idx, knobs, live)
+        if not same_as_global:
+            w_pr = probe_weight(float(np.max(np.where(live, osim, -1.0))), knobs)
+            pm = mix_probe(pm, p, g, g_named, enc, w_pr)
         pm = _class_word(p, pm, lk["p"][j])
         b = int(w.argmax())
         o = idx.objects[idx.pair_obj[b]]
@@ -643,3 +673,43 @@ def summary(gr: list[Grounded], prompts: list[str], n_alt: int = 2) -> list[dict
             }
         )
     return rows
+
+
+#: A part whose simulator-model probability is below this is shown as low confidence (viewer's
+#: Parts tab): the sign to write the material into its prompt.
+LOW_CONFIDENCE = 0.6
+
+
+def prompt_arrays(rows: list[dict], n_alt: int = 2) -> dict[str, np.ndarray]:
+    """``predict_object``'s per-prompt rows (``parts``) as arrays aligned with its prompts, for
+    ``fields.npz``: prompt_material (K,) TABLE name, prompt_probability (K,), prompt_model (K,)
+    simulator material, prompt_model_probability (K,), prompt_alternatives (K, n_alt) names,
+    prompt_alternative_probability (K, n_alt), prompt_source (K,)."""
+    k = len(rows)
+    alt = np.full((k, n_alt), "", dtype=object)
+    altp = np.zeros((k, n_alt), np.float32)
+    for i, r in enumerate(rows):
+        for j, (name, p) in enumerate(list(r.get("alternatives") or [])[:n_alt]):
+            alt[i, j] = str(name)
+            altp[i, j] = float(p)
+    return {
+        "prompt_material": np.array([str(r.get("material", "")) for r in rows], dtype=str),
+        "prompt_probability": np.array([float(r.get("probability", 0.0)) for r in rows], np.float32),
+        "prompt_model": np.array([str(r.get("model", "")) for r in rows], dtype=str),
+        "prompt_model_probability": np.array(
+            [float(r.get("model_probability", 0.0)) for r in rows], np.float32
+        ),
+        "prompt_alternatives": alt.astype(str).reshape(k, n_alt),
+        "prompt_alternative_probability": altp,
+        "prompt_source": np.array([str(r.get("source", "")) for r in rows], dtype=str),
+    }
+
+
+def describe(row: dict) -> str:
+    """One line for a person: "steel 0.62 (metal 0.80); next: cast iron 0.20, wood 0.05"."""
+    alts = ", ".join(f"{n} {p:.2f}" for n, p in list(row.get("alternatives") or []))
+    s = (
+        f"{row.get('material', '?')} {float(row.get('probability', 0.0)):.2f} "
+        f"({row.get('model', '?')} {float(row.get('model_probability', 0.0)):.2f})"
+    )
+    return s + (f"; next: {alts}" if alts else "")

@@ -13,6 +13,8 @@ Format of ``_TEXT`` (parsed once at import):
     category name; synonym, synonym, ...
       part name = material weight, material weight | synonym, synonym | description; description
 
+The categories of ``objects_more.TEXT`` (same format) and its families are added to these.
+
 Splits (``split_of``): the held-out categories are never put in what the grounding looks up;
 the test categories are looked up but never used to choose the grounding's knobs; the last
 synonym of every part that has two or more is a held-out part name (evaluation only).
@@ -23,6 +25,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 
+from app.predictor import objects_more
 from app.predictor.materials_table import TABLE
 
 _TEXT = """
@@ -853,7 +856,9 @@ def _parse(text: str) -> tuple[ObjectKnow, ...]:
     return tuple(objs)
 
 
-OBJECTS: tuple[ObjectKnow, ...] = _parse(_TEXT)
+_FULL_TEXT = _TEXT + objects_more.TEXT  # the first table and the second (objects_more.py)
+FAMILIES = FAMILIES + objects_more.FAMILIES
+OBJECTS: tuple[ObjectKnow, ...] = _parse(_FULL_TEXT)
 OBJECT_INDEX = {o.name: i for i, o in enumerate(OBJECTS)}
 KNOWLEDGE_SPLITS = ("train", "test", "heldout")
 
@@ -908,7 +913,7 @@ def lookup_objects() -> tuple[ObjectKnow, ...]:
 
 def knowledge_digest() -> str:
     """A hash of the knowledge text, the split rule and the material table (embedding cache key)."""
-    h = hashlib.sha1(_TEXT.encode())
+    h = hashlib.sha1(_FULL_TEXT.encode())
     h.update(repr((FORCED_HELDOUT, HELDOUT_SHARE, TEST_SHARE, FAMILIES)).encode())
     h.update(repr([(m.name, m.all_names, m.adjectives) for m in TABLE]).encode())
     return h.hexdigest()[:16]

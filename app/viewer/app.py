@@ -323,14 +323,24 @@ class ViewerApp:
             self._after_parts_change()
 
     def _parts_text(self) -> str:
+        from app.predictor.grounding import LOW_CONFIDENCE
+
         st = self.studio
         counts = st.part_counts()
         stale = st.stale_objects()
+        preds = st.part_predictions()
         lines = []
         for n in st.part_names:
             tag = " (painted)" if n in st.painted else ""
+            r = preds.get(n)
+            low = ""
+            if r is not None and float(r.get("model_probability", 1.0)) < LOW_CONFIDENCE:
+                low = (
+                    f" — **low confidence** ({r.get('model')} {float(r['model_probability']):.2f}):"
+                    " name the material in the prompt"
+                )
             lines.append(
-                f"- `{n}`{tag}: {counts[n]} particles — {st.part_prompts.get(n) or '(object prompt)'}"
+                f"- `{n}`{tag}: {counts[n]} particles — {st.part_prompts.get(n) or '(object prompt)'}{low}"
             )
         if stale:
             lines.append(f"\n**Changed since the last prediction:** {', '.join(stale)}")
@@ -422,7 +432,7 @@ class ViewerApp:
         self.legend_data = leg
         self.rest_node.colors = c
         self.legend.content = leg.to_html()
-        self.summary_md.content = summary_markdown(st.summary())
+        self.summary_md.content = summary_markdown(st.summary(), st.part_predictions())
 
     # --- Timeline
     def _build_timeline(self, gui) -> None:

@@ -206,11 +206,25 @@ def part_summary(part_names: list[str], part: np.ndarray, material, E, nu, rho) 
     return rows
 
 
-def summary_markdown(rows: list[dict]) -> str:
-    lines = ["| part | n | material | E [Pa] | nu | rho [kg/m³] |", "|---|---|---|---|---|---|"]
+def summary_markdown(rows: list[dict], predictions: dict[str, dict] | None = None) -> str:
+    """The Fields tab's per-part table; with ``predictions`` (``Studio.part_predictions``) a column
+    with the predicted material, its probability and the next two alternatives."""
+    if not predictions:
+        lines = ["| part | n | material | E [Pa] | nu | rho [kg/m³] |", "|---|---|---|---|---|---|"]
+    else:
+        lines = [
+            "| part | n | material | E [Pa] | nu | rho [kg/m³] | predicted (p); next |",
+            "|---|---|---|---|---|---|---|",
+        ]
     for r in rows:
-        lines.append(
+        line = (
             f"| {r['part']} | {r['particles']} | {r['material']} | {_fmt(r['E'])} | {_fmt(r['nu'])} "
             f"| {_fmt(r['rho'])} |"
         )
+        if predictions:
+            from app.predictor.grounding import describe
+
+            p = predictions.get(r["part"])
+            line += f" {describe(p) if p else '(given)'} |"
+        lines.append(line)
     return "\n".join(lines)

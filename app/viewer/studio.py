@@ -385,6 +385,19 @@ class Studio(SelectionMixin, EditsMixin, JobsMixin):
             f = self.fields
             return part_summary(self.particles.part_names, self.particles.part, f.material, f.E, f.nu, f.rho)
 
+    def part_predictions(self) -> dict[str, dict]:
+        """Per predicted part ("object/part"): the predictor's row for its prompt (material, its
+        probability, the simulator model's probability, the next two alternatives, source)."""
+        out: dict[str, dict] = {}
+        with self.lock:
+            names = self.particles.part_names
+            for oname, pred in self._pred.items():
+                rows = list(pred.get("parts", ()))
+                obj_parts = [n for n in names if n.split("/", 1)[0] == oname]
+                if pred.get("need") and len(rows) == len(obj_parts):
+                    out.update({n: dict(r) for n, r in zip(obj_parts, rows, strict=True)})
+        return out
+
     # ------------------------------------------------------------------ timeline
     def schedule(self, target: str, substeps: int = 4) -> dict[str, np.ndarray]:
         """Plot data of the schedule: t, E(t) of `target`, E'(t) and the bound's s(t)."""

@@ -205,6 +205,10 @@ def test_eval_column_on_a_small_sample():
     assert ex["after"]["acc"] == pytest.approx(ex["before"]["acc"])
     text = "\n".join(markdown_knowledge(r))
     assert "heldout (1) | implicit | known" in text
+    (cat,) = sp["per_category"]
+    imp = sp["per_category"][cat]["implicit"]
+    assert imp[1] == pytest.approx(sp["styles"]["implicit"]["known"]["after"]["acc"], abs=1e-4)
+    assert imp[3] == sp["styles"]["implicit"]["known"]["after"]["n"]
 
 
 @pytest.mark.slow
