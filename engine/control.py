@@ -41,7 +41,7 @@ class Control:
     pinned: (N,) bool, particles held fixed this step.
     scale: the wave-speed bound's s used for E (1.0 when unbounded).
 
-    Once handed to a simulation, treat the float arrays (E, nu, rho, accel, impulse) as read-only:
+    Once handed to a simulation, treat the float arrays (E, nu, rho, gravity, accel, impulse) as read-only:
     the MPM solver remembers them by identity (the same array object again costs no pass over the
     particles) and keeps them as the reference of what it uploaded; to change values, hand new
     arrays (``dataclasses.replace``). ``material`` and ``pinned`` are compared by value every

@@ -109,8 +109,9 @@ class MPMState(_StateMapping):
 
     x, v: (N, 3) float32 m, m/s. C: (N, 3, 3) float32 1/s, the APIC affine velocity. F: (N, 3, 3)
     float32 deformation gradient. q: (N,) float32 plastic state (sand volume correction, metal
-    accumulated plastic strain). rot: (N, 4) float32 rotation quaternion (w, x, y, z) of elastic
-    particles, the warm start of the next step's polar decomposition. material: (N,) int8 the
+    accumulated plastic strain). rot: (N, 4) float32 rotation quaternion (w, x, y, z): for elastic
+    particles the rotation of F, the warm start of the next step's polar decomposition; for sand
+    the right singular vectors V of F, the warm start of the next step's SVD. material: (N,) int8 the
     material each particle was last stepped with.
 
     It also reads like a mapping of those names (``state["x"]``, ``dict(state)``, ``**state``),

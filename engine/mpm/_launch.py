@@ -135,7 +135,9 @@ class CachedLaunch:
         self._prog.launch_kernel(self._compiled, ctx)
         if not self._ret_n:
             return None
-        self._runtime.sync()
+        # the runtime's sync() without its materialize(): the fields this kernel uses were
+        # materialized when it was compiled
+        self._prog.synchronize()
         get = ctx.get_struct_ret_float if self._ret_float else ctx.get_struct_ret_int
         if self._ret_vec:
             return tuple(get((0, j)) for j in range(self._ret_n))

@@ -67,8 +67,15 @@ def extract_rotation(A, q0):
             break
         axis = omega / w
         h = 0.5 * w
-        s = ti.sin(h)
-        dw = ti.cos(h)
+        s = 0.0
+        dw = 0.0
+        if h < 1e-2:  # the usual warm-started case: the series are exact to float32 there
+            h2 = h * h
+            s = h * (1.0 - h2 * (1.0 / 6.0))
+            dw = 1.0 - 0.5 * h2 * (1.0 - h2 * (1.0 / 12.0))
+        else:
+            s = ti.sin(h)
+            dw = ti.cos(h)
         dv = axis * s
         qv = ti.Vector([q[1], q[2], q[3]])
         nw = dw * q[0] - dv.dot(qv)

@@ -12,7 +12,7 @@ import os
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 import taichi as ti  # noqa: E402
 
-from .common import from_strain, hencky_kirchhoff, log_strain  # noqa: E402
+from .common import from_strain, hencky_kirchhoff, log_strain, svd_warm  # noqa: E402
 
 
 @ti.func
@@ -20,6 +20,20 @@ def drucker_prager(F, mu, la, alpha, q):
     """F: trial 3x3; mu, la (Pa); alpha: cone coefficient; q: volume-correction state.
     Returns (F projected, Kirchhoff tau, new q)."""
     U, sig, V = ti.svd(F)
+    return _project(F, U, sig, V, mu, la, alpha, q)
+
+
+@ti.func
+def drucker_prager_warm(F, mu, la, alpha, q, qv):
+    """The same with the SVD warm-started from the particle's previous V (common.svd_warm;
+    qv its quaternion): returns (F projected, tau, new q, the quaternion of this step's V)."""
+    U, sig, V, qv_out = svd_warm(F, qv)
+    F_out, tau, q_out = _project(F, U, sig, V, mu, la, alpha, q)
+    return F_out, tau, q_out, qv_out
+
+
+@ti.func
+def _project(F, U, sig, V, mu, la, alpha, q):
     eps = log_strain(sig) + q / 3.0
     tr = eps.sum()
     q_out = 0.0

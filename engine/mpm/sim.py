@@ -53,6 +53,17 @@ def fit_domain(
 _BY_VALUE = frozenset({"material", "pinned"})
 
 
+def _equal(a, ref: np.ndarray) -> bool:
+    """np.array_equal(a, ref), as one memcmp when the dtypes agree (about 15x faster at a few
+    thousand particles: it runs every step for the material and the pins)."""
+    a = np.asarray(a)
+    if a.shape != ref.shape:
+        return False
+    if a.dtype == ref.dtype:
+        return a.tobytes() == ref.tobytes()
+    return bool(np.array_equal(a, ref))
+
+
 def _identity_quats(n: int) -> np.ndarray:
     q = np.zeros((n, 4), np.float32)
     q[:, 0] = 1.0
@@ -172,6 +183,8 @@ class MPMSimulation:
         self._ident: dict[str, object] = {}  # key -> the array object known to hold those values
         self._g_obj: object = None
         self._g3 = (0.0, 0.0, 0.0)
+        self._gn_obj: object = None  # max_dt: the gravity array whose norm _gn is
+        self._gn = 0.0
         self._has_pin = 0
         self._acc_raw: np.ndarray | None = None
         self._has_accel = 0
@@ -235,7 +248,7 @@ class MPMSimulation:
             return False
         if key not in _BY_VALUE and self._ident.get(key) is arr:
             return True
-        if np.array_equal(arr, ref):
+        if _equal(arr, ref):
             self._ident[key] = arr
             return True
         return False
@@ -349,7 +362,10 @@ class MPMSimulation:
             self._pending_c2 = ((E, nu, rho, control.material), (Es, nus, rhos), c2)
         vmax = math.sqrt(max(self._v2, 0.0))
         dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + 1e-12)
-        acc = float(np.linalg.norm(np.asarray(control.gravity, dtype=np.float64)))
+        g = control.gravity
+        if self._gn_obj is not g:
+            self._gn_obj, self._gn = g, float(np.linalg.norm(np.asarray(g, dtype=np.float64)))
+        acc = self._gn
         if self._unchanged("accel", control.accel, self._acc_raw):
             acc += self._acc_max
         else:

@@ -2,19 +2,25 @@
 
 One step (``MPMSimulation.step`` drives it):
 
-1. clear the active grid box (the nodes the particles can touch, found at the end of last step);
-2. P2G, fused with the constitutive update: F <- (I + dt C) F, per-material return mapping and
-   Kirchhoff stress tau, then scatter m w_ip and w_ip (m v_p + (m C_p - dt V0 4/dx^2 tau)(x_i - x_p));
-3. grid update on the active box: v_i = p_i / m_i + dt g, pinned nodes, ground plane with Coulomb
-   friction per grid column (bounded by the column's net normal impulse), slip domain walls
-   (nodes beyond the ground or a wall keep no normal velocity);
-4. G2P: v_p = sum w v_i, C_p = 4/dx^2 sum w v_i (x_i - x_p)^T, x_p += dt v_p (clamped into the
+1. P2G, fused with the constitutive update: the step's impulse, F <- (I + dt C) F, per-material
+   return mapping and Kirchhoff stress tau, then scatter m w_ip and
+   w_ip (m v_p + (m C_p - dt V0 4/dx^2 tau)(x_i - x_p)); the scatter marks the grid blocks
+   (BLOCK^3 nodes) it touches;
+2. grid update on the marked blocks: v_i = p_i / m_i + dt g, pinned nodes, walls; the ground
+   plane with Coulomb friction per grid column (bounded by the column's net normal impulse) on
+   the particles' box (nodes beyond the ground or a wall keep no normal velocity);
+3. G2P: v_p = sum w v_i, C_p = 4/dx^2 sum w v_i (x_i - x_p)^T, x_p += dt v_p (clamped into the
    domain), with the reductions the host needs (active box, max speed max(|v|, dx |C|) for the
    CFL dt, non-finite flag);
-5. rigid bodies (only when some particle is rigid): momentum projection per body.
+4. the marked blocks are cleared, so the grid is zero at the start of every step;
+5. rigid bodies (only when some particle is rigid): momentum projection per body (on the CPU on
+   one thread: a fixed summation order, and no dispatch for a few hundred particles).
 
-A step is ONE launch of the `step` kernel (its stages are separate parallel loops, run in order;
-it returns the reductions), through a cached launch (engine/mpm/_launch.py). All arrays are
+A step is ONE launch of the `step` kernel (its stages are separate loops, run in order; on the
+CPU two of them parallel, stress and G2P, the others on the launching thread; it returns the
+reductions),
+through a cached launch (engine/mpm/_launch.py). (engine/mpm/liquid.py's step, for a liquid
+beside other materials, still clears and updates the whole box.) All arrays are
 Taichi ndarrays passed as arguments, so one compiled kernel serves every particle count and grid
 size (and Taichi's offline cache keeps it between runs). What a scene uses is a
 compile-time bit set ``cfg`` (``ti.static``): the material models present, single-material,
@@ -23,11 +29,13 @@ pinned, accel) is an array, never a constant.
 
 Array layout (N particles, B body slots, grid X x Y x Z nodes):
   x, v: (N,) vec3 m, m/s; C: (N,) mat3 1/s; F: (N,) mat3; q: (N,) f32 plastic state (sand volume
-  correction, metal accumulated plastic strain); rq: (N,) vec4 elastic rotation quaternion;
+  correction, metal accumulated plastic strain); rq: (N,) vec4 quaternion (elastic: rotation of
+  F; sand: V of F's SVD), the next step's warm start;
   vol0: (N,) f32 m^3; extra: (N,) vec4, slots EX_* (yield stress Pa, hardening modulus Pa,
   Drucker-Prager alpha, viscosity Pa s); fric: (N,) f32; body: (N,) i32;
   prm: (N,) vec3, slots PRM_* (E Pa, nu, rho kg/m^3); mat, pin: (N,) i32; acc, imp: (N,) vec3;
   grid: (X,Y,Z) vec4 (momentum or velocity xyz, mass); gpin: (X,Y,Z) i32; gmu: (X,Y,Z) f32;
+  gblk: block_shape(X,Y,Z) i32, the blocks this step's P2G touched;
   geo: (16,) f32, see GEO_*. The G2P reductions are 0-D fields (R_*).
 """
 
@@ -53,6 +61,7 @@ CFG_SINGLE = 1 << 6
 CFG_GROUND = 1 << 7
 CFG_PP_FRICTION = 1 << 8
 CFG_SERIAL = 1 << 9  # CPU: P2G as parallel stress + serial scatter
+CFG_ONE_THREAD = 1 << 10  # CPU: every loop of the step on the launching thread (no dispatch)
 
 # geo layout
 GEO_ORIGIN = 0  # 3 floats
@@ -272,8 +281,11 @@ def _constitutive(
     if ti.static(cfg & (1 << SAND)):
         if _is(m, SAND, cfg):
             qn = 0.0
-            Fp, tau, qn = sand.drucker_prager(Fp, mu, la, extra[p][EX_DP_ALPHA], q[p])
+            qv = ti.Vector([1.0, 0.0, 0.0, 0.0])
+            # the SVD warm-started from last step's V (its quaternion kept in rq)
+            Fp, tau, qn, qv = sand.drucker_prager_warm(Fp, mu, la, extra[p][EX_DP_ALPHA], q[p], rq[p])
             q[p] = qn
+            rq[p] = qv
     if ti.static(cfg & (1 << FLUID)):
         if _is(m, FLUID, cfg):
             Fp, tau = fluid.weakly_compressible(Fp, Cp, E, nu, extra[p][EX_VISCOSITY])
@@ -330,6 +342,59 @@ def _scatter(
 
 
 @ti.func
+def _scatter_fast(
+    p,
+    xp,
+    affine,
+    mv,
+    mass,
+    fric: ti.template(),
+    pin: ti.template(),
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    gblk: ti.template(),
+    origin,
+    dx,
+    inv_dx,
+    ground_g,
+    has_pin,
+    cfg: ti.template(),
+):
+    """`_scatter` in separable form, marking the stencil's blocks (the main step's): with o the
+    node's integer offset, m v + A (x_i - x_p) = b + dx A o, b = m v - dx A fx, summed up
+    along o one axis at a time."""
+    Xp = (xp - origin) * inv_dx
+    base = ti.cast(Xp - 0.5, ti.i32)
+    fx = Xp - ti.cast(base, ti.f32)
+    w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
+    Ad = dx * affine
+    a0 = ti.Vector([Ad[0, 0], Ad[1, 0], Ad[2, 0]])
+    a1 = ti.Vector([Ad[0, 1], Ad[1, 1], Ad[2, 1]])
+    a2 = ti.Vector([Ad[0, 2], Ad[1, 2], Ad[2, 2]])
+    b = mv - Ad @ fx
+    for i in ti.static(range(3)):
+        bi = b + ti.static(float(i)) * a0
+        for j in ti.static(range(3)):
+            bij = bi + ti.static(float(j)) * a1
+            wij = w[i][0] * w[j][1]
+            for k in ti.static(range(3)):
+                mom = bij + ti.static(float(k)) * a2
+                weight = wij * w[k][2]
+                grid[base + ti.Vector([i, j, k])] += weight * ti.Vector([mom[0], mom[1], mom[2], mass])
+    if ti.static((cfg & CFG_PP_FRICTION) and (cfg & CFG_GROUND)):
+        if Xp[2] - ground_g < FRICTION_BAND:
+            mf = mass * fric[p]
+            for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
+                gmu[base + ti.Vector([i, j, k])] += w[i][0] * w[j][1] * w[k][2] * mf
+    if has_pin:
+        if pin[p]:
+            for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
+                gpin[base + ti.Vector([i, j, k])] = 1
+    _mark_blocks(gblk, base)
+
+
+@ti.func
 def _p2g(
     x: ti.template(),
     v: ti.template(),
@@ -347,6 +412,7 @@ def _p2g(
     grid: ti.template(),
     gpin: ti.template(),
     gmu: ti.template(),
+    gblk: ti.template(),
     geo: ti.template(),
     n,
     dt,
@@ -363,8 +429,24 @@ def _p2g(
         affine, mv, mass = _constitutive(
             p, v, C, F, q, rq, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
         )
-        _scatter(
-            p, x[p], affine, mv, mass, fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g, has_pin, cfg
+        _scatter_fast(
+            p,
+            x[p],
+            affine,
+            mv,
+            mass,
+            fric,
+            pin,
+            grid,
+            gpin,
+            gmu,
+            gblk,
+            origin,
+            dx,
+            inv_dx,
+            ground_g,
+            has_pin,
+            cfg,
         )
 
 
@@ -399,6 +481,43 @@ def _p2g_stress(
 
 
 @ti.func
+def _p2g_stress_imp(
+    v: ti.template(),
+    C: ti.template(),
+    F: ti.template(),
+    q: ti.template(),
+    rq: ti.template(),
+    vol0: ti.template(),
+    extra: ti.template(),
+    prm: ti.template(),
+    mat: ti.template(),
+    acc: ti.template(),
+    imp: ti.template(),
+    A: ti.template(),
+    P4: ti.template(),
+    geo: ti.template(),
+    n,
+    dt,
+    has_accel,
+    has_imp,
+    cfg: ti.template(),
+):
+    """_p2g_stress with the step's impulse added to v first (in the same loop: one parallel
+    loop fewer to dispatch)."""
+    inv_dx = geo[GEO_INV_DX]
+    if ti.static(cfg & CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        if has_imp:
+            v[p] = v[p] + imp[p]
+        affine, mv, mass = _constitutive(
+            p, v, C, F, q, rq, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
+        )
+        A[p] = affine
+        P4[p] = ti.Vector([mv[0], mv[1], mv[2], mass])
+
+
+@ti.func
 def _p2g_scatter(
     x: ti.template(),
     A: ti.template(),
@@ -408,6 +527,7 @@ def _p2g_scatter(
     grid: ti.template(),
     gpin: ti.template(),
     gmu: ti.template(),
+    gblk: ti.template(),
     geo: ti.template(),
     n,
     has_pin,
@@ -423,8 +543,24 @@ def _p2g_scatter(
     for p in range(n):
         pv = P4[p]
         mv = ti.Vector([pv[0], pv[1], pv[2]])
-        _scatter(
-            p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g, has_pin, cfg
+        _scatter_fast(
+            p,
+            x[p],
+            A[p],
+            mv,
+            pv[3],
+            fric,
+            pin,
+            grid,
+            gpin,
+            gmu,
+            gblk,
+            origin,
+            dx,
+            inv_dx,
+            ground_g,
+            has_pin,
+            cfg,
         )
 
 
@@ -466,23 +602,49 @@ def _grid_update(
 ):
     g = ti.Vector([gx, gy, gz])
     ground_g = geo[GEO_GROUND]
-    mu_uniform = geo[GEO_MU]
     hi_wall = ti.Vector([grid.shape[0] - 1 - PAD, grid.shape[1] - 1 - PAD, grid.shape[2] - 1 - PAD])
     for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        I = ti.Vector([i, j, k])
-        node = grid[I]
-        m = node[3]
-        if m > 0.0:
-            v = ti.Vector([node[0], node[1], node[2]]) / m + dt * g
-            if has_pin:
-                if gpin[I]:
-                    v = ti.Vector([0.0, 0.0, 0.0])
-            band = False
-            if ti.static(cfg & CFG_GROUND):
-                band = ti.cast(k, ti.f32) <= ground_g + 1e-4
-            if not band:  # the ground band gets its walls in the column pass below
-                v = _walls(I, v, hi_wall)
-            grid[I] = ti.Vector([v[0], v[1], v[2], m])
+        _node_update(grid, gpin, ti.Vector([i, j, k]), dt, g, ground_g, hi_wall, has_pin, cfg)
+    _ground_columns(grid, gmu, geo, l0, l1, l2, h0, h1, h2, hi_wall, cfg)
+
+
+@ti.func
+def _node_update(
+    grid: ti.template(), gpin: ti.template(), I, dt, g, ground_g, hi_wall, has_pin, cfg: ti.template()
+):
+    """One node of the grid update: momentum to velocity, gravity, pins, walls (the ground band's
+    walls come with the column pass)."""
+    node = grid[I]
+    m = node[3]
+    if m > 0.0:
+        v = ti.Vector([node[0], node[1], node[2]]) / m + dt * g
+        if has_pin:
+            if gpin[I]:
+                v = ti.Vector([0.0, 0.0, 0.0])
+        band = False
+        if ti.static(cfg & CFG_GROUND):
+            band = ti.cast(I[2], ti.f32) <= ground_g + 1e-4
+        if not band:  # the ground band gets its walls in the column pass below
+            v = _walls(I, v, hi_wall)
+        grid[I] = ti.Vector([v[0], v[1], v[2], m])
+
+
+@ti.func
+def _ground_columns(
+    grid: ti.template(),
+    gmu: ti.template(),
+    geo: ti.template(),
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    hi_wall,
+    cfg: ti.template(),
+):
+    ground_g = geo[GEO_GROUND]
+    mu_uniform = geo[GEO_MU]
     # Ground plane z = 0, a band of nodes per column (unilateral contact with Coulomb friction):
     # nodes at and below it get no penetration, those strictly below it (inside the ground) keep
     # no normal velocity out of it either (a node inside the ground moving up would let a layer
@@ -498,6 +660,8 @@ def _grid_update(
     # down the rear of the block, which a Coulomb contact lets lift: 3 % less travel in all.)
     if ti.static(cfg & CFG_GROUND):
         kb = ti.min(ti.cast(ti.floor(ground_g + 1e-4), ti.i32), h2 - 1)
+        if ti.static(cfg & CFG_SERIAL):
+            ti.loop_config(serialize=True)  # a few nodes per column: cheaper than a dispatch
         for i, j in ti.ndrange((l0, h0), (l1, h1)):
             push = 0.0  # sum mu m dv_n of the nodes moving into the ground
             pull = 0.0  # the same of the nodes inside moving out
@@ -555,6 +719,87 @@ def _grid_update(
                     grid[I] = ti.Vector([v[0], v[1], v[2], m])
 
 
+# ---------------------------------------------------------------------- grid blocks
+# The main step works on the grid blocks (BLOCK^3 nodes) its particles touch, not on their
+# whole bounding box: P2G marks the blocks of each particle's 3x3x3 stencil in gblk, the grid
+# update visits the marked blocks, and after G2P the marked blocks are cleared (grid, gmu,
+# gpin and the mark), so that the grid is zero everywhere at the start of every step.
+BLOCK_SHIFT = 2
+BLOCK = 1 << BLOCK_SHIFT
+
+
+def block_shape(shape) -> tuple[int, int, int]:
+    """Blocks per axis of a grid of `shape` nodes."""
+    return tuple((int(s) + BLOCK - 1) >> BLOCK_SHIFT for s in shape)  # type: ignore[return-value]
+
+
+@ti.func
+def _mark_blocks(gblk: ti.template(), base):
+    """Mark the blocks of the stencil base .. base + 2 (one to eight blocks)."""
+    lo = base >> BLOCK_SHIFT
+    hi = (base + 2) >> BLOCK_SHIFT
+    for a, b, c in ti.static(ti.ndrange(2, 2, 2)):
+        gblk[lo[0] + a * (hi[0] - lo[0]), lo[1] + b * (hi[1] - lo[1]), lo[2] + c * (hi[2] - lo[2])] = 1
+
+
+@ti.func
+def _grid_update_blocks(
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    gblk: ti.template(),
+    geo: ti.template(),
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    dt,
+    gx,
+    gy,
+    gz,
+    has_pin,
+    cfg: ti.template(),
+):
+    """The grid update (_grid_update) on the marked blocks; the ground's column pass on the box."""
+    g = ti.Vector([gx, gy, gz])
+    ground_g = geo[GEO_GROUND]
+    hi_wall = ti.Vector([grid.shape[0] - 1 - PAD, grid.shape[1] - 1 - PAD, grid.shape[2] - 1 - PAD])
+    if ti.static(cfg & (CFG_ONE_THREAD | CFG_SERIAL)):  # CPU: a few thousand nodes, no dispatch
+        ti.loop_config(serialize=True)
+    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+        if gblk[bi, bj, bk]:
+            o = ti.Vector([bi, bj, bk]) << BLOCK_SHIFT
+            e = ti.min(o + BLOCK, ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]]))
+            for i in range(o[0], e[0]):
+                for j in range(o[1], e[1]):
+                    for k in range(o[2], e[2]):
+                        _node_update(grid, gpin, ti.Vector([i, j, k]), dt, g, ground_g, hi_wall, has_pin, cfg)
+    _ground_columns(grid, gmu, geo, l0, l1, l2, h0, h1, h2, hi_wall, cfg)
+
+
+@ti.func
+def _clear_blocks(
+    grid: ti.template(), gpin: ti.template(), gmu: ti.template(), gblk: ti.template(), cfg: ti.template()
+):
+    """Zero the marked blocks (grid, gmu, gpin) and their marks."""
+    if ti.static(cfg & (CFG_ONE_THREAD | CFG_SERIAL)):  # CPU: a few thousand nodes, no dispatch
+        ti.loop_config(serialize=True)
+    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+        if gblk[bi, bj, bk]:
+            gblk[bi, bj, bk] = 0
+            o = ti.Vector([bi, bj, bk]) << BLOCK_SHIFT
+            e = ti.min(o + BLOCK, ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]]))
+            for i in range(o[0], e[0]):
+                for j in range(o[1], e[1]):
+                    for k in range(o[2], e[2]):
+                        grid[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
+                        gpin[i, j, k] = 0
+                        if ti.static(cfg & CFG_PP_FRICTION):
+                            gmu[i, j, k] = 0.0
+
+
 # ---------------------------------------------------------------------- G2P
 @ti.func
 def _g2p(
@@ -573,22 +818,33 @@ def _g2p(
 ):
     origin = _origin(geo)
     inv_dx = geo[GEO_INV_DX]
+    if ti.static(cfg & CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for p in range(n):
         xp = x[p]
         Xp = (xp - origin) * inv_dx
         base = ti.cast(Xp - 0.5, ti.i32)
         fx = Xp - ti.cast(base, ti.f32)
         w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
+        # v = sum w v_i; C = 4/dx^2 sum w v_i (x_i - x_p)^T = 4/dx (sum w v_i o^T - v fx^T) with
+        # o the node's integer offset, so that the terms with a zero offset drop out
         new_v = ti.Vector.zero(ti.f32, 3)
-        new_C = ti.Matrix.zero(ti.f32, 3, 3)
-        for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-            offset = ti.Vector([i, j, k])
-            dpos = ti.cast(offset, ti.f32) - fx
-            weight = w[i][0] * w[j][1] * w[k][2]
-            node = grid[base + offset]
-            gv = ti.Vector([node[0], node[1], node[2]])
-            new_v += weight * gv
-            new_C += (4.0 * inv_dx * weight) * gv.outer_product(dpos)
+        mo = [ti.Vector.zero(ti.f32, 3) for _ in ti.static(range(3))]
+        for i in ti.static(range(3)):
+            for j in ti.static(range(3)):
+                wij = w[i][0] * w[j][1]
+                for k in ti.static(range(3)):
+                    weight = wij * w[k][2]
+                    node = grid[base + ti.Vector([i, j, k])]
+                    wv = weight * ti.Vector([node[0], node[1], node[2]])
+                    new_v += wv
+                    if ti.static(i > 0):
+                        mo[0] += wv if ti.static(i == 1) else 2.0 * wv
+                    if ti.static(j > 0):
+                        mo[1] += wv if ti.static(j == 1) else 2.0 * wv
+                    if ti.static(k > 0):
+                        mo[2] += wv if ti.static(k == 1) else 2.0 * wv
+        new_C = (4.0 * inv_dx) * (ti.Matrix.cols([mo[0], mo[1], mo[2]]) - new_v.outer_product(fx))
         pinned = 0
         if has_pin:
             pinned = pin[p]
@@ -609,6 +865,87 @@ def _g2p(
 
 
 # ---------------------------------------------------------------------- rigid bodies
+@ti.func
+def _rigid_sums_impl(
+    x: ti.template(),
+    v: ti.template(),
+    prm: ti.template(),
+    vol0: ti.template(),
+    mat: ti.template(),
+    body: ti.template(),
+    pin: ti.template(),
+    b_m: ti.template(),
+    b_mx: ti.template(),
+    b_mv: ti.template(),
+    b_L: ti.template(),
+    b_I: ti.template(),
+    b_pin: ti.template(),
+    b_c: ti.template(),
+    b_V: ti.template(),
+    b_W: ti.template(),
+    C: ti.template(),
+    geo: ti.template(),
+    n,
+    nb,
+    has_pin,
+    serial: ti.template(),
+):
+    """Per body: mass, centre of mass, momentum, angular momentum and inertia about the centre;
+    V = P / M, omega = I^-1 L (zero for a body with a pinned particle); sums reset.
+
+    APIC particles carry angular momentum in C too: with quadratic B-splines (D = dx^2/4 I) a
+    particle's share is m d axial(C) with axial(C)_a = eps_abc C_cb (2 w for C = [w]x), and its
+    inertia m 2d I. Counting both, the projection keeps the angular momentum of the transfer.
+
+    serial: every loop on one thread (the CPU's main step: few rigid particles, no dispatch to
+    the thread pool, and the sums in a fixed order, so bit-for-bit repeatable)."""
+    d = 0.25 * geo[GEO_DX] * geo[GEO_DX]
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        if mat[p] == RIGID:
+            b = body[p]
+            m = prm[p][PRM_RHO] * vol0[p]
+            b_m[b] += m
+            b_mx[b] += m * x[p]
+            b_mv[b] += m * v[p]
+            if has_pin:
+                if pin[p]:
+                    b_pin[b] = 1
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
+    for b in range(nb):
+        if b_m[b] > 0.0:
+            b_c[b] = b_mx[b] / b_m[b]
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        if mat[p] == RIGID:
+            b = body[p]
+            m = prm[p][PRM_RHO] * vol0[p]
+            r = x[p] - b_c[b]
+            Cp = C[p]
+            axial = ti.Vector([Cp[2, 1] - Cp[1, 2], Cp[0, 2] - Cp[2, 0], Cp[1, 0] - Cp[0, 1]])
+            b_L[b] += m * (r.cross(v[p]) + d * axial)
+            b_I[b] += point_inertia(m, r, 12.0 * d)
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
+    for b in range(nb):
+        V = ti.Vector.zero(ti.f32, 3)
+        W = ti.Vector.zero(ti.f32, 3)
+        if b_m[b] > 0.0 and b_pin[b] == 0:
+            V = b_mv[b] / b_m[b]
+            W = b_I[b].inverse() @ b_L[b]
+        b_V[b] = V
+        b_W[b] = W
+        b_m[b] = 0.0
+        b_mx[b] = ti.Vector.zero(ti.f32, 3)
+        b_mv[b] = ti.Vector.zero(ti.f32, 3)
+        b_L[b] = ti.Vector.zero(ti.f32, 3)
+        b_I[b] = ti.Matrix.zero(ti.f32, 3, 3)
+        b_pin[b] = 0
+
+
 @ti.func
 def _rigid_sums(
     x: ti.template(),
@@ -633,49 +970,51 @@ def _rigid_sums(
     nb,
     has_pin,
 ):
-    """Per body: mass, centre of mass, momentum, angular momentum and inertia about the centre;
-    V = P / M, omega = I^-1 L (zero for a body with a pinned particle); sums reset.
+    """The rigid bodies' sums and motions (see _rigid_sums_impl), as parallel loops."""
+    _rigid_sums_impl(
+        x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo, n, nb,
+        has_pin, False,
+    )  # fmt: skip
 
-    APIC particles carry angular momentum in C too: with quadratic B-splines (D = dx^2/4 I) a
-    particle's share is m d axial(C) with axial(C)_a = eps_abc C_cb (2 w for C = [w]x), and its
-    inertia m 2d I. Counting both, the projection keeps the angular momentum of the transfer."""
-    d = 0.25 * geo[GEO_DX] * geo[GEO_DX]
+
+@ti.func
+def _rigid_apply_impl(
+    x: ti.template(),
+    v: ti.template(),
+    C: ti.template(),
+    mat: ti.template(),
+    body: ti.template(),
+    pin: ti.template(),
+    b_c: ti.template(),
+    b_V: ti.template(),
+    b_W: ti.template(),
+    geo: ti.template(),
+    n,
+    dt,
+    has_pin,
+    serial: ti.template(),
+):
+    """v_p = V + omega x r_p, C_p = [omega]x, x_p += dt v_p for every rigid particle."""
+    origin = _origin(geo)
+    inv_dx = geo[GEO_INV_DX]
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
     for p in range(n):
         if mat[p] == RIGID:
             b = body[p]
-            m = prm[p][PRM_RHO] * vol0[p]
-            b_m[b] += m
-            b_mx[b] += m * x[p]
-            b_mv[b] += m * v[p]
-            if has_pin:
-                if pin[p]:
-                    b_pin[b] = 1
-    for b in range(nb):
-        if b_m[b] > 0.0:
-            b_c[b] = b_mx[b] / b_m[b]
-    for p in range(n):
-        if mat[p] == RIGID:
-            b = body[p]
-            m = prm[p][PRM_RHO] * vol0[p]
             r = x[p] - b_c[b]
-            Cp = C[p]
-            axial = ti.Vector([Cp[2, 1] - Cp[1, 2], Cp[0, 2] - Cp[2, 0], Cp[1, 0] - Cp[0, 1]])
-            b_L[b] += m * (r.cross(v[p]) + d * axial)
-            b_I[b] += point_inertia(m, r, 12.0 * d)
-    for b in range(nb):
-        V = ti.Vector.zero(ti.f32, 3)
-        W = ti.Vector.zero(ti.f32, 3)
-        if b_m[b] > 0.0 and b_pin[b] == 0:
-            V = b_mv[b] / b_m[b]
-            W = b_I[b].inverse() @ b_L[b]
-        b_V[b] = V
-        b_W[b] = W
-        b_m[b] = 0.0
-        b_mx[b] = ti.Vector.zero(ti.f32, 3)
-        b_mv[b] = ti.Vector.zero(ti.f32, 3)
-        b_L[b] = ti.Vector.zero(ti.f32, 3)
-        b_I[b] = ti.Matrix.zero(ti.f32, 3, 3)
-        b_pin[b] = 0
+            W = b_W[b]
+            vp = b_V[b] + W.cross(r)
+            v[p] = vp
+            C[p] = skew(W)
+            xp = x[p]
+            pinned = 0
+            if has_pin:
+                pinned = pin[p]
+            if not pinned:
+                xp = _clamp_x(xp + dt * vp, geo)
+                x[p] = xp
+            _reduce(xp, _speed2(vp, C[p], geo[GEO_DX]), origin, inv_dx)
 
 
 @ti.func
@@ -694,25 +1033,7 @@ def _rigid_apply(
     dt,
     has_pin,
 ):
-    """v_p = V + omega x r_p, C_p = [omega]x, x_p += dt v_p for every rigid particle."""
-    origin = _origin(geo)
-    inv_dx = geo[GEO_INV_DX]
-    for p in range(n):
-        if mat[p] == RIGID:
-            b = body[p]
-            r = x[p] - b_c[b]
-            W = b_W[b]
-            vp = b_V[b] + W.cross(r)
-            v[p] = vp
-            C[p] = skew(W)
-            xp = x[p]
-            pinned = 0
-            if has_pin:
-                pinned = pin[p]
-            if not pinned:
-                xp = _clamp_x(xp + dt * vp, geo)
-                x[p] = xp
-            _reduce(xp, _speed2(vp, C[p], geo[GEO_DX]), origin, inv_dx)
+    _rigid_apply_impl(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n, dt, has_pin, False)
 
 
 @ti.kernel
@@ -755,6 +1076,7 @@ def step(
     b_c: nd,
     b_V: nd,
     b_W: nd,
+    gblk: nd,
     n: ti.i32,
     has_imp: ti.i32,
     nb_rigid: ti.i32,
@@ -776,28 +1098,33 @@ def step(
     impulse (when has_imp), clear, P2G (fused, or parallel stress + serial scatter
     with CFG_SERIAL), grid update, G2P, the rigid projection (nb_rigid body slots when some
     particle is rigid, else 0); returns the reductions (see _read_reductions) and resets them."""
-    _add_impulse(v, imp, n * has_imp)
-    _clear_grid(grid, gpin, gmu, l0, l1, l2, h0, h1, h2, has_pin, cfg)
+    if ti.static(not (cfg & CFG_SERIAL)):
+        _add_impulse(v, imp, n * has_imp)
+    # the grid is zero here: the blocks the last step used were cleared at its end
     if ti.static(cfg & CFG_SERIAL):
-        _p2g_stress(v, C, F, q, rq, vol0, extra, prm, mat, acc, A, P4, geo, n, dt, has_accel, cfg)
-        _p2g_scatter(x, A, P4, fric, pin, grid, gpin, gmu, geo, n, has_pin, cfg)
+        _p2g_stress_imp(
+            v, C, F, q, rq, vol0, extra, prm, mat, acc, imp, A, P4, geo, n, dt, has_accel, has_imp, cfg
+        )
+        _p2g_scatter(x, A, P4, fric, pin, grid, gpin, gmu, gblk, geo, n, has_pin, cfg)
     else:
         _p2g(
-            x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, grid, gpin, gmu, geo, n, dt,
+            x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, grid, gpin, gmu, gblk, geo, n, dt,
             has_accel, has_pin, cfg,
         )  # fmt: skip
-    _grid_update(grid, gpin, gmu, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
+    _grid_update_blocks(grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
     has_rigid = 0
     if nb_rigid > 0:
         has_rigid = 1
     _g2p(x, v, C, mat, pin, grid, geo, n, dt, has_pin, has_rigid, cfg)
+    _clear_blocks(grid, gpin, gmu, gblk, cfg)
     if ti.static(cfg & (1 << RIGID)):
         n_r = n * has_rigid
-        _rigid_sums(
+        serial = ti.static(bool(cfg & CFG_SERIAL))
+        _rigid_sums_impl(
             x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
-            n_r, nb_rigid, has_pin,
+            n_r, nb_rigid, has_pin, serial,
         )  # fmt: skip
-        _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin)
+        _rigid_apply_impl(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, serial)
     return _read_reductions()
 
 
@@ -900,6 +1227,7 @@ class MPMSolver:
     ):
         self.n = int(n)
         self.serial_scatter = bool(serial_scatter)
+        self.one_thread = os.environ.get("PHYSCHOREO_MPM_ONE_THREAD", "") == "1"
         self.shape = tuple(int(s) for s in shape)
         self.origin = [float(o) for o in origin]
         self.dx = float(dx)
@@ -955,6 +1283,7 @@ class MPMSolver:
         self.grid = ti.Vector.ndarray(4, f32, self.shape)
         self.gpin = ti.ndarray(i32, self.shape)
         self.gmu = ti.ndarray(f32, self.shape if self.per_particle_friction else (1, 1, 1))
+        self.gblk = ti.ndarray(i32, block_shape(self.shape))  # blocks marked by this step's P2G
         self.cell_lo: ti.Ndarray | None = None  # contacts, allocated on first use
         self.cell_hi: ti.Ndarray | None = None
         nb = self.n_bodies
@@ -965,6 +1294,7 @@ class MPMSolver:
         self.b_c, self.b_V, self.b_W = (ti.Vector.ndarray(3, f32, nb) for _ in range(3))
         for a in (
             self.grid,
+            self.gblk,
             self.gpin,
             self.gmu,
             self.b_m,
@@ -988,11 +1318,13 @@ class MPMSolver:
         A = self.A if serial else self._dummy_m3
         P4 = self.P4 if serial else self._dummy_v4
         cfg = self.cfg | (CFG_SERIAL if serial else 0)
+        if serial and self.one_thread:
+            cfg |= CFG_ONE_THREAD
         return [
             self.x, self.v, self.C, self.F, self.q, self.rq, self.vol0, self.extra, self.fric,
             self.prm, self.mat, self.pin, self.acc, self.imp, A, P4, self.grid, self.gpin, self.gmu,
             self.geo, self.body, self.b_m, self.b_mx, self.b_mv, self.b_L, self.b_I, self.b_pin,
-            self.b_c, self.b_V, self.b_W,
+            self.b_c, self.b_V, self.b_W, self.gblk,
             self.n, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0, cfg,
         ]  # fmt: skip
 
@@ -1011,8 +1343,8 @@ class MPMSolver:
         l0, l1, l2, h0, h1, h2 = box
         nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
         vals = {
-            31: int(bool(has_impulse)), 32: nb_rigid, 33: dt, 34: g[0], 35: g[1], 36: g[2],
-            37: l0, 38: l1, 39: l2, 40: h0, 41: h1, 42: h2, 43: has_accel, 44: has_pin,
+            32: int(bool(has_impulse)), 33: nb_rigid, 34: dt, 35: g[0], 36: g[1], 37: g[2],
+            38: l0, 39: l1, 40: l2, 41: h0, 42: h1, 43: h2, 44: has_accel, 45: has_pin,
         }  # fmt: skip
         if FLUID in self.materials and len(self.materials) > 1:  # two velocity fields: engine/mpm/liquid.py
             if self.liquid is None:
