@@ -50,6 +50,15 @@ compression under the run's bounded bulk modulus, so no pressure wave starts the
   of 2, 4, 8 rho_w released at rest 6 R above the floor of a pool 8 R wide and deep; the time to
   sink to 2.5 R against the drag law with added mass (``sink_time``). Error: the largest
   |t / t_drag - 1| over the three.
+- ``settling_stokes`` / ``_rigid``: a quarter ball (R 1 cm, twice the liquid's density) in a
+  honey-like liquid (rho 1400, viscosity 10 Pa s; Re about 0.05) in a square duct 8 R wide, 6 R
+  above the floor and below the surface; its terminal velocity (slope of its height after 0.08 s,
+  some ten relaxation times) against Stokes' law with the walls' retardation
+  (``stokes_velocity``: Faxen's factor of a no-slip cylinder of the duct's cross-section area
+  plus the first reflections of a no-slip floor and of the free surface). The domain's walls
+  and floor are slip walls, which retard less, so the reference is a lower bound of the
+  velocity (by up to about 20 % here); the grid sweep's extrapolation is in the report. Error:
+  |v / v_expected - 1|.
 - ``hydrostatic``: a water column at rest; mean |p - rho g h| / (rho g H) over the particles,
   p = K' (1 - J), h the liquid above each particle's start (the weight above it); the largest
   displacement in detail.
@@ -540,13 +549,99 @@ def hydro_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     err = float(np.mean(np.abs(p - p_exact)) / scale)
     drift = float(np.max(np.linalg.norm(r.positions[-1].astype(np.float64) - x0, axis=1)))
     v = b.sim.velocities().astype(np.float64)
+    e = (p - p_exact) / scale
+    layer = np.round(x0[:, 2] / b.particles.spacing - 0.5).astype(int)
+    layer_mean = [float(np.mean(e[layer == k])) for k in np.unique(layer)]
     r.detail = {
         "pressure_error": err,
+        # the error split: the bias (signed mean), the particle-to-particle scatter (std) and the
+        # largest error of a layer's mean (the bottom layer's, next to the floor, in practice)
+        "pressure_bias": float(np.mean(e)),
+        "pressure_scatter": float(np.std(e)),
+        "pressure_layer_max_error": float(np.max(np.abs(layer_mean))),
         "pressure_bottom_pa": float(np.mean(p[x0[:, 2] < x0[:, 2].min() + 1e-6])),
         "pressure_bottom_exact_pa": float(np.mean(p_exact[x0[:, 2] < x0[:, 2].min() + 1e-6])),
         "max_displacement_m": drift,
         "max_speed_end_m_s": float(np.max(np.linalg.norm(v, axis=1))),
     }
+    return err, r
+
+
+# settling (Stokes): a small ball in a honey-like liquid (viscosity STK_MU) in a square duct,
+# quarter ball against two symmetry walls, far from the floor and the surface; its terminal
+# velocity against Stokes' law with the walls' retardation (``stokes_velocity``)
+STK_R = 0.01
+STK_RHO_W, STK_RHO_B, STK_MU = 1400.0, 2800.0, 10.0  #: honey-like liquid, ball of twice its density
+STK_HALF_W, STK_DEPTH, STK_Z0 = 4 * STK_R, 12 * STK_R, 6 * STK_R  #: quarter duct, liquid depth, ball
+STK_TOP = 13 * STK_R
+STK_T, STK_T1 = 0.25, 0.08  #: run, and the start of the fit window (many relaxation times), s
+
+
+def stokes_velocity(
+    r: float = STK_R,
+    rho_b: float = STK_RHO_B,
+    rho_w: float = STK_RHO_W,
+    mu: float = STK_MU,
+    half_width: float = STK_HALF_W,
+    h_floor: float = STK_Z0,
+    h_surface: float = STK_DEPTH - STK_Z0,
+) -> tuple[float, float]:
+    """(Stokes' v = 2 (rho_b - rho_w) g r^2 / (9 mu), the velocity expected in the duct): the drag
+    grows by Faxen's factor of a sphere on the axis of a cylinder (1 - 2.104 l + 2.09 l^3
+    - 0.95 l^5)^-1, l = r / R_c, R_c the radius of the cylinder of the duct's cross-section area,
+    plus the first reflections of the floor (9/8 r / h) and of the free surface (3/4 r / h) for
+    motion normal to them."""
+    v = 2.0 * (rho_b - rho_w) * G * r * r / (9.0 * mu)
+    lam = r / (2.0 * half_width / math.sqrt(math.pi))
+    k_side = 1.0 / (1.0 - 2.104 * lam + 2.09 * lam**3 - 0.95 * lam**5)
+    k = k_side + 9.0 / 8.0 * r / h_floor + 3.0 / 4.0 * r / h_surface
+    return v, v / k
+
+
+def _stokes_layout(grid: int, material: str = "elastic") -> tuple[list[Box], Any, float]:
+    """grid: nodes over the domain height 13 R (26, 39, 52: R = 2, 3, 4 cells)."""
+    R = STK_R
+    dom = ((0.0, 0.0, 0.0), (STK_HALF_W, STK_HALF_W, STK_TOP))
+    cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
+    honey = Box(
+        "honey", (0.0, 0.0, 0.0), (STK_HALF_W, STK_HALF_W, STK_DEPTH), "fluid", LIQ_E, LIQ_NU, STK_RHO_W,
+        friction=0.0, carve=True, viscosity=STK_MU,
+    )  # fmt: skip
+    E = 1e10 if material == "rigid" else SINK_E
+    ball = Box(
+        "ball", (-R, -R, STK_Z0 - R), (R, R, STK_Z0 + R), material, E, 0.3, STK_RHO_B, friction=0.0,
+        shape="ball", cut_below=(0.0, 0.0, 0.0),
+    )  # fmt: skip
+    return [honey, ball], cfg, STK_TOP / grid / 2
+
+
+def _stokes_rigid_layout(grid: int) -> tuple[list[Box], Any, float]:
+    return _stokes_layout(grid, "rigid")
+
+
+def stokes_error(
+    b: Built, c_max, cfl, duration: float = STK_T, rho_b: float = STK_RHO_B
+) -> tuple[float, Any]:
+    """Terminal velocity (least-squares slope of the ball's centre height after STK_T1) of a ball
+    of density rho_b against `stokes_velocity`; the error is |v / v_expected - 1|."""
+    ball = b.particles.object == 1
+    f = _with_rho(b.fields, ball, rho_b)
+    ctrl = _static(b, c_max, f)
+    F0 = _hydrostatic_F(b, ctrl, STK_DEPTH, rho=STK_RHO_W)
+    r = run(b, duration, 200.0, controller=ctrl, fields=f, F0=F0, cfl=cfl)
+    z = r.positions[:, ball, 2].astype(np.float64).mean(axis=1)
+    late = r.times >= STK_T1
+    v = -float(np.polyfit(r.times[late], z[late], 1)[0]) if np.count_nonzero(late) >= 3 else math.nan
+    v_stokes, v_ref = stokes_velocity(rho_b=rho_b)
+    re = 2.0 * STK_R * abs(v) * STK_RHO_W / STK_MU
+    r.detail = {
+        "velocity_m_s": v,
+        "velocity_expected_m_s": v_ref,
+        "velocity_stokes_unbounded_m_s": v_stokes,
+        "reynolds": re,
+        "drop_m": float(z[0] - z[-1]),
+    }
+    err = abs(v / v_ref - 1.0) if math.isfinite(v) else math.nan
     return err, r
 
 
@@ -632,6 +727,26 @@ CASES: dict[str, tuple[CaseDef, Any, Any]] = {
         _hydro_layout,
         hydro_error,
     ),
+    "settling_stokes": (
+        CaseDef(
+            "settling_stokes", (26, 39, 52), (26,), (10.0, 20.0), (10.0,), LIQ_C, sweeps=("grid", "c_max")
+        ),
+        _stokes_layout,
+        stokes_error,
+    ),
+    "settling_stokes_rigid": (
+        CaseDef(
+            "settling_stokes_rigid",
+            (26, 39, 52),
+            (26,),
+            (10.0, 20.0),
+            (10.0,),
+            LIQ_C,
+            sweeps=("grid", "c_max"),
+        ),
+        _stokes_rigid_layout,
+        stokes_error,
+    ),
 }
 QUICK_CASES = ("axial_bar", "free_fall", "sliding_block", "sliding_rigid_xpbd")
 #: the liquid cases (issue 19), `bench accuracy --cases` names them
@@ -642,6 +757,8 @@ LIQUID_CASES = (
     "sinking_ball_rigid",
     "sinking_ball_metal",
     "hydrostatic",
+    "settling_stokes",
+    "settling_stokes_rigid",
 )
 
 

@@ -30,7 +30,28 @@ alone keeps the solver's own step):
    viscosity): free slip for water at grid resolution (the real boundary layer is far thinner
    than a cell), no slip for a viscous liquid such as honey, where the boundary layer is
    resolved (Stokes drag needs it);
-3. G2P from each particle's own field; rigid bodies projected as in the solver;
+   2b. At a node of a rigid body (its particles bring most of the node's solid mass) the
+   partner of the liquid is the whole body, not the node's share of its mass: the node cannot
+   move alone, the rigid projection after G2P averages its velocity with every other node of
+   the body. Measured with the node's share as the partner (reduced mass m_s m_l / (m_s + m_l)):
+   a rigid block held still under water got 0.65-0.8 of rho g V (decreasing with time), a block
+   of the water's density sank 25 mm in 0.4 s, and blocks of 0.3 / 0.5 / 0.8 floated at 0.56 /
+   0.78 / 1.17 of their height. Taking the node as infinitely heavy (the liquid stopped against
+   the body's velocity before the exchange) overshoots (0.16 / 0.31 / 0.55): the body's
+   predicted velocity then has gravity but no buoyancy, and it carries the weight of the liquid
+   on its nodes too. So the exchange is solved implicitly per body for the translation: the
+   liquid's impulse at node i is -m_i P_i (dv_i - dV) with P_i the contact's projection (normal
+   where the liquid approaches, the viscous tangential fraction, everything at a node inside)
+   and dV the body's velocity change, (M I + sum m_i P_i) dV = sum m_i P_i dv_i, one 3x3 solve
+   per body; the solid nodes get the opposite impulses, so the rigid projection then gives the
+   body exactly M dV (and the torque of the impulses; the rotation is explicit).
+3. G2P from each particle's own field, APIC with a FLIP share for the liquid: v_p = v_grid(x_p)
+   + FLIP (v_p - v_grid,old(x_p)), v_grid,old the velocity the particles brought (a second scatter
+   of m (v + C (x_i - x_p)), without this step's forces); the particles move with the grid's
+   velocity (PIC positions, consistent with the J that C integrates). Why: APIC's transfer
+   alone smooths the liquid's velocity at grid scale once per step, a drag that grows with the
+   number of steps per second (a block of half the water's density rose 2.5 / 7.8 / 10 mm in
+   0.2 s at c_max 30 / 10 / 5); rigid bodies projected as in the solver;
 4. J-bar (optional, off by default: see JBAR_DEFAULT): the volumetric rate tr C of each liquid
    particle, which the next step turns into its J, is replaced by its grid average over the
    liquid particles (volume-weighted, so the total volume rate is kept): one incompressibility
@@ -64,7 +85,15 @@ CFG_JBAR = 1 << 17
 #: the water at about 4 mm/s; with a ratio of 1 it sinks about 0.6 mm/s but the ball takes 0.316 s
 #: (a liquid blob of the same density 0.273 s); with 3, about 1 mm/s and 0.276 s.
 INSIDE_RATIO = 3.0
+#: A node is a rigid body's where that body's particles bring more than this share of the solid
+#: mass.
+RIGID_NODE = 0.5
 CFG_SERIAL = S.CFG_SERIAL if hasattr(S, "CFG_SERIAL") else 1 << 9
+#: FLIP share of the liquid particles' velocity update (0: APIC alone); module docstring, 3.
+#: Measured (ball of 4 x the water's density, R = 2 cells, c_max 10): 0.296 s to sink 3.5 R with
+#: APIC alone, 0.232 s at 0.9, 0.220 s at 0.97 (drag law 0.150 s); a block at rest in the water
+#: leaves the water's largest speed after 0.5 s at 11, 13 and 50 mm/s.
+FLIP = 0.9
 
 
 @ti.func
@@ -74,6 +103,18 @@ def _weights(xp, origin, inv_dx):
     fx = Xp - ti.cast(base, ti.f32)
     w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
     return base, fx, w
+
+
+@ti.func
+def _scatter_old(p, base, fx, w, v: ti.template(), C: ti.template(), mass, gvo: ti.template(), dx):
+    """The momentum the particle brings, without this step's forces: w (m v + m C (x_i - x_p))."""
+    vp = v[p]
+    Cp = C[p]
+    for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
+        offset = ti.Vector([a, b, c])
+        dpos = (ti.cast(offset, ti.f32) - fx) * dx
+        weight = w[a][0] * w[b][1] * w[c][2]
+        gvo[base + offset] += (weight * mass) * (vp + Cp @ dpos)
 
 
 @ti.func
@@ -96,10 +137,126 @@ def _mass_diff(grid: ti.template(), grid_f: ti.template(), I, lo, hi):
 
 
 @ti.func
+def _scatter_rigid(
+    p,
+    xp,
+    mass,
+    body: ti.template(),
+    grig: ti.template(),
+    gbid: ti.template(),
+    r_m: ti.template(),
+    origin,
+    inv_dx,
+):
+    """A rigid particle's mass on the rigid-mass grid, its body's id + 1 and its body's mass."""
+    base, _fx, w = _weights(xp, origin, inv_dx)
+    b = body[p]
+    r_m[b] += mass
+    for a, bb, c in ti.static(ti.ndrange(3, 3, 3)):
+        I = base + ti.Vector([a, bb, c])
+        grig[I] += w[a][0] * w[bb][1] * w[c][2] * mass
+        ti.atomic_max(gbid[I], b + 1)
+
+
+@ti.func
+def _rigid_body_of(grig: ti.template(), gbid: ti.template(), I, ms):
+    """The rigid body whose node I is (its solid mass mostly that body's), else -1."""
+    r = -1
+    if grig[I] > RIGID_NODE * ms:
+        r = gbid[I] - 1
+    return r
+
+
+@ti.func
+def _contact_normal(grid: ti.template(), grid_f: ti.template(), I, lo, hi, ms, mf):
+    """Unit normal from the solid into the liquid at node I (zero where undefined)."""
+    g = ti.Vector([0.0, 0.0, 0.0])
+    for d in ti.static(range(3)):
+        e = ti.Vector([1 if c == d else 0 for c in range(3)])
+        g[d] = _mass_diff(grid, grid_f, I + e, lo, hi) - _mass_diff(grid, grid_f, I - e, lo, hi)
+    gn = g.norm()
+    nrm = ti.Vector([0.0, 0.0, 0.0])
+    if gn > 1e-6 * (ms + mf):
+        nrm = g / gn
+    return nrm
+
+
+@ti.func
+def _rigid_P(nrm, dv0, mf, mu, dx, dt, inside):
+    """The contact's projection at a rigid body's node: the liquid's impulse there is
+    -mf P (dv - dV), P = a n n^T + f (I - n n^T), a = 1 where the liquid approaches (dv0.n < 0),
+    f the viscous tangential fraction (1 at a node inside the body)."""
+    frac = ti.min(1.0, 2.0 * mu * dx * dt / mf)
+    if inside:
+        frac = 1.0
+    nn = nrm.outer_product(nrm)
+    P = frac * (ti.Matrix.identity(ti.f32, 3) - nn)
+    if dv0.dot(nrm) < 0.0:
+        P += nn
+    return P
+
+
+@ti.func
+def _rigid_response(
+    grid: ti.template(),
+    grid_f: ti.template(),
+    gvisc: ti.template(),
+    grig: ti.template(),
+    gbid: ti.template(),
+    r_m: ti.template(),
+    r_A: ti.template(),
+    r_b: ti.template(),
+    r_dv: ti.template(),
+    nb,
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    dx,
+    dt,
+):
+    """Per rigid body, the change dV (r_dv) of its velocity that the liquid's contact impulses on
+    all its nodes make together (module docstring, 2b): M dV = sum_i m_i P_i (dv_i - dV), dv_i the
+    liquid's velocity relative to the body at node i, i.e. (M I + sum m_i P_i) dV = sum m_i P_i dv_i
+    (an implicit solve: the liquid meets the body's velocity after the exchange)."""
+    lo = ti.Vector([l0, l1, l2])
+    hi = ti.Vector([h0, h1, h2])
+    for b in range(nb):
+        r_A[b] = ti.Matrix.zero(ti.f32, 3, 3)
+        r_b[b] = ti.Vector([0.0, 0.0, 0.0])
+    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
+        I = ti.Vector([i, j, k])
+        ns = grid[I]
+        nf = grid_f[I]
+        ms = ns[3]
+        mf = nf[3]
+        if ms > 0.0 and mf > 0.0:
+            rb = _rigid_body_of(grig, gbid, I, ms)
+            if rb >= 0:
+                nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
+                if nrm.dot(nrm) > 0.5:
+                    dv = ti.Vector([nf[0], nf[1], nf[2]]) / mf - ti.Vector([ns[0], ns[1], ns[2]]) / ms
+                    P = _rigid_P(nrm, dv, mf, gvisc[I] / mf, dx, dt, ms > mf * INSIDE_RATIO)
+                    r_A[rb] += mf * P
+                    r_b[rb] += mf * (P @ dv)
+    for b in range(nb):
+        dV = ti.Vector([0.0, 0.0, 0.0])
+        if r_m[b] > 0.0:
+            dV = (r_A[b] + r_m[b] * ti.Matrix.identity(ti.f32, 3)).inverse() @ r_b[b]
+        r_dv[b] = dV
+
+
+@ti.func
 def _contact(
     grid: ti.template(),
     grid_f: ti.template(),
     gvisc: ti.template(),
+    grig: ti.template(),
+    gbid: ti.template(),
+    r_dv: ti.template(),
+    has_rigid,
     l0,
     l1,
     l2,
@@ -120,26 +277,32 @@ def _contact(
         ms = ns[3]
         mf = nf[3]
         if ms > 0.0 and mf > 0.0:
-            g = ti.Vector([0.0, 0.0, 0.0])
-            for d in ti.static(range(3)):
-                e = ti.Vector([1 if c == d else 0 for c in range(3)])
-                g[d] = _mass_diff(grid, grid_f, I + e, lo, hi) - _mass_diff(grid, grid_f, I - e, lo, hi)
-            gn = g.norm()
-            if gn > 1e-6 * (ms + mf):
-                nrm = g / gn
+            nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
+            if nrm.dot(nrm) > 0.5:
                 vs = ti.Vector([ns[0], ns[1], ns[2]]) / ms
                 vf = ti.Vector([nf[0], nf[1], nf[2]]) / mf
                 dv = vf - vs
-                vn = dv.dot(nrm)
-                mr = ms * mf / (ms + mf)
-                imp = ti.Vector([0.0, 0.0, 0.0])  # impulse on the liquid (the solid gets -imp)
-                if vn < 0.0:
-                    imp -= mr * vn * nrm
                 mu = gvisc[I] / mf
-                frac = ti.min(1.0, 2.0 * mu * dx * dt / mr)
-                if ms > mf * INSIDE_RATIO:
-                    frac = 1.0  # a node inside the solid: liquid there moves with it
-                imp -= frac * mr * (dv - vn * nrm)
+                inside = ms > mf * INSIDE_RATIO  # a node inside the solid: liquid there moves with it
+                rb = -1
+                if ti.static(cfg & (1 << RIGID)):
+                    if has_rigid:
+                        rb = _rigid_body_of(grig, gbid, I, ms)
+                imp = ti.Vector([0.0, 0.0, 0.0])  # impulse on the liquid (the solid gets -imp)
+                if rb >= 0:
+                    # a rigid body's node: the liquid meets the velocity of the whole body after
+                    # the exchange (u + dV), whatever the node's share of its mass (2b)
+                    P = _rigid_P(nrm, dv, mf, mu, dx, dt, inside)
+                    imp = -mf * (P @ (dv - r_dv[rb]))
+                else:
+                    vn = dv.dot(nrm)
+                    mr = ms * mf / (ms + mf)
+                    if vn < 0.0:
+                        imp -= mr * vn * nrm
+                    frac = ti.min(1.0, 2.0 * mu * dx * dt / mr)
+                    if inside:
+                        frac = 1.0
+                    imp -= frac * mr * (dv - vn * nrm)
                 grid_f[I] = ti.Vector([nf[0] + imp[0], nf[1] + imp[1], nf[2] + imp[2], mf])
                 grid[I] = ti.Vector([ns[0] - imp[0], ns[1] - imp[1], ns[2] - imp[2], ms])
 
@@ -179,6 +342,13 @@ def liquid_step(
     grid_f: nd,
     gmu_f: nd,
     gvisc: nd,
+    gvo: nd,
+    grig: nd,
+    gbid: nd,
+    r_m: nd,
+    r_A: nd,
+    r_b: nd,
+    r_dv: nd,
     n: ti.i32,
     has_imp: ti.i32,
     nb_rigid: ti.i32,
@@ -206,8 +376,19 @@ def liquid_step(
         for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
             grid_f[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
             gvisc[i, j, k] = 0.0
+            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                gvo[i, j, k] = ti.Vector([0.0, 0.0, 0.0])
             if ti.static(cfg & S.CFG_PP_FRICTION):
                 gmu_f[i, j, k] = 0.0
+            if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+                grig[i, j, k] = 0.0
+                gbid[i, j, k] = 0
+    has_rigid = 0
+    if nb_rigid > 0:
+        has_rigid = 1
+    if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+        for b in range(nb_rigid):
+            r_m[b] = 0.0
     # P2G: constitutive update in parallel, then the scatter, each particle to its own field
     for p in range(n):
         if has_imp:
@@ -230,23 +411,40 @@ def liquid_step(
                 p, x[p], A[p], mv, pv[3], fric, pin, grid_f, gpin, gmu_f, origin, dx, inv_dx, ground_g,
                 has_pin, cfg,
             )  # fmt: skip
-            base, _fx, w = _weights(x[p], origin, inv_dx)
+            base, fxp, w = _weights(x[p], origin, inv_dx)
             mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
             for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
                 gvisc[base + ti.Vector([a, b, c])] += w[a][0] * w[b][1] * w[c][2] * mvisc
+            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                _scatter_old(p, base, fxp, w, v, C, pv[3], gvo, dx)
         else:
             S._scatter(
                 p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g,
                 has_pin, cfg,
             )  # fmt: skip
+            if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+                if has_rigid and mat[p] == RIGID:
+                    _scatter_rigid(p, x[p], pv[3], body, grig, gbid, r_m, origin, inv_dx)
+    gl = ti.static(grid_f if cfg & CFG_TWO_FIELD else grid)
+    if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+        # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
+        # the FLIP increment is measured from it
+        for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
+            mf = gl[i, j, k][3]
+            vo = ti.Vector([0.0, 0.0, 0.0])
+            if mf > 0.0:
+                vo = gvo[i, j, k] / mf
+            gvo[i, j, k] = vo
+    if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+        if has_rigid:
+            _rigid_response(
+                grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, nb_rigid, l0, l1, l2, h0, h1, h2, dx, dt
+            )
     if ti.static(cfg & CFG_TWO_FIELD):
-        _contact(grid, grid_f, gvisc, l0, l1, l2, h0, h1, h2, dx, dt, cfg)
+        _contact(grid, grid_f, gvisc, grig, gbid, r_dv, has_rigid, l0, l1, l2, h0, h1, h2, dx, dt, cfg)
     S._grid_update(grid, gpin, gmu, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
     if ti.static(cfg & CFG_TWO_FIELD):
         S._grid_update(grid_f, gpin, gmu_f, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
-    has_rigid = 0
-    if nb_rigid > 0:
-        has_rigid = 1
     # G2P, each particle from its own field
     for p in range(n):
         xp = x[p]
@@ -256,6 +454,7 @@ def liquid_step(
             fl = mat[p] == FLUID
         new_v = ti.Vector.zero(ti.f32, 3)
         new_C = ti.Matrix.zero(ti.f32, 3, 3)
+        old_v = ti.Vector.zero(ti.f32, 3)
         for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
             offset = ti.Vector([a, b, c])
             dpos = ti.cast(offset, ti.f32) - fx
@@ -267,6 +466,13 @@ def liquid_step(
             gv = ti.Vector([node[0], node[1], node[2]])
             new_v += weight * gv
             new_C += (4.0 * inv_dx * weight) * gv.outer_product(dpos)
+            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                if fl:
+                    old_v += weight * gvo[base + offset]
+        move_v = new_v  # particles move with the grid's velocity (the FLIP part only in v)
+        if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+            if fl:
+                new_v += FLIP * (v[p] - old_v)
         pinned = 0
         if has_pin:
             pinned = pin[p]
@@ -281,7 +487,7 @@ def liquid_step(
                 rigid = mat[p] == RIGID
         if not rigid:
             if not pinned:
-                xp = S._clamp_x(xp + dt * new_v, geo)
+                xp = S._clamp_x(xp + dt * move_v, geo)
                 x[p] = xp
             S._reduce(xp, S._speed2(new_v, new_C, dx), origin, inv_dx)
     if ti.static(cfg & (1 << RIGID)):
@@ -360,8 +566,28 @@ class LiquidStep:
         shape = s.shape if self.two_field else (1, 1, 1)
         self.grid_f = ti.Vector.ndarray(4, f32, shape)
         self.gvisc = ti.ndarray(f32, shape)
+        self.gvo = ti.Vector.ndarray(3, f32, s.shape if (FLIP > 0.0 and self.two_field) else (1, 1, 1))
+        rig = self.two_field and s.has_rigid
+        self.grig = ti.ndarray(f32, s.shape if rig else (1, 1, 1))
+        self.gbid = ti.ndarray(ti.i32, s.shape if rig else (1, 1, 1))
+        nb = s.n_bodies
+        self.r_m = ti.ndarray(f32, nb)
+        self.r_A = ti.Matrix.ndarray(3, 3, f32, nb)
+        self.r_b = ti.Vector.ndarray(3, f32, nb)
+        self.r_dv = ti.Vector.ndarray(3, f32, nb)
         self.gmu_f = ti.ndarray(f32, shape if (self.two_field and s.per_particle_friction) else (1, 1, 1))
-        for a in (self.grid_f, self.gvisc, self.gmu_f):
+        for a in (
+            self.grid_f,
+            self.gvisc,
+            self.gmu_f,
+            self.gvo,
+            self.grig,
+            self.gbid,
+            self.r_m,
+            self.r_A,
+            self.r_b,
+            self.r_dv,
+        ):
             a.fill(0)
         self.A = ti.Matrix.ndarray(3, 3, f32, s.n)
         self.P4 = ti.Vector.ndarray(4, f32, s.n)
@@ -378,7 +604,8 @@ class LiquidStep:
         return [
             s.x, s.v, s.C, s.F, s.q, s.rq, s.vol0, s.extra, s.fric, s.prm, s.mat, s.pin, s.acc, s.imp,
             self.A, self.P4, s.grid, s.gpin, s.gmu, s.geo, s.body, s.b_m, s.b_mx, s.b_mv, s.b_L, s.b_I,
-            s.b_pin, s.b_c, s.b_V, s.b_W, self.grid_f, self.gmu_f, self.gvisc,
+            s.b_pin, s.b_c, s.b_V, s.b_W, self.grid_f, self.gmu_f, self.gvisc, self.gvo,
+            self.grig, self.gbid, self.r_m, self.r_A, self.r_b, self.r_dv,
             s.n, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0, self.cfg,
         ]  # fmt: skip
 
@@ -392,7 +619,7 @@ class LiquidStep:
         l0, l1, l2, h0, h1, h2 = box
         nb_rigid = s.n_bodies if (has_rigid and s.has_rigid) else 0
         vals = {
-            34: int(bool(has_impulse)), 35: nb_rigid, 36: dt, 37: g[0], 38: g[1], 39: g[2],
-            40: l0, 41: l1, 42: l2, 43: h0, 44: h1, 45: h2, 46: has_accel, 47: has_pin,
+            41: int(bool(has_impulse)), 42: nb_rigid, 43: dt, 44: g[0], 45: g[1], 46: g[2],
+            47: l0, 48: l1, 49: l2, 50: h0, 51: h1, 52: h2, 53: has_accel, 54: has_pin,
         }  # fmt: skip
         return self._launch.launch(vals)

@@ -30,6 +30,54 @@ def test_light_box_floats_at_its_archimedes_depth():
     assert err < 0.15, r.detail
 
 
+def test_rigid_box_floats_at_its_archimedes_depth():
+    """The same block made rigid (the rigid projection, two-way coupled through the grid): half
+    its height under water within 15 %. The liquid's contact impulses on a rigid body's nodes
+    are solved against the velocity of the whole body; with the node's own share of the body's
+    mass as the partner (a node free to move alone) it floated at 0.78 of its height."""
+    boxes, cfg, spacing = A._float_rigid_layout(16)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.float_error(b, 10.0, A.BASE_CFL, ratios=(0.5,), duration=1.0)
+    finally:
+        b.close()
+    assert r.finite
+    assert err < 0.15, r.detail
+
+
+def _neutral_drift(material: str) -> float:
+    """Largest |dz| (m) over 0.3 s of a block of the water's own density held under water
+    (released at rest, the water at its hydrostatic compression)."""
+    W, D, z0 = 0.16, 0.09, 0.03
+    dx = W / 16
+    dom = ((-W / 2, 0.0, 0.0), (W / 2, 4 * dx, 0.12))
+    cfg = sim_config(grid=16, domain=dom, ground=True, gravity=(0.0, 0.0, -9.81), c_max=None)
+    E = 1e10 if material == "rigid" else 1e6
+    T = 4 * dx
+    boxes = [
+        Box("water", (-W / 2, 0.0, 0.0), (W / 2, T, D), "fluid", 2e6, 0.3, 1000.0, friction=0.0, carve=True),
+        Box("block", (-0.03, 0.0, z0), (0.03, T, z0 + 0.03), material, E, 0.3, 1000.0, friction=0.0),
+    ]
+    b = build(boxes, cfg, dx / 2)
+    try:
+        ctrl = A._static(b, 10.0)
+        r = run(b, 0.3, 50.0, controller=ctrl, F0=A._hydrostatic_F(b, ctrl, D))
+    finally:
+        b.close()
+    blk = b.particles.object == 1
+    z = r.positions[:, blk, 2].astype(np.float64).mean(axis=1)
+    assert r.finite
+    return float(np.max(np.abs(z - z[0])))
+
+
+def test_neutral_rigid_body_neither_sinks_nor_rises():
+    """Archimedes with no added mass or drag in the way: a rigid body as dense as the water
+    around it has no net force. Measured 1.2 mm over 0.3 s; with the node's own share of the
+    body's mass as the contact partner the block sank 14 mm in that time (held still, it got
+    0.65-0.8 of rho g V). (An elastic block drifts 4 mm: docs/limitations.md.)"""
+    assert _neutral_drift("rigid") < 0.003
+
+
 def _sink(material: str, ratio: float = 4.0):
     boxes, cfg, spacing = A._sink_layout(18, material)
     b = build(boxes, cfg, spacing)
@@ -42,9 +90,9 @@ def _sink(material: str, ratio: float = 4.0):
 def test_dense_ball_sinks_like_a_liquid_blob_of_its_density():
     """A ball of 4x the water's density reaches the floor, and no slower than a blob of liquid
     of the same density (within 15 %): the liquid's own transfers set the pace, not the
-    coupling. With one velocity field for both the ball had not arrived after 0.375 s; measured
-    now 0.296 s, against the drag law's 0.150 s at R = 2 cells (the excess is the liquid's
-    per-step transfer dissipation: a liquid blob took 0.273 s at CFL 0.4, 0.318 s at 0.2)."""
+    coupling. With one velocity field for both the ball had not arrived after 0.375 s; with two
+    and APIC alone for the liquid it took 0.296 s, with the FLIP share 0.232 s, against the drag
+    law's 0.150 s at R = 2 cells (the rest: the contact's reach of about a cell, the locking)."""
     err_ball, r_ball = _sink("elastic")
     err_blob, r_blob = _sink("fluid")
     assert r_ball.detail["reached"] == [True], r_ball.detail
@@ -125,3 +173,19 @@ def test_hydrostatic_column_pressure():
         b.close()
     assert err < 0.10, r.detail
     assert r.detail["max_displacement_m"] < 0.005, r.detail
+
+
+def test_stokes_settling_velocity():
+    """A ball of twice the density of a honey-like liquid (10 Pa s, Re about 0.02) settles at
+    Stokes' velocity with the duct's wall retardation within 60 % at R = 2 cells (measured 52 %;
+    32 % at R = 3 cells, first-order convergence: `bench accuracy --cases settling_stokes`)."""
+    boxes, cfg, spacing = A._stokes_layout(26)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.stokes_error(b, 10.0, A.BASE_CFL, duration=0.16)
+    finally:
+        b.close()
+    assert r.finite
+    assert r.detail["reynolds"] < 0.5, r.detail
+    assert r.detail["velocity_m_s"] > 0.0, r.detail
+    assert err < 0.6, r.detail
