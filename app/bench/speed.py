@@ -441,6 +441,75 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
     return {"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode, "process_wall_s": wall}
 
 
+#: The predictor section's child: a two-part object of 10k points with the default scene's duck
+#: prompts (so their embeddings are cached); prints one JSON line.
+_PREDICTOR_CODE = (
+    "import json, sys, time\n"
+    "t0 = time.perf_counter()\n"
+    "import numpy as np\n"
+    "from app.predictor.api import predict_object\n"
+    "t_import = time.perf_counter() - t0\n"
+    "def obj(seed, n=10_000):\n"
+    "    x = np.random.default_rng(seed).uniform(-0.05, 0.05, size=(n, 3)).astype(np.float32)\n"
+    "    return x, (x[:, 2] > 0.02).astype(np.int32)\n"
+    "prompts, g = ['a soft rubber body', 'a hard plastic beak'], 'a yellow rubber duck'\n"
+    "x, pi = obj(0)\n"
+    "predict_object(x, pi, prompts, g)\n"
+    "t_first, wall_first = time.perf_counter() - t0, time.time()\n"
+    "per = []\n"
+    "for s in (1, 2, 3):\n"
+    "    x, pi = obj(s)\n"
+    "    t = time.perf_counter()\n"
+    "    predict_object(x, pi, prompts, g)\n"
+    "    per.append(time.perf_counter() - t)\n"
+    "print(json.dumps({'import_s': t_import, 'first_prediction_s': t_first, 'first_wall': wall_first,\n"
+    "  'per_10k_s': sorted(per)[1], 'per_10k_runs_s': per, 'torch_imported': 'torch' in sys.modules}))\n"
+)
+
+
+def predictor_section(timeout: float = 300, backends: tuple[str, ...] = ("numpy", "torch")) -> dict:
+    """The predictor in a fresh process: seconds from launching Python to the first
+    ``predict_object`` result on 10k points (``ready_s``; ``first_prediction_s`` counts from the
+    child's first line), then the median of three further 10k-point calls (``per_10k_s``). One
+    unmeasured run first fills the caches (text embeddings, converted weights). Per backend
+    (``PHYSCHOREO_PREDICTOR_BACKEND``); the first is the default."""
+    root = Path(__file__).resolve().parents[2]
+    out: dict = {"points": 10_000, "backends": {}}
+    for i, be in enumerate(backends):
+        env = dict(
+            os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1", PHYSCHOREO_PREDICTOR_BACKEND=be
+        )
+        runs = []
+        for _ in range(2):  # the first run fills the caches
+            t0 = time.time()
+            p = subprocess.run(
+                [sys.executable, "-c", _PREDICTOR_CODE],
+                check=False,
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+                env=env,
+                cwd=root,
+            )
+            wall = time.time() - t0
+            line = next((ln for ln in reversed(p.stdout.splitlines()) if ln.startswith("{")), None)
+            if line is None:
+                runs.append({"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode})
+                break
+            d = json.loads(line)
+            d["ready_s"] = d.pop("first_wall") - t0
+            d["process_wall_s"] = wall
+            runs.append(d)
+        res = dict(runs[-1])
+        if len(runs) == 2 and "error" not in runs[0]:
+            res["cold_cache_ready_s"] = runs[0]["ready_s"]
+        out["backends"][be] = res
+        if i == 0:
+            out.update({k: res.get(k) for k in ("ready_s", "first_prediction_s", "per_10k_s")})
+            out["backend"] = be
+    return out
+
+
 #: The sweep section: a tiny elastic cube (grid 12, 0.2 s), trajectory only, each worker count.
 SWEEP_VARIANTS = 6
 SWEEP_WORKERS = (1, 2)
@@ -670,6 +739,16 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
             )
         else:
             log(f"  end-to-end failed: {d.get('error', '')[-300:]}")
+        log("  predictor in a fresh process (first prediction, then per 10k points) ...")
+        report["predictor"] = predictor_section()
+        for be, r in report["predictor"]["backends"].items():
+            if "ready_s" in r:
+                log(
+                    f"  predictor ({be}): ready {r['ready_s']:.2f} s after launch (imports "
+                    f"{r['import_s']:.2f} s), then {r['per_10k_s']:.3f} s per 10k points"
+                )
+            else:
+                log(f"  predictor ({be}) failed: {r.get('error', '')[-300:]}")
     if not quick:  # a Ray start and two small sweeps: left out of the quick run
         log("  sweep on a local Ray instance (1 and 2 workers) ...")
         try:
@@ -720,6 +799,12 @@ def table(report: dict) -> str:
         )
     elif d:
         lines.append("end-to-end demo: failed (see speed.json)")
+    for be, r in ((report.get("predictor") or {}).get("backends") or {}).items():
+        if "ready_s" in r:
+            lines.append(
+                f"predictor ({be}), fresh process: first prediction {r['ready_s']:.2f} s after launch, "
+                f"then {r['per_10k_s']:.3f} s per 10k points"
+            )
     sw = report.get("sweep")
     if sw and sw.get("runs"):
         per = ", ".join(f"{r['workers']} worker(s) {r['variants_per_minute']:.1f}" for r in sw["runs"])
