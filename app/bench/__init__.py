@@ -114,6 +114,7 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print, cases
         mod.plot(report, tmp)
     write_benchmarks_md(out)  # DIR/benchmarks.md from every bench JSON in DIR
     report["table"] = mod.table(report)
+    report["stem"] = stem
     return report
 
 
@@ -134,9 +135,8 @@ def run_bench(args: argparse.Namespace) -> int:
     )
     print(report["table"])
     out = Path(args.out)
-    print(
-        f"wrote {out / (args.which + '.json')} and {out / (args.which + '.png')} in {report['wall_s']:.0f} s"
-    )
+    stem = report.get("stem", args.which)  # bench accuracy --cases liquids writes liquids.json
+    print(f"wrote {out / (stem + '.json')} and {out / (stem + '.png')} in {report['wall_s']:.0f} s")
     if args.which == "stability" and not (report["all_finite"] and report["all_inside"]):
         bad = [r["case"] for r in report["rows"] if not (r["finite"] and r["inside"])]
         print(f"error: {len(bad)} case(s) did not end finite and inside: {', '.join(bad)}", file=sys.stderr)
