@@ -355,7 +355,7 @@ def _network_outputs_torch(
     import torch
 
     from app.predictor.dataset import normalize_points
-    from app.predictor.train import stratified_subset
+    from app.predictor.infer import stratified_subset
 
     model, seg, norm, _ = _load(checkpoint)
     enc = default_text_encoder()

@@ -95,8 +95,8 @@ def knn_indices(x: np.ndarray, k: int) -> np.ndarray:
 def stratified_subset(
     part: np.ndarray, n: int, rng: np.random.Generator, min_per_part: int = 8
 ) -> np.ndarray:
-    """The same draw as ``app.predictor.train.stratified_subset`` (that module imports torch):
-    n indices into part (P,), at least min_per_part of every part, the rest at random."""
+    """n indices into part (P,): at least min_per_part of every part (when it has them), the rest
+    at random. Training draws its points with it too (``app.predictor.train``)."""
     P = len(part)
     if n >= P:
         return rng.permutation(P)[:n]

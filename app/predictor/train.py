@@ -19,6 +19,7 @@ import torch
 
 from app.predictor.dataset import MAX_PARTS, Dataset, load_or_generate
 from app.predictor.encoders import default_text_encoder
+from app.predictor.infer import stratified_subset  # the point draw that inference uses too
 from app.predictor.losses import LossWeights, total_loss
 from app.predictor.model import (
     ModelConfig,
@@ -96,24 +97,6 @@ class Data:
             dev = next(seg.parameters()).device
             self.seg[it] = seg(self.points[it].to(dev)).half().cpu()
         log(f"segmentation features for {len(idx)} samples in {time.time() - t0:.0f}s")
-
-
-def stratified_subset(
-    part: np.ndarray, n: int, rng: np.random.Generator, min_per_part: int = 8
-) -> np.ndarray:
-    """n indices into part (P,): at least min_per_part of every part (when it has them), rest at random."""
-    P = len(part)
-    if n >= P:
-        return rng.permutation(P)[:n]
-    perm = rng.permutation(P)
-    keep = np.zeros(P, dtype=bool)
-    for k in np.unique(part):
-        idx = perm[part[perm] == k][:min_per_part]
-        keep[idx] = True
-    chosen = list(np.nonzero(keep)[0][:n])
-    rest = perm[~keep[perm]][: n - len(chosen)]
-    out = np.concatenate([np.asarray(chosen, dtype=np.int64), rest.astype(np.int64)])
-    return rng.permutation(out)
 
 
 def train_normalizer(ds: Dataset) -> tuple[Normalizer, list[float]]:

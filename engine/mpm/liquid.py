@@ -494,9 +494,9 @@ def liquid_step(
         n_r = n * has_rigid
         S._rigid_sums(
             x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
-            n_r, nb_rigid, has_pin,
+            n_r, nb_rigid, has_pin, False,
         )  # fmt: skip
-        S._rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin)
+        S._rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, False)
     if ti.static(cfg & CFG_JBAR):
         # J-bar on the liquid grid (grid_f, or the solver's grid when there is no second field):
         # the volumetric rate tr C of each liquid particle (what the next step's F <- (I + dt C) F

@@ -866,7 +866,7 @@ def _g2p(
 
 # ---------------------------------------------------------------------- rigid bodies
 @ti.func
-def _rigid_sums_impl(
+def _rigid_sums(
     x: ti.template(),
     v: ti.template(),
     prm: ti.template(),
@@ -947,38 +947,7 @@ def _rigid_sums_impl(
 
 
 @ti.func
-def _rigid_sums(
-    x: ti.template(),
-    v: ti.template(),
-    prm: ti.template(),
-    vol0: ti.template(),
-    mat: ti.template(),
-    body: ti.template(),
-    pin: ti.template(),
-    b_m: ti.template(),
-    b_mx: ti.template(),
-    b_mv: ti.template(),
-    b_L: ti.template(),
-    b_I: ti.template(),
-    b_pin: ti.template(),
-    b_c: ti.template(),
-    b_V: ti.template(),
-    b_W: ti.template(),
-    C: ti.template(),
-    geo: ti.template(),
-    n,
-    nb,
-    has_pin,
-):
-    """The rigid bodies' sums and motions (see _rigid_sums_impl), as parallel loops."""
-    _rigid_sums_impl(
-        x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo, n, nb,
-        has_pin, False,
-    )  # fmt: skip
-
-
-@ti.func
-def _rigid_apply_impl(
+def _rigid_apply(
     x: ti.template(),
     v: ti.template(),
     C: ti.template(),
@@ -1015,25 +984,6 @@ def _rigid_apply_impl(
                 xp = _clamp_x(xp + dt * vp, geo)
                 x[p] = xp
             _reduce(xp, _speed2(vp, C[p], geo[GEO_DX]), origin, inv_dx)
-
-
-@ti.func
-def _rigid_apply(
-    x: ti.template(),
-    v: ti.template(),
-    C: ti.template(),
-    mat: ti.template(),
-    body: ti.template(),
-    pin: ti.template(),
-    b_c: ti.template(),
-    b_V: ti.template(),
-    b_W: ti.template(),
-    geo: ti.template(),
-    n,
-    dt,
-    has_pin,
-):
-    _rigid_apply_impl(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n, dt, has_pin, False)
 
 
 @ti.kernel
@@ -1120,11 +1070,11 @@ def step(
     if ti.static(cfg & (1 << RIGID)):
         n_r = n * has_rigid
         serial = ti.static(bool(cfg & CFG_SERIAL))
-        _rigid_sums_impl(
+        _rigid_sums(
             x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
             n_r, nb_rigid, has_pin, serial,
         )  # fmt: skip
-        _rigid_apply_impl(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, serial)
+        _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, serial)
     return _read_reductions()
 
 
@@ -1156,9 +1106,9 @@ def rigid(
     """The rigid projection alone (new rigid bodies after a material switch)."""
     _rigid_sums(
         x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo, n, nb,
-        has_pin,
+        has_pin, False,
     )  # fmt: skip
-    _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n, dt, has_pin)
+    _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n, dt, has_pin, False)
 
 
 # ---------------------------------------------------------------------- contacts
