@@ -73,6 +73,10 @@ class ViewerApp:
         self._settle_cv = threading.Condition(self._frame_lock)
         self._play_thread: threading.Thread | None = None
         self._resim_pending = False  # an edit came while a rollout ran: run again when it ends
+        self._pending_asked = 0.0  # when that edit asked for its re-simulation (time.time())
+        #: a playhead key after this time (the edit or click that asked for the running
+        #: simulation) stops the run from pulling the playhead to each new frame
+        self._follow_from = 0.0
         self._frame_cols: list[np.ndarray] = []  # per frame colours of the frame nodes
         self._node_idx: Any = slice(None)  # which particles the full frame nodes draw
         self._node_surf: np.ndarray | None = None  # which the surface previews draw (None: none)
@@ -593,15 +597,16 @@ class ViewerApp:
         if st.result is None or not self.auto_resim.value:
             return
         self.edit_at = time.monotonic()
+        asked = time.time()
         if not st.sim_job.running:
             try:
-                self._start_sim()
+                self._start_sim(asked)
                 return
             except InputError:
                 if not st.sim_job.running:  # refused for another reason
                     raise
                 # a queued re-run started between the check and the start: run again after it
-        self._resim_pending = True
+        self._resim_pending, self._pending_asked = True, asked
         st.cancel()
 
     # --- undo / redo (every edit of the Studio)
@@ -738,8 +743,10 @@ class ViewerApp:
         self.refresh_keyframes()
         self._update_rest_visibility()
 
-    def _start_sim(self) -> None:
+    def _start_sim(self, asked: float | None = None) -> None:
+        """asked: when the edit that wants this run was made (a queued re-run starts later)."""
         self.playing = False
+        self._follow_from = time.time() if asked is None else asked
         with self._frame_lock:
             self._streamed_stale |= self._streamed_now
             self._streamed_now = set()
@@ -796,7 +803,7 @@ class ViewerApp:
             if self._resim_pending and not self._stop.is_set():
                 self._resim_pending = False
                 try:
-                    self._start_sim()
+                    self._start_sim(self._pending_asked)
                 except Exception as exc:  # noqa: BLE001
                     if not st.sim_job.running:  # else an edit started the run with every change
                         self._say(_err_text(exc), error=True)
@@ -931,8 +938,7 @@ class ViewerApp:
             sv.flush()
             self._streamed_now.add(f)
         self.stream_shown.append((f, time.monotonic()))
-        job = self.studio.sim_job
-        if self.tl.follow.value and not self.tl.playing and self.tl.user_seek_t < job.started:
+        if self.tl.follow.value and not self.tl.playing and self.tl.user_seek_t < self._follow_from:
             self.tl.seek(f)
 
     def _update_rest_visibility(self) -> None:
