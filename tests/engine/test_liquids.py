@@ -17,25 +17,15 @@ def _taichi():
     init_taichi("cpu")
 
 
-def test_light_box_floats_at_its_archimedes_depth():
+@pytest.mark.parametrize("layout", ["_float_layout", "_float_rigid_layout"])
+def test_light_box_floats_at_its_archimedes_depth(layout):
     """A block of half the water's density, released with its bottom at the surface, settles
-    with half its height under water (within 15 % at 4 cells per block height)."""
-    boxes, cfg, spacing = A._float_layout(16)
-    b = build(boxes, cfg, spacing)
-    try:
-        err, r = A.float_error(b, 10.0, A.BASE_CFL, ratios=(0.5,), duration=1.0)
-    finally:
-        b.close()
-    assert r.finite
-    assert err < 0.15, r.detail
-
-
-def test_rigid_box_floats_at_its_archimedes_depth():
-    """The same block made rigid (the rigid projection, two-way coupled through the grid): half
-    its height under water within 15 %. The liquid's contact impulses on a rigid body's nodes
-    are solved against the velocity of the whole body; with the node's own share of the body's
-    mass as the partner (a node free to move alone) it floated at 0.78 of its height."""
-    boxes, cfg, spacing = A._float_rigid_layout(16)
+    with half its height under water (within 15 % at 4 cells per block height), as an elastic
+    MPM block and as a rigid one (the rigid projection, two-way coupled through the grid). The
+    liquid's contact impulses on a rigid body's nodes are solved against the velocity of the
+    whole body; with the node's own share of the body's mass as the partner (a node free to move
+    alone) the rigid block floated at 0.78 of its height."""
+    boxes, cfg, spacing = getattr(A, layout)(16)
     b = build(boxes, cfg, spacing)
     try:
         err, r = A.float_error(b, 10.0, A.BASE_CFL, ratios=(0.5,), duration=1.0)
