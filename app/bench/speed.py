@@ -378,33 +378,48 @@ def fit_overhead(rows: list[dict]) -> dict:
     return {"host_overhead_ms": float(a), "ms_per_1k_particles": float(b * 1000.0)}
 
 
-def _scaling_worker(kind: str, n: int, grid: int, work: float, timeout: float) -> dict:
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1")
-    cmd = [sys.executable, "-m", "app.bench.speed", "scale", kind, str(n), str(grid), str(work)]
+def _child(
+    args: list[str], timeout: float, **env
+) -> tuple[dict | None, subprocess.CompletedProcess, float, float]:
+    """Run ``python ARGS`` in a fresh process at the repository root (offline, no Taichi version
+    check, plus env); returns the last JSON line it printed (None if none), the process, its
+    start (time.time()) and its wall seconds."""
+    full_env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1", **env)
     root = Path(__file__).resolve().parents[2]
-    p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout, env=env, cwd=root)
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            return json.loads(line)
-    raise RuntimeError(f"speed sweep worker ({kind}, {n}) failed (exit {p.returncode}): {p.stderr[-2000:]}")
+    t0 = time.time()
+    p = subprocess.run(
+        [sys.executable, *args],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=full_env,
+        cwd=root,
+    )
+    wall = time.time() - t0
+    line = next((ln for ln in reversed(p.stdout.splitlines()) if ln.startswith("{")), None)
+    return (json.loads(line) if line else None), p, t0, wall
+
+
+def _scaling_worker(kind: str, n: int, grid: int, work: float, timeout: float) -> dict:
+    d, p, _, _ = _child(["-m", "app.bench.speed", "scale", kind, str(n), str(grid), str(work)], timeout)
+    if d is None:
+        raise RuntimeError(
+            f"speed sweep worker ({kind}, {n}) failed (exit {p.returncode}): {p.stderr[-2000:]}"
+        )
+    return d
 
 
 def _worker(n: int, grid: int, work: float, timeout: float) -> dict:
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1")
-    cmd = [sys.executable, "-m", "app.bench.speed", str(n), str(grid), str(work)]
-    root = Path(__file__).resolve().parents[2]
-    p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout, env=env, cwd=root)
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            return json.loads(line)
-    raise RuntimeError(f"speed worker for {n} particles failed (exit {p.returncode}): {p.stderr[-2000:]}")
+    d, p, _, _ = _child(["-m", "app.bench.speed", str(n), str(grid), str(work)], timeout)
+    if d is None:
+        raise RuntimeError(f"speed worker for {n} particles failed (exit {p.returncode}): {p.stderr[-2000:]}")
+    return d
 
 
 def end_to_end(out: Path, timeout: float = 600) -> dict:
     """Bundled demo: predict + fill + simulate (app.pipeline.simulate) and export (tracking +
     depth video), in a fresh process; times from its report.json and export.json."""
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1")
-    root = Path(__file__).resolve().parents[2]
     code = (
         "import json, sys, time\n"
         "t0 = time.perf_counter()\n"
@@ -422,23 +437,11 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
         "  'steps','particles','frames','backend','diverged')}, 'export_wall_s': ex['wall_s']}))\n"
     )
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    p = subprocess.run(
-        [sys.executable, "-c", code, str(out / "demo")],
-        check=False,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env,
-        cwd=root,
-    )
-    wall = time.perf_counter() - t0
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            d = json.loads(line)
-            d["process_wall_s"] = wall
-            return d
-    return {"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode, "process_wall_s": wall}
+    d, p, _, wall = _child(["-c", code, str(out / "demo")], timeout)
+    if d is None:
+        return {"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode, "process_wall_s": wall}
+    d["process_wall_s"] = wall
+    return d
 
 
 #: The predictor section's child: a two-part object of 10k points with the default scene's duck
@@ -473,30 +476,14 @@ def predictor_section(timeout: float = 300, backends: tuple[str, ...] = ("numpy"
     child's first line), then the median of three further 10k-point calls (``per_10k_s``). One
     unmeasured run first fills the caches (text embeddings, converted weights). Per backend
     (``PHYSCHOREO_PREDICTOR_BACKEND``); the first is the default."""
-    root = Path(__file__).resolve().parents[2]
     out: dict = {"points": 10_000, "backends": {}}
     for i, be in enumerate(backends):
-        env = dict(
-            os.environ, TI_SKIP_VERSION_CHECK="ON", HF_HUB_OFFLINE="1", PHYSCHOREO_PREDICTOR_BACKEND=be
-        )
         runs = []
         for _ in range(2):  # the first run fills the caches
-            t0 = time.time()
-            p = subprocess.run(
-                [sys.executable, "-c", _PREDICTOR_CODE],
-                check=False,
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-                env=env,
-                cwd=root,
-            )
-            wall = time.time() - t0
-            line = next((ln for ln in reversed(p.stdout.splitlines()) if ln.startswith("{")), None)
-            if line is None:
+            d, p, t0, wall = _child(["-c", _PREDICTOR_CODE], timeout, PHYSCHOREO_PREDICTOR_BACKEND=be)
+            if d is None:
                 runs.append({"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode})
                 break
-            d = json.loads(line)
             d["ready_s"] = d.pop("first_wall") - t0
             d["process_wall_s"] = wall
             runs.append(d)
