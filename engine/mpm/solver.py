@@ -62,6 +62,12 @@ CFG_GROUND = 1 << 7
 CFG_PP_FRICTION = 1 << 8
 CFG_SERIAL = 1 << 9  # CPU: P2G as parallel stress + serial scatter
 CFG_ONE_THREAD = 1 << 10  # CPU: every loop of the step on the launching thread (no dispatch)
+#: CPU scenes up to this many particles run every loop of a step on the launching thread
+#: (CFG_ONE_THREAD): handing a loop over a few thousand particles to Taichi's thread pool costs
+#: about what the other threads gain. Measured on 2 cores (one process, both modes, best of 4
+#: rounds of the speed benchmark's uniform block, one thread against the pool): 0.51x the time
+#: at 1,000 particles, 0.92x at 4,913, 0.94x at 10,648, 1.04x at 50,653.
+ONE_THREAD_MAX_PARTICLES = 12_000
 
 # geo layout
 GEO_ORIGIN = 0  # 3 floats
@@ -1163,6 +1169,18 @@ def contacts(
                     touch[o, hi] = 1
 
 
+def one_thread_mode(n: int, serial: bool) -> bool:
+    """Whether a CPU solver of n particles runs its step on one thread: PHYSCHOREO_MPM_ONE_THREAD
+    "1" always, "0" never, unset up to ONE_THREAD_MAX_PARTICLES. Only the CPU path (serial
+    scatter) has the mode; the results are the same either way."""
+    env = os.environ.get("PHYSCHOREO_MPM_ONE_THREAD", "")
+    if not serial:
+        return False
+    if env in ("0", "1"):
+        return env == "1"
+    return n <= ONE_THREAD_MAX_PARTICLES
+
+
 class MPMSolver:
     """The ndarrays of one MPM scene and the calls of one step.
 
@@ -1177,7 +1195,7 @@ class MPMSolver:
     ):
         self.n = int(n)
         self.serial_scatter = bool(serial_scatter)
-        self.one_thread = os.environ.get("PHYSCHOREO_MPM_ONE_THREAD", "") == "1"
+        self.one_thread = one_thread_mode(self.n, self.serial_scatter)
         self.shape = tuple(int(s) for s in shape)
         self.origin = [float(o) for o in origin]
         self.dx = float(dx)
