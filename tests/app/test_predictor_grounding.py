@@ -51,6 +51,28 @@ def test_claw_hammer_head_is_steel_and_handle_wood():
 
 
 @needs_ckpt
+@pytest.mark.parametrize(
+    "g,prompts,want",
+    [
+        # a synonym of a known category: soft filling and cover
+        ("a bed pillow", ["the filling", "the cover"], ["elastic", "elastic"]),
+        # a modifier that names another known category ("sofa") must not take over
+        ("a sofa pillow", ["the filling", "the cover"], ["elastic", "elastic"]),
+        # a hammer the knowledge does not hold borrows from the hammers it does
+        ("a framing hammer", ["the head", "the handle"], ["metal", "rigid"]),
+    ],
+)
+def test_what_the_object_is_decides_its_parts(g, prompts, want):
+    from app.predictor.grounding import ground_prompts
+    from engine.materials import MATERIALS
+
+    gr = ground_prompts(prompts, g)
+    got = [MATERIALS[int(np.argmax(x.probs))] for x in gr]
+    assert got == want, (g, got, [x.matched for x in gr])
+    assert {x.source for x in gr} == {"knowledge"}
+
+
+@needs_ckpt
 def test_soda_can_is_thin_metal_not_fluid():
     res, part = _predict("a soda can", ["the can", "the soda"])
     tag, E, rho = _part(res, part, 0)
