@@ -341,6 +341,28 @@ def _speed(rep: dict) -> list[str]:
             "",
             *_rows_table(sw.get("rows") or []),
         ]
+    th = [r for r in rep.get("threads") or [] if isinstance(r, dict)]
+    if th:
+        lines += [
+            "The uniform block with every loop of a step on the launching thread against Taichi's "
+            "thread pool (both in one process, rounds in turn, best round of each; CPU scenes "
+            "of up to 12,000 particles take the first):",
+            "",
+            *_table(
+                ["particles", "one thread (ms/step)", "thread pool (ms/step)", "ratio", "max |dx| (m)"],
+                (
+                    [
+                        r.get("particles"),
+                        r.get("one_thread_ms_per_step"),
+                        r.get("pool_ms_per_step"),
+                        r.get("ratio_one_thread_to_pool"),
+                        r.get("max_position_difference_m"),
+                    ]
+                    for r in th
+                ),
+            ),
+            "",
+        ]
     d = rep.get("end_to_end")
     if d and "total_s" in d:
         r = d.get("report", {})

@@ -364,6 +364,74 @@ def scaling(kind: str, n: int, grid: int, work: float) -> dict:
     }
 
 
+#: Sizes of the one-thread comparison (the uniform block).
+THREAD_SIZES = (1_000, 5_000, 10_000, 50_000)
+QUICK_THREAD_SIZES = (1_000,)
+
+
+def threads_ab(n: int, grid: int, work: float, rounds: int = SCALING_ROUNDS + 1) -> dict:
+    """Time per step of the uniform block at about n particles with every loop of the step on
+    the launching thread (PHYSCHOREO_MPM_ONE_THREAD=1) and with Taichi's thread pool (=0): both
+    simulations in this process, their rounds taken in turn, best round of each; the positions
+    of the two after the same steps are compared."""
+    from engine.control import StaticController
+    from engine.runtime import init_taichi
+
+    from ._cases import bench_arch, build
+
+    backend = init_taichi(bench_arch())
+    built = {}
+    old = os.environ.get("PHYSCHOREO_MPM_ONE_THREAD")
+    try:
+        for mode in ("1", "0"):
+            os.environ["PHYSCHOREO_MPM_ONE_THREAD"] = mode
+            boxes, cfg, spacing = block_layout(n, grid)
+            b = build(boxes, cfg, spacing)
+            built[mode] = (b, StaticController(b.particles, b.fields, b.scene), [0.0])
+    finally:
+        if old is None:
+            os.environ.pop("PHYSCHOREO_MPM_ONE_THREAD", None)
+        else:
+            os.environ["PHYSCHOREO_MPM_ONE_THREAD"] = old
+
+    def run(mode: str, k: int) -> None:
+        b, ctrl, tt = built[mode]
+        sim, t = b.sim, tt[0]
+        for _ in range(k):
+            dt = 1.0 / 240.0
+            c = ctrl.control(t, dt)
+            dt = min(dt, sim.max_dt(c))
+            c = ctrl.control(t, dt)
+            sim.step(c, dt)
+            t += dt
+        sim.positions()
+        tt[0] = t
+
+    n_p = built["1"][0].particles.n
+    steps = max(SCALING_MIN_STEPS, int(work / n_p))
+    best = {"1": math.inf, "0": math.inf}
+    for mode in best:
+        run(mode, 5)  # warm-up
+    for _ in range(rounds):
+        for mode in best:
+            t0 = time.perf_counter()
+            run(mode, steps)
+            best[mode] = min(best[mode], (time.perf_counter() - t0) / steps)
+    diff = float(np.max(np.abs(built["1"][0].sim.positions() - built["0"][0].sim.positions())))
+    for b, _, _ in built.values():
+        b.close()
+    return {
+        "particles": n_p,
+        "steps": steps,
+        "rounds": rounds,
+        "one_thread_ms_per_step": 1e3 * best["1"],
+        "pool_ms_per_step": 1e3 * best["0"],
+        "ratio_one_thread_to_pool": best["1"] / best["0"],
+        "max_position_difference_m": diff,
+        "backend": backend,
+    }
+
+
 def fit_overhead(rows: list[dict]) -> dict:
     """Least-squares line ms_per_step = a + b N over the sweep, weighted by 1/ms^2 (relative
     errors, so that the small sizes, where the intercept shows, count as much as the large
@@ -698,9 +766,27 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
         fit = fit_overhead(srows)
         sweep[kind] = {"rows": srows, **fit}
         log(f"  {kind}: host overhead (fitted intercept) {fit['host_overhead_ms']:.3f} ms/step")
+    threads = []
+    for n in QUICK_THREAD_SIZES if quick else THREAD_SIZES:
+        if quick:
+            r = threads_ab(n, grid, scaling_work)
+        else:
+            args = ["-m", "app.bench.speed", "threads", str(n), str(grid), str(scaling_work)]
+            d, p, _, _ = _child(args, 900)
+            if d is None:
+                err = p.stderr[-2000:]
+                raise RuntimeError(f"thread comparison ({n}) failed (exit {p.returncode}): {err}")
+            r = d
+        threads.append(r)
+        log(
+            f"  block {r['particles']:7d} particles: one thread {r['one_thread_ms_per_step']:.3f} ms/step, "
+            f"thread pool {r['pool_ms_per_step']:.3f} ms/step, ratio {r['ratio_one_thread_to_pool']:.2f}, "
+            f"|x_one - x_pool| {r['max_position_difference_m']:.1e} m"
+        )
     report = {
         "quick": quick,
         "rows": rows,
+        "threads": threads,
         "ratio_vs_reference": at50["ratio_vs_reference"],
         "ratio_at_particles": at50["particles"],
         "throughput_at_50k": at50["ours_throughput"],
@@ -776,6 +862,9 @@ def table(report: dict) -> str:
         )
     if "host_overhead_ms" in report:
         lines.append(f"host_overhead_ms (largest of the scenes): {report['host_overhead_ms']:.3f}")
+    if report.get("threads"):
+        cells = ", ".join(f"{r['particles']}: {r['ratio_one_thread_to_pool']:.2f}" for r in report["threads"])
+        lines.append(f"block, one thread / thread pool time per step ({cells})")
     d = report.get("end_to_end")
     if d and "total_s" in d:
         rep = d.get("report", {})
@@ -856,7 +945,9 @@ def plot(report: dict, path) -> None:
 
 if __name__ == "__main__":  # worker: python -m app.bench.speed N GRID WORK | scale KIND N GRID WORK
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    if sys.argv[1] == "scale":  # python -m app.bench.speed scale KIND N GRID WORK
+    if sys.argv[1] == "threads":  # python -m app.bench.speed threads N GRID WORK
+        print(json.dumps(threads_ab(int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]))))
+    elif sys.argv[1] == "scale":  # python -m app.bench.speed scale KIND N GRID WORK
         kind_, n_, grid_, work_ = sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5])
         print(json.dumps(scaling(kind_, n_, grid_, work_)))
     else:

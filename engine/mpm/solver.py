@@ -1172,7 +1172,7 @@ def contacts(
 def one_thread_mode(n: int, serial: bool) -> bool:
     """Whether a CPU solver of n particles runs its step on one thread: PHYSCHOREO_MPM_ONE_THREAD
     "1" always, "0" never, unset up to ONE_THREAD_MAX_PARTICLES. Only the CPU path (serial
-    scatter) has the mode; the results are the same either way."""
+    scatter) has the mode; the two differ by float rounding only (the compiled loops differ)."""
     env = os.environ.get("PHYSCHOREO_MPM_ONE_THREAD", "")
     if not serial:
         return False

@@ -79,6 +79,12 @@ def test_speed_quick(tmp_path, capsys):
     # same particles, grid and dt: the two solvers move the block the same way
     assert row["max_position_difference_m"] < 1e-4
     assert row["field_bytes_per_particle"] is None or row["field_bytes_per_particle"] > 50
+    # one thread against the pool: both ran, the same block to float rounding
+    (th,) = rep["threads"]
+    assert th["one_thread_ms_per_step"] > 0 and th["pool_ms_per_step"] > 0
+    ratio = th["one_thread_ms_per_step"] / th["pool_ms_per_step"]
+    assert th["ratio_one_thread_to_pool"] == pytest.approx(ratio)
+    assert th["max_position_difference_m"] < 1e-5
 
 
 def test_crossing_period_of_a_sine():
