@@ -473,7 +473,7 @@ def knowledge_prior(
         ej = np.exp(zj - zj.max())
         parts.append((k["w_joint"], ej / ej.sum()))
     tw = sum(a for a, _ in parts)
-    w = sum(a * v for a, v in parts) / tw
+    w = np.asarray(sum(a * v for a, v in parts) / tw)
     pr = idx.prior ** float(k["sharpen"])  # the usual material weighs more than the alternatives
     pr = pr / pr.sum(1, keepdims=True)
     return w @ pr, w

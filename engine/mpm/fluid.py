@@ -5,9 +5,9 @@ modulus K = E / (3 (1 - 2 nu)); Cauchy pressure p = K (1 - J) in compression. No
 kept <= 1, so a free surface splashes instead of sticking. Viscous Kirchhoff stress
 J mu_v (C + C^T), C the APIC velocity gradient.
 
-In the solver's step (engine/mpm/liquid.py) the liquid has its own grid velocity field, in
-contact with the other materials' field, and each liquid particle's J is replaced by its grid
-average after every step (J-bar, against volumetric locking).
+In the step of a scene with a liquid and another material (engine/mpm/liquid.py) the liquid has
+its own grid velocity field, in contact with the other materials' field, and a viscous liquid's
+pressure comes from the grid average of its particles' J (J-bar, against volumetric locking).
 """
 
 import os

@@ -1,7 +1,7 @@
 # mypy: ignore-errors
 # (Taichi kernel signatures, ti.template() and ndarrays, are not Python type annotations.)
 """The MPM step of scenes with a liquid: two velocity fields on one grid, contact between them,
-and the liquid's J-bar.
+and J-bar for viscous liquids.
 
 Why (issue 19, measured): with one grid velocity field for every material, the transfers make a
 solid and the liquid that touches it move as one at every shared node, step after step. The
@@ -52,12 +52,27 @@ alone keeps the solver's own step):
    alone smooths the liquid's velocity at grid scale once per step, a drag that grows with the
    number of steps per second (a block of half the water's density rose 2.5 / 7.8 / 10 mm in
    0.2 s at c_max 30 / 10 / 5); rigid bodies projected as in the solver;
-4. J-bar (optional, off by default: see JBAR_DEFAULT): the volumetric rate tr C of each liquid
-   particle, which the next step turns into its J, is replaced by its grid average over the
-   liquid particles (volume-weighted, so the total volume rate is kept): one incompressibility
-   constraint a node instead of eight a cell, no locking. It acts through F (the next
-   F <- (I + dt C) F gives J (I + dt C_bar), with this step's dt); C and the APIC transfer are
-   unchanged.
+4. J-bar for viscous liquids (``JBAR_DEFAULT``, ``JBAR_RE``). Each liquid particle's own J is
+   an incompressibility constraint of its own, eight a cell against three velocity unknowns a
+   node, so the liquid locks: it keeps a gel-like stiffness that slows a body settling through
+   it. With J-bar a particle's pressure comes from the grid average of the particles' J
+   (weighted by V0) instead of its own; each particle's own J (``jown``) still advances by its
+   own det(I + dt C), so the volume follows the particles. The pass runs before the
+   constitutive update and sets F so that F <- (I + dt C) F gives the averaged J. A particle
+   whose det F is not the J the pass left there (the start, a state set from outside, a
+   material switched to fluid) restarts its own J from det F. The price: disorder of the
+   particles at the scale of a cell no longer meets a pressure of its own, and the quadrature
+   error of a disordered particle set then drives a slow circulation that only viscosity holds
+   back. So J-bar acts only on the liquid particles whose grid Reynolds number
+   rho sqrt(g0 dx) dx / mu is at most JBAR_RE (honey at 5 mm cells: 0.16; water: about 1000);
+   the others keep their own J. Measured: a ball of twice the density of a 10 Pa s liquid
+   settles at 9.3 mm/s with it, 6.2 mm/s without, R = 2 cells, 14.5 mm/s expected; water at
+   rest with J-bar circulated at 5 cm/s (largest displacement 25 mm in 0.5 s, 3.7 mm without).
+   Variants that did not do better: averaging the volumetric rate tr C instead of J circulates
+   the same; storing the average back (J <- J_bar) holds water still but carries volume from the
+   surface to the floor every step (a column sank 4.4 mm in 1 s); a linear-exact (least-squares)
+   average was unstable; going a quarter of the way to the average kept water still but
+   settled the ball only 6 % faster.
 
 The solver's per-particle functions (``solver._constitutive``, ``solver._scatter``,
 ``solver._grid_update``, the rigid projection) do the physics of each field unchanged.
@@ -69,6 +84,7 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 import taichi as ti  # noqa: E402
 
 from ..materials import FLUID, RIGID  # noqa: E402
+from . import fluid  # noqa: E402
 from . import solver as S  # noqa: E402
 from .slots import EX_VISCOSITY  # noqa: E402
 
@@ -94,6 +110,9 @@ CFG_SERIAL = S.CFG_SERIAL if hasattr(S, "CFG_SERIAL") else 1 << 9
 #: APIC alone, 0.232 s at 0.9, 0.220 s at 0.97 (drag law 0.150 s); a block at rest in the water
 #: leaves the water's largest speed after 0.5 s at 11, 13 and 50 mm/s.
 FLIP = 0.9
+#: J-bar: a liquid particle whose det F differs from the J the last J-bar pass set by more than
+#: this has had its F set from outside (module docstring, 4).
+JBAR_TOL = 1e-5
 
 
 @ti.func
@@ -216,6 +235,7 @@ def _rigid_response(
     h2,
     dx,
     dt,
+    cfg: ti.template(),
 ):
     """Per rigid body, the change dV (r_dv) of its velocity that the liquid's contact impulses on
     all its nodes make together (module docstring, 2b): M dV = sum_i m_i P_i (dv_i - dV), dv_i the
@@ -223,9 +243,13 @@ def _rigid_response(
     (an implicit solve: the liquid meets the body's velocity after the exchange)."""
     lo = ti.Vector([l0, l1, l2])
     hi = ti.Vector([h0, h1, h2])
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for b in range(nb):
         r_A[b] = ti.Matrix.zero(ti.f32, 3, 3)
         r_b[b] = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
         I = ti.Vector([i, j, k])
         ns = grid[I]
@@ -241,6 +265,8 @@ def _rigid_response(
                     P = _rigid_P(nrm, dv, mf, gvisc[I] / mf, dx, dt, ms > mf * INSIDE_RATIO)
                     r_A[rb] += mf * P
                     r_b[rb] += mf * (P @ dv)
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for b in range(nb):
         dV = ti.Vector([0.0, 0.0, 0.0])
         if r_m[b] > 0.0:
@@ -270,6 +296,8 @@ def _contact(
     """Contact of the two fields on the momenta (see the module docstring, 2)."""
     lo = ti.Vector([l0, l1, l2])
     hi = ti.Vector([h0, h1, h2])
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
         I = ti.Vector([i, j, k])
         ns = grid[I]
@@ -305,6 +333,88 @@ def _contact(
                     imp -= frac * mr * (dv - vn * nrm)
                 grid_f[I] = ti.Vector([nf[0] + imp[0], nf[1] + imp[1], nf[2] + imp[2], mf])
                 grid[I] = ti.Vector([ns[0] - imp[0], ns[1] - imp[1], ns[2] - imp[2], ms])
+
+
+@ti.func
+def _jbar_on(p, extra: ti.template(), prm: ti.template(), dx):
+    """Whether liquid particle p takes part in J-bar: its grid Reynolds number
+    rho sqrt(g0 dx) dx / mu is at most JBAR_RE (module docstring, 4)."""
+    mu = extra[p][EX_VISCOSITY]
+    rho = prm[p][S.PRM_RHO]
+    return mu > 0.0 and rho * ti.sqrt(JBAR_G0 * dx) * dx <= JBAR_RE * mu
+
+
+@ti.func
+def _jbar(
+    x: ti.template(),
+    C: ti.template(),
+    F: ti.template(),
+    vol0: ti.template(),
+    extra: ti.template(),
+    prm: ti.template(),
+    mat: ti.template(),
+    jown: ti.template(),
+    jset: ti.template(),
+    gj: ti.template(),
+    n,
+    dt,
+    origin,
+    dx,
+    inv_dx,
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    cfg: ti.template(),
+):
+    """J-bar of the viscous liquid particles (module docstring, 4), before the constitutive
+    update: each one's own volume ratio jown advances by its own det(I + dt C); the J its
+    pressure is computed from is the grid average of jown (weighted by V0, over the J-bar
+    particles), and F is set so that the constitutive update's F <- (I + dt C) F gives that J.
+    A particle whose det F is not the J this pass left there (the start, a state set from
+    outside, a material switched to fluid) starts its jown from det F."""
+    I3 = ti.Matrix.identity(ti.f32, 3)
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
+    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
+        gj[i, j, k] = ti.Vector([0.0, 0.0])
+    if ti.static(cfg & (CFG_SERIAL | S.CFG_ONE_THREAD)):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        if mat[p] == FLUID and _jbar_on(p, extra, prm, dx):
+            Jf = F[p].determinant()
+            if ti.abs(Jf - jset[p]) > JBAR_TOL:
+                jown[p] = ti.min(ti.max(Jf, fluid.J_MIN), 1.0)
+            jt = ti.min(ti.max(jown[p] * (I3 + dt * C[p]).determinant(), fluid.J_MIN), 1.0)
+            jown[p] = jt
+            base, _fx, w = _weights(x[p], origin, inv_dx)
+            v0 = vol0[p]
+            for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
+                weight = w[a][0] * w[b][1] * w[c][2] * v0
+                gj[base + ti.Vector([a, b, c])] += ti.Vector([weight * jt, weight])
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        if mat[p] == FLUID:
+            on = _jbar_on(p, extra, prm, dx)
+            d_own = (I3 + dt * C[p]).determinant()
+            if on and d_own > 1e-6:
+                base, _fx, w = _weights(x[p], origin, inv_dx)
+                s = 0.0
+                ws = 0.0
+                for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
+                    node = gj[base + ti.Vector([a, b, c])]
+                    if node[1] > 0.0:
+                        weight = w[a][0] * w[b][1] * w[c][2]
+                        s += weight * node[0] / node[1]
+                        ws += weight
+                jb = ti.min(ti.max(s / ti.max(ws, 1e-12), fluid.J_MIN), 1.0)
+                F[p] = I3 * ti.pow(jb / d_own, 1.0 / 3.0)
+                jset[p] = jb
+            else:
+                jset[p] = -1.0  # left to the particle's own J: restart from it when it takes part
 
 
 @ti.kernel
@@ -349,6 +459,9 @@ def liquid_step(
     r_A: nd,
     r_b: nd,
     r_dv: nd,
+    jown: nd,
+    jset: nd,
+    gj: nd,
     n: ti.i32,
     has_imp: ti.i32,
     nb_rigid: ti.i32,
@@ -373,6 +486,8 @@ def liquid_step(
     ground_g = geo[S.GEO_GROUND]
     S._clear_grid(grid, gpin, gmu, l0, l1, l2, h0, h1, h2, has_pin, cfg)
     if ti.static(cfg & CFG_TWO_FIELD):
+        if ti.static(cfg & S.CFG_ONE_THREAD):
+            ti.loop_config(serialize=True)
         for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
             grid_f[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
             gvisc[i, j, k] = 0.0
@@ -387,9 +502,18 @@ def liquid_step(
     if nb_rigid > 0:
         has_rigid = 1
     if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+        if ti.static(cfg & S.CFG_ONE_THREAD):
+            ti.loop_config(serialize=True)
         for b in range(nb_rigid):
             r_m[b] = 0.0
+    if ti.static(cfg & CFG_JBAR):
+        _jbar(
+            x, C, F, vol0, extra, prm, mat, jown, jset, gj, n, dt, origin, dx, inv_dx, l0, l1, l2, h0, h1, h2,
+            cfg,
+        )  # fmt: skip
     # P2G: constitutive update in parallel, then the scatter, each particle to its own field
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for p in range(n):
         if has_imp:
             v[p] += imp[p]
@@ -429,6 +553,8 @@ def liquid_step(
     if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
         # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
         # the FLIP increment is measured from it
+        if ti.static(cfg & S.CFG_ONE_THREAD):
+            ti.loop_config(serialize=True)
         for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
             mf = gl[i, j, k][3]
             vo = ti.Vector([0.0, 0.0, 0.0])
@@ -438,14 +564,17 @@ def liquid_step(
     if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
         if has_rigid:
             _rigid_response(
-                grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, nb_rigid, l0, l1, l2, h0, h1, h2, dx, dt
-            )
+                grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, nb_rigid, l0, l1, l2, h0, h1, h2,
+                dx, dt, cfg,
+            )  # fmt: skip
     if ti.static(cfg & CFG_TWO_FIELD):
         _contact(grid, grid_f, gvisc, grig, gbid, r_dv, has_rigid, l0, l1, l2, h0, h1, h2, dx, dt, cfg)
     S._grid_update(grid, gpin, gmu, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
     if ti.static(cfg & CFG_TWO_FIELD):
         S._grid_update(grid_f, gpin, gmu_f, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
     # G2P, each particle from its own field
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
     for p in range(n):
         xp = x[p]
         base, fx, w = _weights(xp, origin, inv_dx)
@@ -497,70 +626,45 @@ def liquid_step(
             n_r, nb_rigid, has_pin, False,
         )  # fmt: skip
         S._rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, False)
-    if ti.static(cfg & CFG_JBAR):
-        # J-bar on the liquid grid (grid_f, or the solver's grid when there is no second field):
-        # the volumetric rate tr C of each liquid particle (what the next step's F <- (I + dt C) F
-        # turns into its J) is replaced by its grid average over the liquid particles, weighted
-        # by their volume V0 J (sum_p V_p tr C_p kept), through F.
-        gj = ti.static(grid_f if cfg & CFG_TWO_FIELD else grid)
-        for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-            gj[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
-        if ti.static(cfg & CFG_SERIAL):
-            ti.loop_config(serialize=True)
-        for p in range(n):
-            if mat[p] == FLUID:
-                base, _fx, w = _weights(x[p], origin, inv_dx)
-                vj = vol0[p] * F[p].determinant()
-                Cp = C[p]
-                tr = Cp[0, 0] + Cp[1, 1] + Cp[2, 2]
-                for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
-                    weight = w[a][0] * w[b][1] * w[c][2] * vj
-                    gj[base + ti.Vector([a, b, c])] += ti.Vector([weight * tr, weight, 0.0, 0.0])
-        for p in range(n):
-            if mat[p] == FLUID:
-                base, _fx, w = _weights(x[p], origin, inv_dx)
-                s = 0.0
-                ws = 0.0
-                for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
-                    node = gj[base + ti.Vector([a, b, c])]
-                    weight = w[a][0] * w[b][1] * w[c][2]
-                    if node[1] > 0.0:
-                        s += weight * node[0] / node[1]
-                        ws += weight
-                Cp = C[p]
-                I3 = ti.Matrix.identity(ti.f32, 3)
-                tr = Cp[0, 0] + Cp[1, 1] + Cp[2, 2]
-                tr_bar = s / ti.max(ws, 1e-12)
-                # the next step's F <- (I + dt C) F then gives J (I + dt C_bar) (with this step's
-                # dt); C itself, and so the APIC transfer, is left as it is (changing its trace
-                # changed the affine kinetic energy: a column at rest began to circulate)
-                d_own = (I3 + dt * Cp).determinant()
-                d_bar = (I3 + dt * (Cp + I3 * ((tr_bar - tr) / 3.0))).determinant()
-                J = F[p].determinant()
-                if d_own > 1e-6 and d_bar > 1e-6:
-                    J = J * d_bar / d_own
-                F[p] = I3 * ti.pow(ti.max(J, 1e-6), 1.0 / 3.0)
     return S._read_reductions()
 
 
-#: J-bar is off by default: it removes the locking (a block of 0.8 x the water's density floats
-#: at 0.77 of its height with it, 0.72 without, at 4 cells a block height) but a column of water
-#: at rest then circulates (largest displacement 2.2 cm after 0.5 s at 8 cells across, 3.7 mm
-#: without), so it stays an option (``LiquidStep(solver, jbar=True)``) until that is understood.
-JBAR_DEFAULT = False
+#: J-bar is on by default for the liquids it helps (module docstring, 4): the viscous ones, grid
+#: Reynolds number rho sqrt(JBAR_G0 dx) dx / mu at most JBAR_RE. Measured (column of liquid at
+#: rest, rho 1400, 8 cells across, dx 5 mm, largest displacement after 0.3 s with J-bar /
+#: without): mu 10 Pa s (Re 0.16) 1.40 / 1.17 mm, 5 (0.31) 2.57 / 1.86 mm, 1 (1.6) 7.4 mm,
+#: 0.1 12.8 / 3.4 mm; mu 5 at dx 3.3 mm (Re 0.17) 2.24 / 1.85 mm. Water (Re about 1000) with
+#: J-bar: 25 mm after 0.5 s, a steady circulation at 5 cm/s (3.7 mm without).
+JBAR_DEFAULT = True
+JBAR_RE = 0.2
+JBAR_G0 = 9.81  #: m/s^2, the velocity scale sqrt(g0 dx) of the grid Reynolds number
+
+
+def jbar_wanted(solver) -> bool:
+    """Whether any particle of the solver's scene is a liquid J-bar would act on (its viscosity
+    and density against JBAR_RE on this grid): only then is the pass compiled into the step."""
+    import numpy as np
+
+    mu = solver.extra.to_numpy()[:, EX_VISCOSITY].astype(np.float64)
+    rho = solver.prm.to_numpy()[:, S.PRM_RHO].astype(np.float64)
+    dx = float(solver.geo.to_numpy()[S.GEO_DX])
+    return bool(np.any((mu > 0.0) & (rho * np.sqrt(JBAR_G0 * dx) * dx <= JBAR_RE * mu)))
 
 
 class LiquidStep:
     """The arrays of the liquid step for one MPMSolver, and its launch. ``two_field``: the scene
-    has the liquid and another material (else only J-bar runs, on the solver's grid)."""
+    has the liquid and another material (else only J-bar runs, on the solver's grid). ``jbar``:
+    the J-bar pass (default: when a liquid of the scene is viscous enough, see JBAR_RE)."""
 
-    def __init__(self, solver, two_field: bool | None = None, jbar: bool = JBAR_DEFAULT):
+    def __init__(self, solver, two_field: bool | None = None, jbar: bool | None = None):
         s = solver
         self.s = s
         mats = set(s.materials)
         if two_field is None:
             two_field = FLUID in mats and len(mats - {FLUID}) > 0
         self.two_field = bool(two_field)
+        if jbar is None:
+            jbar = JBAR_DEFAULT and FLUID in mats and jbar_wanted(s)
         self.jbar = bool(jbar)
         f32 = ti.f32
         shape = s.shape if self.two_field else (1, 1, 1)
@@ -576,6 +680,10 @@ class LiquidStep:
         self.r_b = ti.Vector.ndarray(3, f32, nb)
         self.r_dv = ti.Vector.ndarray(3, f32, nb)
         self.gmu_f = ti.ndarray(f32, shape if (self.two_field and s.per_particle_friction) else (1, 1, 1))
+        # J-bar: each liquid particle's own J, the J the pass set, and the grid of the two means
+        self.jown = ti.ndarray(f32, s.n if self.jbar else 1)
+        self.jset = ti.ndarray(f32, s.n if self.jbar else 1)
+        self.gj = ti.Vector.ndarray(2, f32, s.shape if self.jbar else (1, 1, 1))
         for a in (
             self.grid_f,
             self.gvisc,
@@ -587,11 +695,14 @@ class LiquidStep:
             self.r_A,
             self.r_b,
             self.r_dv,
+            self.jown,
+            self.gj,
         ):
             a.fill(0)
+        self.jset.fill(-1.0)  # no J set yet: the first pass starts each particle's J from det F
         self.A = ti.Matrix.ndarray(3, 3, f32, s.n)
         self.P4 = ti.Vector.ndarray(4, f32, s.n)
-        cfg = s.cfg | (CFG_SERIAL if s.serial_scatter else 0)
+        cfg = s.cfg | (CFG_SERIAL if s.serial_scatter else 0) | (S.CFG_ONE_THREAD if s.one_thread else 0)
         if self.two_field:
             cfg |= CFG_TWO_FIELD
         if self.jbar:
@@ -605,7 +716,7 @@ class LiquidStep:
             s.x, s.v, s.C, s.F, s.q, s.rq, s.vol0, s.extra, s.fric, s.prm, s.mat, s.pin, s.acc, s.imp,
             self.A, self.P4, s.grid, s.gpin, s.gmu, s.geo, s.body, s.b_m, s.b_mx, s.b_mv, s.b_L, s.b_I,
             s.b_pin, s.b_c, s.b_V, s.b_W, self.grid_f, self.gmu_f, self.gvisc, self.gvo,
-            self.grig, self.gbid, self.r_m, self.r_A, self.r_b, self.r_dv,
+            self.grig, self.gbid, self.r_m, self.r_A, self.r_b, self.r_dv, self.jown, self.jset, self.gj,
             s.n, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0, self.cfg,
         ]  # fmt: skip
 
@@ -619,7 +730,7 @@ class LiquidStep:
         l0, l1, l2, h0, h1, h2 = box
         nb_rigid = s.n_bodies if (has_rigid and s.has_rigid) else 0
         vals = {
-            41: int(bool(has_impulse)), 42: nb_rigid, 43: dt, 44: g[0], 45: g[1], 46: g[2],
-            47: l0, 48: l1, 49: l2, 50: h0, 51: h1, 52: h2, 53: has_accel, 54: has_pin,
+            44: int(bool(has_impulse)), 45: nb_rigid, 46: dt, 47: g[0], 48: g[1], 49: g[2],
+            50: l0, 51: l1, 52: l2, 53: h0, 54: h1, 55: h2, 56: has_accel, 57: has_pin,
         }  # fmt: skip
         return self._launch.launch(vals)

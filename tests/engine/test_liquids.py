@@ -166,16 +166,60 @@ def test_hydrostatic_column_pressure():
 
 
 def test_stokes_settling_velocity():
-    """A ball of twice the density of a honey-like liquid (10 Pa s, Re about 0.02) settles at
-    Stokes' velocity with the duct's wall retardation within 60 % at R = 2 cells (measured 52 %;
-    32 % at R = 3 cells, first-order convergence: `bench accuracy --cases settling_stokes`)."""
+    """A ball of twice the density of a honey-like liquid (10 Pa s, Re about 0.03) settles at
+    Stokes' velocity with the duct's wall retardation within 45 % at R = 2 cells (measured over
+    0.16 s: 34 % with J-bar, 53 % without; over the bench's 0.25 s, 36 % at R = 2 cells and 16 %
+    at R = 3: `bench accuracy --cases settling_stokes`).
+    J-bar is on for this liquid (grid Reynolds number 0.16)."""
     boxes, cfg, spacing = A._stokes_layout(26)
     b = build(boxes, cfg, spacing)
     try:
         err, r = A.stokes_error(b, 10.0, A.BASE_CFL, duration=0.16)
+        jbar = b.sim.solver.liquid.jbar
     finally:
         b.close()
+    assert jbar
     assert r.finite
     assert r.detail["reynolds"] < 0.5, r.detail
     assert r.detail["velocity_m_s"] > 0.0, r.detail
-    assert err < 0.6, r.detail
+    assert err < 0.45, r.detail
+
+
+def test_viscous_liquid_with_jbar_stays_at_rest():
+    """J-bar takes away the particles' own pressure against disorder at the scale of a cell;
+    in a viscous liquid that must not set the liquid moving. The settling layout with a ball of
+    the honey's own density, 0.16 s from rest at its hydrostatic compression: measured largest
+    displacement of the liquid 0.77 mm and largest speed 6.3 mm/s at the end (0.68 mm and
+    5.6 mm/s without J-bar; water with J-bar circulated at 5 cm/s)."""
+    boxes, cfg, spacing = A._stokes_layout(26)
+    b = build(boxes, cfg, spacing)
+    try:
+        ball = b.particles.object == 1
+        f = A._with_rho(b.fields, ball, A.STK_RHO_W)
+        ctrl = A._static(b, 10.0, f)
+        F0 = A._hydrostatic_F(b, ctrl, A.STK_DEPTH, rho=A.STK_RHO_W)
+        x0 = b.particles.x.astype(np.float64)
+        r = run(b, 0.16, 50.0, controller=ctrl, fields=f, F0=F0)
+        v = np.linalg.norm(b.sim.velocities().astype(np.float64), axis=1)
+        jbar = b.sim.solver.liquid.jbar
+    finally:
+        b.close()
+    assert jbar and r.finite
+    d = np.linalg.norm(r.positions[-1].astype(np.float64) - x0, axis=1)
+    assert float(np.max(d[~ball])) < 0.0015, float(np.max(d[~ball]))
+    assert float(np.max(v[~ball])) < 0.012, float(np.max(v[~ball]))
+
+
+def test_jbar_only_for_viscous_liquids():
+    """J-bar acts on a liquid of grid Reynolds number rho sqrt(g dx) dx / mu at most JBAR_RE:
+    the honey of the settling case (0.16), not water (about 1000), whose particles keep their
+    own J."""
+    from engine.mpm.liquid import jbar_wanted
+
+    for layout, grid, want in ((A._stokes_layout, 26, True), (A._sink_layout, 18, False)):
+        boxes, cfg, spacing = layout(grid)
+        b = build(boxes, cfg, spacing)
+        try:
+            assert jbar_wanted(b.sim.solver) is want, layout.__name__
+        finally:
+            b.close()
