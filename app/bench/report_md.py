@@ -542,7 +542,7 @@ HANDLED = {
     "accuracy": {"rows", "bound_price", "references", "layouts"},
     "liquids": {"rows", "bound_price", "references", "layouts"},
     "stability": {"rows"},
-    "speed": {"rows", "scaling"},
+    "speed": {"rows", "scaling", "threads"},
     "fill": {"rows_triangles", "rows_particles"},
 }
 
