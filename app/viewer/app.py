@@ -598,6 +598,9 @@ class ViewerApp:
             return
         self.edit_at = time.monotonic()
         asked = time.time()
+        pressed = self.tl.action_pressed_at() if hasattr(self, "tl") else None
+        if pressed is not None:
+            asked = min(asked, pressed)
         if not st.sim_job.running:
             try:
                 self._start_sim(asked)

@@ -93,6 +93,7 @@ class TimelinePanel:
         self.actions_run: list[str] = []  # every hotkey action run (for tests and the status)
         self.action_at = 0.0  # when the last one arrived (monotonic s)
         self.user_seek_t = 0.0  # when the user last moved the playhead by a key (time.time())
+        self._action = threading.local()  # .t: when the shortcut this thread runs was pressed
 
         self.panel = gui.add_panel()
         with self.panel.add_tab("Timeline", viser.Icon.TIMELINE):
@@ -280,11 +281,20 @@ class TimelinePanel:
             return
         self.actions_run.append(action)
         self.action_at = time.monotonic()
+        pressed = time.time()
         if action in ("prev", "next", "home", "end"):
-            self.user_seek_t = (
-                time.time()
-            )  # the user moved the playhead: a running re-simulation stops pulling it
-        self.app._guard(fn)()
+            self.user_seek_t = pressed  # the user moved the playhead: a re-simulation stops pulling it
+        self._action.t = pressed
+        try:
+            self.app._guard(fn)()
+        finally:
+            self._action.t = None
+
+    def action_pressed_at(self) -> float | None:
+        """When the shortcut that the calling thread is running was pressed (time.time()), or
+        None outside a shortcut: an edit made by a key counts from the key, so that a playhead
+        key pressed after it always wins over the re-simulation it starts."""
+        return getattr(self._action, "t", None)
 
     def key_at_playhead(self) -> None:
         """K: a keyframe for the selected target at the playhead: the form's keyframe when it

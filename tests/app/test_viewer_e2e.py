@@ -492,7 +492,14 @@ def test_viewer_end_to_end(tmp_path):
             wait_until(lambda: app.frame_slider.value == nf - 1, WAIT, "End")
             key_edit(["Control+v"], "paste at the last frame")
             page.keyboard.press("ArrowLeft")
-            wait_until(lambda: app.frame_slider.value == nf - 2, WAIT, "frame nf-2")
+            wait_until(
+                lambda: app.frame_slider.value == nf - 2,
+                WAIT,
+                lambda: (
+                    f"frame nf-2 (at {app.frame_slider.value}; keys {app.tl.actions_run[-4:]}; "
+                    f"follow from {app._follow_from:.3f}, last seek key {app.tl.user_seek_t:.3f})"
+                ),
+            )
             key_edit(["Control+d"], "duplicate")
             key_edit(["Delete"], "Delete")
             assert len(studio.keyframes) == 6 and len(set(states)) == 5
