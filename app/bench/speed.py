@@ -293,6 +293,28 @@ class _LaunchCounter:
             setattr(obj, name, fn)
 
 
+def _steps(sim, ctrl, k: int, t: float, label: str) -> float:
+    """k steps from time t with the rollout's per-step calls (controller.begin_step, control,
+    sim.max_dt, control again when the CFL dt is shorter, sim.step, controller.commit,
+    sim.finite), dt = min(CFL dt, 1.5 x the last dt, 1/240 s); returns the time reached."""
+    prev = None
+    for _ in range(k):
+        ctrl.begin_step(t, sim)
+        dt = 1.0 / 240.0 if prev is None else min(1.0 / 240.0, prev * 1.5)
+        c = ctrl.control(t, dt)
+        dt_cfl = sim.max_dt(c)
+        if dt_cfl < dt:
+            dt = dt_cfl
+            c = ctrl.control(t, dt)
+        sim.step(c, dt)
+        ctrl.commit(t, dt)
+        if not sim.finite():
+            raise RuntimeError(f"{label} scene diverged in the speed sweep")
+        t += dt
+        prev = dt
+    return t
+
+
 def scaling(kind: str, n: int, grid: int, work: float) -> dict:
     """Time per step of one scene at about n particles, in this process: the rollout's per-step
     calls (controller.begin_step, control, sim.max_dt, control again when the CFL dt is shorter,
@@ -321,22 +343,7 @@ def scaling(kind: str, n: int, grid: int, work: float) -> dict:
         return StaticController(b.particles, b.fields, b.scene)
 
     def run_steps(ctrl, k: int, t: float) -> float:
-        prev = None
-        for _ in range(k):
-            ctrl.begin_step(t, sim)
-            dt = 1.0 / 240.0 if prev is None else min(1.0 / 240.0, prev * 1.5)
-            c = ctrl.control(t, dt)
-            dt_cfl = sim.max_dt(c)
-            if dt_cfl < dt:
-                dt = dt_cfl
-                c = ctrl.control(t, dt)
-            sim.step(c, dt)
-            ctrl.commit(t, dt)
-            if not sim.finite():
-                raise RuntimeError(f"{kind} scene diverged in the speed sweep")
-            t += dt
-            prev = dt
-        return t
+        return _steps(sim, ctrl, k, t, kind)
 
     steps = max(SCALING_MIN_STEPS, int(work / n))
     ctrl = controller()
@@ -396,16 +403,8 @@ def threads_ab(n: int, grid: int, work: float, rounds: int = SCALING_ROUNDS + 1)
 
     def run(mode: str, k: int) -> None:
         b, ctrl, tt = built[mode]
-        sim, t = b.sim, tt[0]
-        for _ in range(k):
-            dt = 1.0 / 240.0
-            c = ctrl.control(t, dt)
-            dt = min(dt, sim.max_dt(c))
-            c = ctrl.control(t, dt)
-            sim.step(c, dt)
-            t += dt
-        sim.positions()
-        tt[0] = t
+        tt[0] = _steps(b.sim, ctrl, k, tt[0], "block")
+        b.sim.positions()
 
     n_p = built["1"][0].particles.n
     steps = max(SCALING_MIN_STEPS, int(work / n_p))
