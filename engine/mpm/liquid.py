@@ -138,7 +138,7 @@ def _scatter_old(p, base, fx, w, v: ti.template(), C: ti.template(), mass, gvo: 
 
 @ti.func
 def _mass_diff(grid: ti.template(), grid_f: ti.template(), I, lo, hi):
-    """m_liquid - m_solid at node I, 0 outside the active box [lo, hi) (stale there). I is first
+    """m_liquid - m_solid at node I, 0 outside the active box [lo, hi). I is first
     brought back inside the domain's walls (nodes PAD .. shape - 1 - PAD): a slip wall is a
     mirror, so the mass gradient has no component across it (the empty padding beyond a wall
     would tilt the normals of every node along it)."""
@@ -216,6 +216,44 @@ def _rigid_P(nrm, dv0, mf, mu, dx, dt, inside):
 
 
 @ti.func
+def _block_nodes(bi, bj, bk, shape):
+    """First node and end (exclusive) of block (bi, bj, bk) on a grid of `shape` nodes."""
+    o = ti.Vector([bi, bj, bk]) << S.BLOCK_SHIFT
+    return o, ti.min(o + S.BLOCK, shape)
+
+
+@ti.func
+def _rigid_node(
+    grid: ti.template(),
+    grid_f: ti.template(),
+    gvisc: ti.template(),
+    grig: ti.template(),
+    gbid: ti.template(),
+    r_A: ti.template(),
+    r_b: ti.template(),
+    I,
+    lo,
+    hi,
+    dx,
+    dt,
+):
+    """Node I's share of its rigid body's exchange (_rigid_response)."""
+    ns = grid[I]
+    nf = grid_f[I]
+    ms = ns[3]
+    mf = nf[3]
+    if ms > 0.0 and mf > 0.0:
+        rb = _rigid_body_of(grig, gbid, I, ms)
+        if rb >= 0:
+            nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
+            if nrm.dot(nrm) > 0.5:
+                dv = ti.Vector([nf[0], nf[1], nf[2]]) / mf - ti.Vector([ns[0], ns[1], ns[2]]) / ms
+                P = _rigid_P(nrm, dv, mf, gvisc[I] / mf, dx, dt, ms > mf * INSIDE_RATIO)
+                r_A[rb] += mf * P
+                r_b[rb] += mf * (P @ dv)
+
+
+@ti.func
 def _rigid_response(
     grid: ti.template(),
     grid_f: ti.template(),
@@ -226,13 +264,10 @@ def _rigid_response(
     r_A: ti.template(),
     r_b: ti.template(),
     r_dv: ti.template(),
+    gblk: ti.template(),
     nb,
-    l0,
-    l1,
-    l2,
-    h0,
-    h1,
-    h2,
+    lo,
+    hi,
     dx,
     dt,
     cfg: ti.template(),
@@ -241,8 +276,7 @@ def _rigid_response(
     all its nodes make together (module docstring, 2b): M dV = sum_i m_i P_i (dv_i - dV), dv_i the
     liquid's velocity relative to the body at node i, i.e. (M I + sum m_i P_i) dV = sum m_i P_i dv_i
     (an implicit solve: the liquid meets the body's velocity after the exchange)."""
-    lo = ti.Vector([l0, l1, l2])
-    hi = ti.Vector([h0, h1, h2])
+    shape = ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]])
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
     for b in range(nb):
@@ -250,21 +284,14 @@ def _rigid_response(
         r_b[b] = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
-    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        I = ti.Vector([i, j, k])
-        ns = grid[I]
-        nf = grid_f[I]
-        ms = ns[3]
-        mf = nf[3]
-        if ms > 0.0 and mf > 0.0:
-            rb = _rigid_body_of(grig, gbid, I, ms)
-            if rb >= 0:
-                nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
-                if nrm.dot(nrm) > 0.5:
-                    dv = ti.Vector([nf[0], nf[1], nf[2]]) / mf - ti.Vector([ns[0], ns[1], ns[2]]) / ms
-                    P = _rigid_P(nrm, dv, mf, gvisc[I] / mf, dx, dt, ms > mf * INSIDE_RATIO)
-                    r_A[rb] += mf * P
-                    r_b[rb] += mf * (P @ dv)
+    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+        if gblk[bi, bj, bk]:
+            o, e = _block_nodes(bi, bj, bk, shape)
+            for i in range(o[0], e[0]):
+                for j in range(o[1], e[1]):
+                    for k in range(o[2], e[2]):
+                        I = ti.Vector([i, j, k])
+                        _rigid_node(grid, grid_f, gvisc, grig, gbid, r_A, r_b, I, lo, hi, dx, dt)
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
     for b in range(nb):
@@ -275,6 +302,58 @@ def _rigid_response(
 
 
 @ti.func
+def _contact_node(
+    grid: ti.template(),
+    grid_f: ti.template(),
+    gvisc: ti.template(),
+    grig: ti.template(),
+    gbid: ti.template(),
+    r_dv: ti.template(),
+    I,
+    lo,
+    hi,
+    has_rigid,
+    dx,
+    dt,
+    cfg: ti.template(),
+):
+    """Contact of the two fields at node I (_contact)."""
+    ns = grid[I]
+    nf = grid_f[I]
+    ms = ns[3]
+    mf = nf[3]
+    if ms > 0.0 and mf > 0.0:
+        nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
+        if nrm.dot(nrm) > 0.5:
+            vs = ti.Vector([ns[0], ns[1], ns[2]]) / ms
+            vf = ti.Vector([nf[0], nf[1], nf[2]]) / mf
+            dv = vf - vs
+            mu = gvisc[I] / mf
+            inside = ms > mf * INSIDE_RATIO  # a node inside the solid: liquid there moves with it
+            rb = -1
+            if ti.static(cfg & (1 << RIGID)):
+                if has_rigid:
+                    rb = _rigid_body_of(grig, gbid, I, ms)
+            imp = ti.Vector([0.0, 0.0, 0.0])  # impulse on the liquid (the solid gets -imp)
+            if rb >= 0:
+                # a rigid body's node: the liquid meets the velocity of the whole body after
+                # the exchange (u + dV), whatever the node's share of its mass (2b)
+                P = _rigid_P(nrm, dv, mf, mu, dx, dt, inside)
+                imp = -mf * (P @ (dv - r_dv[rb]))
+            else:
+                vn = dv.dot(nrm)
+                mr = ms * mf / (ms + mf)
+                if vn < 0.0:
+                    imp -= mr * vn * nrm
+                frac = ti.min(1.0, 2.0 * mu * dx * dt / mr)
+                if inside:
+                    frac = 1.0
+                imp -= frac * mr * (dv - vn * nrm)
+            grid_f[I] = ti.Vector([nf[0] + imp[0], nf[1] + imp[1], nf[2] + imp[2], mf])
+            grid[I] = ti.Vector([ns[0] - imp[0], ns[1] - imp[1], ns[2] - imp[2], ms])
+
+
+@ti.func
 def _contact(
     grid: ti.template(),
     grid_f: ti.template(),
@@ -282,57 +361,73 @@ def _contact(
     grig: ti.template(),
     gbid: ti.template(),
     r_dv: ti.template(),
+    gblk: ti.template(),
     has_rigid,
-    l0,
-    l1,
-    l2,
-    h0,
-    h1,
-    h2,
+    lo,
+    hi,
     dx,
     dt,
     cfg: ti.template(),
 ):
-    """Contact of the two fields on the momenta (see the module docstring, 2)."""
-    lo = ti.Vector([l0, l1, l2])
-    hi = ti.Vector([h0, h1, h2])
+    """Contact of the two fields on the momenta (see the module docstring, 2), on the marked
+    blocks."""
+    shape = ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]])
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
-    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        I = ti.Vector([i, j, k])
-        ns = grid[I]
-        nf = grid_f[I]
-        ms = ns[3]
-        mf = nf[3]
-        if ms > 0.0 and mf > 0.0:
-            nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
-            if nrm.dot(nrm) > 0.5:
-                vs = ti.Vector([ns[0], ns[1], ns[2]]) / ms
-                vf = ti.Vector([nf[0], nf[1], nf[2]]) / mf
-                dv = vf - vs
-                mu = gvisc[I] / mf
-                inside = ms > mf * INSIDE_RATIO  # a node inside the solid: liquid there moves with it
-                rb = -1
-                if ti.static(cfg & (1 << RIGID)):
-                    if has_rigid:
-                        rb = _rigid_body_of(grig, gbid, I, ms)
-                imp = ti.Vector([0.0, 0.0, 0.0])  # impulse on the liquid (the solid gets -imp)
-                if rb >= 0:
-                    # a rigid body's node: the liquid meets the velocity of the whole body after
-                    # the exchange (u + dV), whatever the node's share of its mass (2b)
-                    P = _rigid_P(nrm, dv, mf, mu, dx, dt, inside)
-                    imp = -mf * (P @ (dv - r_dv[rb]))
-                else:
-                    vn = dv.dot(nrm)
-                    mr = ms * mf / (ms + mf)
-                    if vn < 0.0:
-                        imp -= mr * vn * nrm
-                    frac = ti.min(1.0, 2.0 * mu * dx * dt / mr)
-                    if inside:
-                        frac = 1.0
-                    imp -= frac * mr * (dv - vn * nrm)
-                grid_f[I] = ti.Vector([nf[0] + imp[0], nf[1] + imp[1], nf[2] + imp[2], mf])
-                grid[I] = ti.Vector([ns[0] - imp[0], ns[1] - imp[1], ns[2] - imp[2], ms])
+    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+        if gblk[bi, bj, bk]:
+            o, e = _block_nodes(bi, bj, bk, shape)
+            for i in range(o[0], e[0]):
+                for j in range(o[1], e[1]):
+                    for k in range(o[2], e[2]):
+                        I = ti.Vector([i, j, k])
+                        _contact_node(
+                            grid, grid_f, gvisc, grig, gbid, r_dv, I, lo, hi, has_rigid, dx, dt, cfg
+                        )  # fmt: skip
+
+
+@ti.func
+def _flip_node(gl: ti.template(), gvo: ti.template(), I):
+    """The liquid's transferred velocity at node I from the momentum it brought (step, 3)."""
+    mf = gl[I][3]
+    vo = ti.Vector([0.0, 0.0, 0.0])
+    if mf > 0.0:
+        vo = gvo[I] / mf
+    gvo[I] = vo
+
+
+@ti.func
+def _clear_node(
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    grid_f: ti.template(),
+    gvisc: ti.template(),
+    gvo: ti.template(),
+    gmu_f: ti.template(),
+    grig: ti.template(),
+    gbid: ti.template(),
+    gj: ti.template(),
+    I,
+    cfg: ti.template(),
+):
+    """Zero node I of every grid array the step uses."""
+    grid[I] = ti.Vector([0.0, 0.0, 0.0, 0.0])
+    gpin[I] = 0
+    if ti.static(cfg & S.CFG_PP_FRICTION):
+        gmu[I] = 0.0
+    if ti.static(cfg & CFG_TWO_FIELD):
+        grid_f[I] = ti.Vector([0.0, 0.0, 0.0, 0.0])
+        gvisc[I] = 0.0
+        if ti.static(FLIP > 0.0):
+            gvo[I] = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(cfg & S.CFG_PP_FRICTION):
+            gmu_f[I] = 0.0
+        if ti.static(cfg & (1 << RIGID)):
+            grig[I] = 0.0
+            gbid[I] = 0
+    if ti.static(cfg & CFG_JBAR):
+        gj[I] = ti.Vector([0.0, 0.0])
 
 
 @ti.func
@@ -361,12 +456,6 @@ def _jbar(
     origin,
     dx,
     inv_dx,
-    l0,
-    l1,
-    l2,
-    h0,
-    h1,
-    h2,
     cfg: ti.template(),
 ):
     """J-bar of the viscous liquid particles (module docstring, 4), before the constitutive
@@ -375,11 +464,7 @@ def _jbar(
     particles), and F is set so that the constitutive update's F <- (I + dt C) F gives that J.
     A particle whose det F is not the J this pass left there (the start, a state set from
     outside, a material switched to fluid) starts its jown from det F."""
-    I3 = ti.Matrix.identity(ti.f32, 3)
-    if ti.static(cfg & S.CFG_ONE_THREAD):
-        ti.loop_config(serialize=True)
-    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        gj[i, j, k] = ti.Vector([0.0, 0.0])
+    I3 = ti.Matrix.identity(ti.f32, 3)  # gj is zero here: the step clears its blocks at its end
     if ti.static(cfg & (CFG_SERIAL | S.CFG_ONE_THREAD)):
         ti.loop_config(serialize=True)
     for p in range(n):
@@ -462,6 +547,7 @@ def liquid_step(
     jown: nd,
     jset: nd,
     gj: nd,
+    gblk: nd,
     n: ti.i32,
     has_imp: ti.i32,
     nb_rigid: ti.i32,
@@ -479,25 +565,16 @@ def liquid_step(
     has_pin: ti.i32,
     cfg: ti.template(),
 ) -> ti.types.vector(8, ti.f32):
-    """One step of a scene with a liquid (module docstring); returns the solver's reductions."""
+    """One step of a scene with a liquid (module docstring); returns the solver's reductions.
+    Every grid array is zero at the start: P2G marks the blocks its particles touch (gblk), the
+    node passes visit the marked blocks, and the step clears them at its end."""
     origin = S._origin(geo)
     dx = geo[S.GEO_DX]
     inv_dx = geo[S.GEO_INV_DX]
     ground_g = geo[S.GEO_GROUND]
-    S._clear_grid(grid, gpin, gmu, l0, l1, l2, h0, h1, h2, has_pin, cfg)
-    if ti.static(cfg & CFG_TWO_FIELD):
-        if ti.static(cfg & S.CFG_ONE_THREAD):
-            ti.loop_config(serialize=True)
-        for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-            grid_f[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
-            gvisc[i, j, k] = 0.0
-            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
-                gvo[i, j, k] = ti.Vector([0.0, 0.0, 0.0])
-            if ti.static(cfg & S.CFG_PP_FRICTION):
-                gmu_f[i, j, k] = 0.0
-            if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
-                grig[i, j, k] = 0.0
-                gbid[i, j, k] = 0
+    lo = ti.Vector([l0, l1, l2])
+    hi = ti.Vector([h0, h1, h2])
+    shape = ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]])
     has_rigid = 0
     if nb_rigid > 0:
         has_rigid = 1
@@ -507,10 +584,7 @@ def liquid_step(
         for b in range(nb_rigid):
             r_m[b] = 0.0
     if ti.static(cfg & CFG_JBAR):
-        _jbar(
-            x, C, F, vol0, extra, prm, mat, jown, jset, gj, n, dt, origin, dx, inv_dx, l0, l1, l2, h0, h1, h2,
-            cfg,
-        )  # fmt: skip
+        _jbar(x, C, F, vol0, extra, prm, mat, jown, jset, gj, n, dt, origin, dx, inv_dx, cfg)
     # P2G: constitutive update in parallel, then the scatter, each particle to its own field
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
@@ -530,12 +604,12 @@ def liquid_step(
         fl = False
         if ti.static(cfg & CFG_TWO_FIELD):
             fl = mat[p] == FLUID
+        base, fxp, w = _weights(x[p], origin, inv_dx)
         if fl:
             S._scatter(
                 p, x[p], A[p], mv, pv[3], fric, pin, grid_f, gpin, gmu_f, origin, dx, inv_dx, ground_g,
                 has_pin, cfg,
             )  # fmt: skip
-            base, fxp, w = _weights(x[p], origin, inv_dx)
             mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
             for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
                 gvisc[base + ti.Vector([a, b, c])] += w[a][0] * w[b][1] * w[c][2] * mvisc
@@ -549,29 +623,32 @@ def liquid_step(
             if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
                 if has_rigid and mat[p] == RIGID:
                     _scatter_rigid(p, x[p], pv[3], body, grig, gbid, r_m, origin, inv_dx)
+        S._mark_blocks(gblk, base)
     gl = ti.static(grid_f if cfg & CFG_TWO_FIELD else grid)
     if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
         # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
         # the FLIP increment is measured from it
         if ti.static(cfg & S.CFG_ONE_THREAD):
             ti.loop_config(serialize=True)
-        for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-            mf = gl[i, j, k][3]
-            vo = ti.Vector([0.0, 0.0, 0.0])
-            if mf > 0.0:
-                vo = gvo[i, j, k] / mf
-            gvo[i, j, k] = vo
+        for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+            if gblk[bi, bj, bk]:
+                o, e = _block_nodes(bi, bj, bk, shape)
+                for i in range(o[0], e[0]):
+                    for j in range(o[1], e[1]):
+                        for k in range(o[2], e[2]):
+                            _flip_node(gl, gvo, ti.Vector([i, j, k]))
     if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
         if has_rigid:
             _rigid_response(
-                grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, nb_rigid, l0, l1, l2, h0, h1, h2,
-                dx, dt, cfg,
+                grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, gblk, nb_rigid, lo, hi, dx, dt, cfg
             )  # fmt: skip
     if ti.static(cfg & CFG_TWO_FIELD):
-        _contact(grid, grid_f, gvisc, grig, gbid, r_dv, has_rigid, l0, l1, l2, h0, h1, h2, dx, dt, cfg)
-    S._grid_update(grid, gpin, gmu, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
+        _contact(grid, grid_f, gvisc, grig, gbid, r_dv, gblk, has_rigid, lo, hi, dx, dt, cfg)
+    S._grid_update_blocks(grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
     if ti.static(cfg & CFG_TWO_FIELD):
-        S._grid_update(grid_f, gpin, gmu_f, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
+        S._grid_update_blocks(
+            grid_f, gpin, gmu_f, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg
+        )  # fmt: skip
     # G2P, each particle from its own field
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
@@ -619,6 +696,18 @@ def liquid_step(
                 xp = S._clamp_x(xp + dt * move_v, geo)
                 x[p] = xp
             S._reduce(xp, S._speed2(new_v, new_C, dx), origin, inv_dx)
+    # every grid array back to zero on the blocks this step used, and their marks
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
+    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+        if gblk[bi, bj, bk]:
+            gblk[bi, bj, bk] = 0
+            o, e = _block_nodes(bi, bj, bk, shape)
+            for i in range(o[0], e[0]):
+                for j in range(o[1], e[1]):
+                    for k in range(o[2], e[2]):
+                        I = ti.Vector([i, j, k])
+                        _clear_node(grid, gpin, gmu, grid_f, gvisc, gvo, gmu_f, grig, gbid, gj, I, cfg)
     if ti.static(cfg & (1 << RIGID)):
         n_r = n * has_rigid
         S._rigid_sums(
@@ -717,6 +806,7 @@ class LiquidStep:
             self.A, self.P4, s.grid, s.gpin, s.gmu, s.geo, s.body, s.b_m, s.b_mx, s.b_mv, s.b_L, s.b_I,
             s.b_pin, s.b_c, s.b_V, s.b_W, self.grid_f, self.gmu_f, self.gvisc, self.gvo,
             self.grig, self.gbid, self.r_m, self.r_A, self.r_b, self.r_dv, self.jown, self.jset, self.gj,
+            s.gblk,
             s.n, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0, self.cfg,
         ]  # fmt: skip
 
@@ -730,7 +820,7 @@ class LiquidStep:
         l0, l1, l2, h0, h1, h2 = box
         nb_rigid = s.n_bodies if (has_rigid and s.has_rigid) else 0
         vals = {
-            44: int(bool(has_impulse)), 45: nb_rigid, 46: dt, 47: g[0], 48: g[1], 49: g[2],
-            50: l0, 51: l1, 52: l2, 53: h0, 54: h1, 55: h2, 56: has_accel, 57: has_pin,
+            45: int(bool(has_impulse)), 46: nb_rigid, 47: dt, 48: g[0], 49: g[1], 50: g[2],
+            51: l0, 52: l1, 53: l2, 54: h0, 55: h1, 56: h2, 57: has_accel, 58: has_pin,
         }  # fmt: skip
         return self._launch.launch(vals)
