@@ -941,8 +941,9 @@ class ViewerApp:
             sv.flush()
             self._streamed_now.add(f)
         self.stream_shown.append((f, time.monotonic()))
-        if self.tl.follow.value and not self.tl.playing and self.tl.user_seek_t < self._follow_from:
-            self.tl.seek(f)
+        with self.tl.seek_lock:  # a playhead key pressed now waits, then wins
+            if self.tl.follow.value and not self.tl.playing and self.tl.user_seek_t < self._follow_from:
+                self.tl.seek(f)
 
     def _update_rest_visibility(self) -> None:
         with self._frame_lock:

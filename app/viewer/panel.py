@@ -94,6 +94,9 @@ class TimelinePanel:
         self.action_at = 0.0  # when the last one arrived (monotonic s)
         self.user_seek_t = 0.0  # when the user last moved the playhead by a key (time.time())
         self._action = threading.local()  # .t: when the shortcut this thread runs was pressed
+        # held by a playhead key from setting user_seek_t to its seek, and by a re-simulation's
+        # frame while it decides to follow and seeks: one cannot come between the other's two
+        self.seek_lock = threading.RLock()
 
         self.panel = gui.add_panel()
         with self.panel.add_tab("Timeline", viser.Icon.TIMELINE):
@@ -282,11 +285,14 @@ class TimelinePanel:
         self.actions_run.append(action)
         self.action_at = time.monotonic()
         pressed = time.time()
-        if action in ("prev", "next", "home", "end"):
-            self.user_seek_t = pressed  # the user moved the playhead: a re-simulation stops pulling it
         self._action.t = pressed
         try:
-            self.app._guard(fn)()
+            if action in ("prev", "next", "home", "end"):
+                with self.seek_lock:  # the user moved the playhead: a re-simulation stops pulling it
+                    self.user_seek_t = pressed
+                    self.app._guard(fn)()
+            else:
+                self.app._guard(fn)()
         finally:
             self._action.t = None
 
