@@ -710,11 +710,12 @@ def liquid_step(
                         _clear_node(grid, gpin, gmu, grid_f, gvisc, gvo, gmu_f, grig, gbid, gj, I, cfg)
     if ti.static(cfg & (1 << RIGID)):
         n_r = n * has_rigid
+        serial = ti.static(bool(cfg & (CFG_SERIAL | S.CFG_ONE_THREAD)))  # as the main step's
         S._rigid_sums(
             x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
-            n_r, nb_rigid, has_pin, False,
+            n_r, nb_rigid, has_pin, serial,
         )  # fmt: skip
-        S._rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, False)
+        S._rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, serial)
     return S._read_reductions()
 
 

@@ -993,8 +993,11 @@ def _rigid_apply(
 
 
 @ti.kernel
-def upload_prm(E: nd, nu: nd, rho: nd, prm: nd, n: ti.i32):
-    """prm[p] = (E, nu, rho) from three (N,) float32 host arrays, in one launch."""
+def upload_prm(E: nd, nu: nd, rho: nd, prm: nd, n: ti.i32, one_thread: ti.template()):
+    """prm[p] = (E, nu, rho) from three (N,) float32 host arrays, in one launch (on the launching
+    thread in one-thread mode)."""
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
     for p in range(n):
         prm[p] = ti.Vector([E[p], nu[p], rho[p]])
 
@@ -1136,18 +1139,27 @@ def contacts(
     n: ti.i32,
     nb: ti.i32,
     z_touch: ti.f32,
+    one_thread: ti.template(),
 ):
     """Objects sharing a cell neighbourhood (within about two cells) touch; an object with a
-    particle below z_touch touches the ground."""
+    particle below z_touch touches the ground. one_thread: every loop on the launching thread."""
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
     for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
         cell_lo[i, j, k] = BIG
         cell_hi[i, j, k] = -1
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
     for a, b in ti.ndrange(nb, nb):
         touch[a, b] = 0
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
     for b in range(nb):
         b_ground[b] = 0
     origin = _origin(geo)
     inv_dx = geo[GEO_INV_DX]
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
     for p in range(n):
         c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
         o = body[p]
@@ -1155,6 +1167,8 @@ def contacts(
         ti.atomic_max(cell_hi[c], o)
         if x[p][2] < z_touch:
             b_ground[o] = 1
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
     for p in range(n):
         c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
         o = body[p]
@@ -1326,7 +1340,9 @@ class MPMSolver:
         """Upload E, nu, rho ((N,) float32, C-contiguous) as the per-particle values."""
         la = self._launch.get("prm")
         if la is None:
-            la = self._launch["prm"] = CachedLaunch(upload_prm, [E, nu, rho, self.prm, self.n])
+            la = self._launch["prm"] = CachedLaunch(
+                upload_prm, [E, nu, rho, self.prm, self.n, bool(self.one_thread)]
+            )
         la.launch({0: E, 1: nu, 2: rho})
 
     def substep(self, dt, g, box, has_accel, has_pin, has_rigid):
@@ -1353,7 +1369,7 @@ class MPMSolver:
             self._touch_np = np.zeros((nb, nb), np.int32)
             self._ground_np = np.zeros(nb, np.int32)
             args = [self.x, self.body, self.cell_lo, self.cell_hi, self._touch_np, self._ground_np, self.geo]
-            args += [0, 0, 0, 1, 1, 1, self.n, nb, 0.0]
+            args += [0, 0, 0, 1, 1, 1, self.n, nb, 0.0, bool(self.one_thread)]
             la = self._launch["contacts"] = CachedLaunch(contacts, args)
         l0, l1, l2, h0, h1, h2 = box
         la.launch({7: l0, 8: l1, 9: l2, 10: h0, 11: h1, 12: h2, 15: float(z_touch)})
