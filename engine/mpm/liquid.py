@@ -216,14 +216,33 @@ def _rigid_P(nrm, dv0, mf, mu, dx, dt, inside):
 
 
 @ti.func
-def _block_nodes(bi, bj, bk, shape):
-    """First node and end (exclusive) of block (bi, bj, bk) on a grid of `shape` nodes."""
-    o = ti.Vector([bi, bj, bk]) << S.BLOCK_SHIFT
-    return o, ti.min(o + S.BLOCK, shape)
+def _each_node(
+    gblk: ti.template(),
+    shape,
+    body: ti.template(),
+    args: ti.template(),
+    unmark: ti.template(),
+    cfg: ti.template(),
+):
+    """body(I, *args) at every node I of the blocks marked in gblk (on the launching thread in
+    one-thread mode); unmark: each block's mark is cleared as it is visited."""
+    if ti.static(cfg & S.CFG_ONE_THREAD):
+        ti.loop_config(serialize=True)
+    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
+        if gblk[bi, bj, bk]:
+            if ti.static(unmark):
+                gblk[bi, bj, bk] = 0
+            o = ti.Vector([bi, bj, bk]) << S.BLOCK_SHIFT
+            e = ti.min(o + S.BLOCK, shape)
+            for i in range(o[0], e[0]):
+                for j in range(o[1], e[1]):
+                    for k in range(o[2], e[2]):
+                        body(ti.Vector([i, j, k]), *args)
 
 
 @ti.func
 def _rigid_node(
+    I,
     grid: ti.template(),
     grid_f: ti.template(),
     gvisc: ti.template(),
@@ -231,7 +250,6 @@ def _rigid_node(
     gbid: ti.template(),
     r_A: ti.template(),
     r_b: ti.template(),
-    I,
     lo,
     hi,
     dx,
@@ -282,16 +300,9 @@ def _rigid_response(
     for b in range(nb):
         r_A[b] = ti.Matrix.zero(ti.f32, 3, 3)
         r_b[b] = ti.Vector([0.0, 0.0, 0.0])
-    if ti.static(cfg & S.CFG_ONE_THREAD):
-        ti.loop_config(serialize=True)
-    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
-        if gblk[bi, bj, bk]:
-            o, e = _block_nodes(bi, bj, bk, shape)
-            for i in range(o[0], e[0]):
-                for j in range(o[1], e[1]):
-                    for k in range(o[2], e[2]):
-                        I = ti.Vector([i, j, k])
-                        _rigid_node(grid, grid_f, gvisc, grig, gbid, r_A, r_b, I, lo, hi, dx, dt)
+    _each_node(
+        gblk, shape, _rigid_node, (grid, grid_f, gvisc, grig, gbid, r_A, r_b, lo, hi, dx, dt), False, cfg
+    )
     if ti.static(cfg & S.CFG_ONE_THREAD):
         ti.loop_config(serialize=True)
     for b in range(nb):
@@ -303,13 +314,13 @@ def _rigid_response(
 
 @ti.func
 def _contact_node(
+    I,
     grid: ti.template(),
     grid_f: ti.template(),
     gvisc: ti.template(),
     grig: ti.template(),
     gbid: ti.template(),
     r_dv: ti.template(),
-    I,
     lo,
     hi,
     has_rigid,
@@ -317,7 +328,7 @@ def _contact_node(
     dt,
     cfg: ti.template(),
 ):
-    """Contact of the two fields at node I (_contact)."""
+    """Contact of the two fields at node I, on the momenta (see the module docstring, 2)."""
     ns = grid[I]
     nf = grid_f[I]
     ms = ns[3]
@@ -354,40 +365,7 @@ def _contact_node(
 
 
 @ti.func
-def _contact(
-    grid: ti.template(),
-    grid_f: ti.template(),
-    gvisc: ti.template(),
-    grig: ti.template(),
-    gbid: ti.template(),
-    r_dv: ti.template(),
-    gblk: ti.template(),
-    has_rigid,
-    lo,
-    hi,
-    dx,
-    dt,
-    cfg: ti.template(),
-):
-    """Contact of the two fields on the momenta (see the module docstring, 2), on the marked
-    blocks."""
-    shape = ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]])
-    if ti.static(cfg & S.CFG_ONE_THREAD):
-        ti.loop_config(serialize=True)
-    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
-        if gblk[bi, bj, bk]:
-            o, e = _block_nodes(bi, bj, bk, shape)
-            for i in range(o[0], e[0]):
-                for j in range(o[1], e[1]):
-                    for k in range(o[2], e[2]):
-                        I = ti.Vector([i, j, k])
-                        _contact_node(
-                            grid, grid_f, gvisc, grig, gbid, r_dv, I, lo, hi, has_rigid, dx, dt, cfg
-                        )  # fmt: skip
-
-
-@ti.func
-def _flip_node(gl: ti.template(), gvo: ti.template(), I):
+def _flip_node(I, gl: ti.template(), gvo: ti.template()):
     """The liquid's transferred velocity at node I from the momentum it brought (step, 3)."""
     mf = gl[I][3]
     vo = ti.Vector([0.0, 0.0, 0.0])
@@ -398,6 +376,7 @@ def _flip_node(gl: ti.template(), gvo: ti.template(), I):
 
 @ti.func
 def _clear_node(
+    I,
     grid: ti.template(),
     gpin: ti.template(),
     gmu: ti.template(),
@@ -408,7 +387,6 @@ def _clear_node(
     grig: ti.template(),
     gbid: ti.template(),
     gj: ti.template(),
-    I,
     cfg: ti.template(),
 ):
     """Zero node I of every grid array the step uses."""
@@ -628,22 +606,22 @@ def liquid_step(
     if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
         # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
         # the FLIP increment is measured from it
-        if ti.static(cfg & S.CFG_ONE_THREAD):
-            ti.loop_config(serialize=True)
-        for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
-            if gblk[bi, bj, bk]:
-                o, e = _block_nodes(bi, bj, bk, shape)
-                for i in range(o[0], e[0]):
-                    for j in range(o[1], e[1]):
-                        for k in range(o[2], e[2]):
-                            _flip_node(gl, gvo, ti.Vector([i, j, k]))
+        _each_node(gblk, shape, _flip_node, (gl, gvo), False, cfg)
     if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
         if has_rigid:
             _rigid_response(
                 grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, gblk, nb_rigid, lo, hi, dx, dt, cfg
             )  # fmt: skip
     if ti.static(cfg & CFG_TWO_FIELD):
-        _contact(grid, grid_f, gvisc, grig, gbid, r_dv, gblk, has_rigid, lo, hi, dx, dt, cfg)
+        # the contact (module docstring, 2)
+        _each_node(
+            gblk,
+            shape,
+            _contact_node,
+            (grid, grid_f, gvisc, grig, gbid, r_dv, lo, hi, has_rigid, dx, dt, cfg),
+            False,
+            cfg,
+        )
     S._grid_update_blocks(grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
     if ti.static(cfg & CFG_TWO_FIELD):
         S._grid_update_blocks(
@@ -697,17 +675,9 @@ def liquid_step(
                 x[p] = xp
             S._reduce(xp, S._speed2(new_v, new_C, dx), origin, inv_dx)
     # every grid array back to zero on the blocks this step used, and their marks
-    if ti.static(cfg & S.CFG_ONE_THREAD):
-        ti.loop_config(serialize=True)
-    for bi, bj, bk in ti.ndrange(gblk.shape[0], gblk.shape[1], gblk.shape[2]):
-        if gblk[bi, bj, bk]:
-            gblk[bi, bj, bk] = 0
-            o, e = _block_nodes(bi, bj, bk, shape)
-            for i in range(o[0], e[0]):
-                for j in range(o[1], e[1]):
-                    for k in range(o[2], e[2]):
-                        I = ti.Vector([i, j, k])
-                        _clear_node(grid, gpin, gmu, grid_f, gvisc, gvo, gmu_f, grig, gbid, gj, I, cfg)
+    _each_node(
+        gblk, shape, _clear_node, (grid, gpin, gmu, grid_f, gvisc, gvo, gmu_f, grig, gbid, gj, cfg), True, cfg
+    )  # fmt: skip
     if ti.static(cfg & (1 << RIGID)):
         n_r = n * has_rigid
         serial = ti.static(bool(cfg & (CFG_SERIAL | S.CFG_ONE_THREAD)))  # as the main step's
