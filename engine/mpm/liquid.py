@@ -45,6 +45,22 @@ alone keeps the solver's own step):
    and dV the body's velocity change, (M I + sum m_i P_i) dV = sum m_i P_i dv_i, one 3x3 solve
    per body; the solid nodes get the opposite impulses, so the rigid projection then gives the
    body exactly M dV (and the torque of the impulses; the rotation is explicit).
+   2c. With the whole body as the partner, a node at the fringe of the body's B-spline support
+   (a few per cent of its mass, the rest liquid) stops the liquid there as a wall would: the
+   liquid is held off about a cell from the body, and the body meets the pressure over a larger
+   and deeper footprint. Measured: blocks of 0.3 / 0.5 / 0.8 of the water's density floated at
+   0.26 / 0.45 / 0.70 of their height on grid 16 and 0.29 / 0.45 / 0.69 on grid 32 (so not a
+   resolution error), with an empty column beside the block. So a rigid node takes part only
+   where the body and the liquid touch there (position-based contact detection, as in
+   multi-material MPM contact): the two fields' mass centroids at the node, c_r and c_l (each
+   particle's w m (x_p - x_i) scattered beside its mass), are no further apart along the normal
+   than two continua meeting at a flat interface, d0(q) for the body's mass share q, plus
+   GAP_TOL. With it: 0.26 / 0.52 / 0.82 on grid 16 and 0.33 / 0.52 / 0.78 on grid 32, and a
+   rigid ball settling in honey at R = 2 cells reaches 0.64 of the expected velocity (0.48
+   before; the elastic ball's 0.64). Elsewhere the partner is the node's own solid mass, and a
+   fringe node's reduced mass is small, so the premature contact costs little there; the same
+   test at every node let the water seep into elastic blocks (0.35 / 0.56 / 0.87 on grid 16,
+   against 0.32 / 0.49 / 0.76 without), so it acts at rigid nodes only.
 3. G2P from each particle's own field, APIC with a FLIP share for the liquid: v_p = v_grid(x_p)
    + FLIP (v_p - v_grid,old(x_p)), v_grid,old the velocity the particles brought (a second scatter
    of m (v + C (x_i - x_p)), without this step's forces); the particles move with the grid's
@@ -104,6 +120,18 @@ INSIDE_RATIO = 3.0
 #: A node is a rigid body's where that body's particles bring more than this share of the solid
 #: mass.
 RIGID_NODE = 0.5
+#: Contact at a rigid body's node only where the body and the liquid touch there (module
+#: docstring, 2c): d0(q), the separation in cells of the two mass centroids at a node where two
+#: continua meet at a flat interface, as a polynomial in t = sqrt(1 - |2 q - 1|), q one side's
+#: share of the node's mass (quadratic B-spline; fit error below 0.02 cells; 0.81 at q = 1/2,
+#: 1.46 at a node the interface barely reaches) ...
+D0_POLY = (1.30896, -3.26936, 3.41453, -2.09256, 1.45715)
+#: ... and the tolerance, in cells: half the spacing of particles two a cell along each axis
+#: (a lattice of particles touching a flat interface has its centroids 0.03-0.12 cells further
+#: apart than the continua). Measured on the floating rigid block (grid 16, 0.8 of the water's
+#: density): submerged fraction 0.909 / 0.837 / 0.788 at a tolerance of 0 / 0.15 / 0.3 (0.70
+#: without the test).
+GAP_TOL = 0.25
 CFG_SERIAL = S.CFG_SERIAL if hasattr(S, "CFG_SERIAL") else 1 << 9
 #: FLIP share of the liquid particles' velocity update (0: APIC alone); module docstring, 3.
 #: Measured (ball of 4 x the water's density, R = 2 cells, c_max 10): 0.296 s to sink 3.5 R with
@@ -167,13 +195,17 @@ def _scatter_rigid(
     origin,
     inv_dx,
 ):
-    """A rigid particle's mass on the rigid-mass grid, its body's id + 1 and its body's mass."""
-    base, _fx, w = _weights(xp, origin, inv_dx)
+    """A rigid particle's mass on the rigid-mass grid with its first moment about the node
+    (m, m (x_p - x_i) / dx), its body's id + 1 and its body's mass."""
+    base, fx, w = _weights(xp, origin, inv_dx)
     b = body[p]
     r_m[b] += mass
     for a, bb, c in ti.static(ti.ndrange(3, 3, 3)):
-        I = base + ti.Vector([a, bb, c])
-        grig[I] += w[a][0] * w[bb][1] * w[c][2] * mass
+        offset = ti.Vector([a, bb, c])
+        I = base + offset
+        wm = w[a][0] * w[bb][1] * w[c][2] * mass
+        d = fx - ti.cast(offset, ti.f32)
+        grig[I] += ti.Vector([wm, wm * d[0], wm * d[1], wm * d[2]])
         ti.atomic_max(gbid[I], b + 1)
 
 
@@ -181,7 +213,7 @@ def _scatter_rigid(
 def _rigid_body_of(grig: ti.template(), gbid: ti.template(), I, ms):
     """The rigid body whose node I is (its solid mass mostly that body's), else -1."""
     r = -1
-    if grig[I] > RIGID_NODE * ms:
+    if grig[I][0] > RIGID_NODE * ms:
         r = gbid[I] - 1
     return r
 
@@ -198,6 +230,21 @@ def _contact_normal(grid: ti.template(), grid_f: ti.template(), I, lo, hi, ms, m
     if gn > 1e-6 * (ms + mf):
         nrm = g / gn
     return nrm
+
+
+@ti.func
+def _touching(nrm, grig: ti.template(), gvisc: ti.template(), I, mf):
+    """Whether the rigid body and the liquid touch at node I: the separation of their mass
+    centroids there along the normal, (c_l - c_r).n in cells, is at most that of two continua
+    touching at a flat interface, d0(q), q the body's share of the node's mass, plus GAP_TOL."""
+    r = grig[I]
+    f = gvisc[I]
+    mr = r[0]
+    sep = (ti.Vector([f[1], f[2], f[3]]) / mf - ti.Vector([r[1], r[2], r[3]]) / mr).dot(nrm)
+    q = mr / (mr + mf)
+    t = ti.sqrt(ti.max(1.0 - ti.abs(2.0 * q - 1.0), 0.0))
+    d0 = (((D0_POLY[0] * t + D0_POLY[1]) * t + D0_POLY[2]) * t + D0_POLY[3]) * t + D0_POLY[4]
+    return sep <= d0 + GAP_TOL
 
 
 @ti.func
@@ -264,9 +311,9 @@ def _rigid_node(
         rb = _rigid_body_of(grig, gbid, I, ms)
         if rb >= 0:
             nrm = _contact_normal(grid, grid_f, I, lo, hi, ms, mf)
-            if nrm.dot(nrm) > 0.5:
+            if nrm.dot(nrm) > 0.5 and _touching(nrm, grig, gvisc, I, mf):
                 dv = ti.Vector([nf[0], nf[1], nf[2]]) / mf - ti.Vector([ns[0], ns[1], ns[2]]) / ms
-                P = _rigid_P(nrm, dv, mf, gvisc[I] / mf, dx, dt, ms > mf * INSIDE_RATIO)
+                P = _rigid_P(nrm, dv, mf, gvisc[I][0] / mf, dx, dt, ms > mf * INSIDE_RATIO)
                 r_A[rb] += mf * P
                 r_b[rb] += mf * (P @ dv)
 
@@ -339,7 +386,7 @@ def _contact_node(
             vs = ti.Vector([ns[0], ns[1], ns[2]]) / ms
             vf = ti.Vector([nf[0], nf[1], nf[2]]) / mf
             dv = vf - vs
-            mu = gvisc[I] / mf
+            mu = gvisc[I][0] / mf
             inside = ms > mf * INSIDE_RATIO  # a node inside the solid: liquid there moves with it
             rb = -1
             if ti.static(cfg & (1 << RIGID)):
@@ -349,8 +396,9 @@ def _contact_node(
             if rb >= 0:
                 # a rigid body's node: the liquid meets the velocity of the whole body after
                 # the exchange (u + dV), whatever the node's share of its mass (2b)
-                P = _rigid_P(nrm, dv, mf, mu, dx, dt, inside)
-                imp = -mf * (P @ (dv - r_dv[rb]))
+                if _touching(nrm, grig, gvisc, I, mf):
+                    P = _rigid_P(nrm, dv, mf, mu, dx, dt, inside)
+                    imp = -mf * (P @ (dv - r_dv[rb]))
             else:
                 vn = dv.dot(nrm)
                 mr = ms * mf / (ms + mf)
@@ -396,13 +444,13 @@ def _clear_node(
         gmu[I] = 0.0
     if ti.static(cfg & CFG_TWO_FIELD):
         grid_f[I] = ti.Vector([0.0, 0.0, 0.0, 0.0])
-        gvisc[I] = 0.0
+        gvisc[I] = ti.Vector([0.0, 0.0, 0.0, 0.0])
         if ti.static(FLIP > 0.0):
             gvo[I] = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(cfg & S.CFG_PP_FRICTION):
             gmu_f[I] = 0.0
         if ti.static(cfg & (1 << RIGID)):
-            grig[I] = 0.0
+            grig[I] = ti.Vector([0.0, 0.0, 0.0, 0.0])
             gbid[I] = 0
     if ti.static(cfg & CFG_JBAR):
         gj[I] = ti.Vector([0.0, 0.0])
@@ -590,7 +638,14 @@ def liquid_step(
             )  # fmt: skip
             mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
             for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
-                gvisc[base + ti.Vector([a, b, c])] += w[a][0] * w[b][1] * w[c][2] * mvisc
+                offset = ti.Vector([a, b, c])
+                weight = w[a][0] * w[b][1] * w[c][2]
+                if ti.static(cfg & (1 << RIGID)):  # with the first moment of the mass (2c)
+                    wm = weight * pv[3]
+                    d = fxp - ti.cast(offset, ti.f32)
+                    gvisc[base + offset] += ti.Vector([weight * mvisc, wm * d[0], wm * d[1], wm * d[2]])
+                else:
+                    gvisc[base + offset][0] += weight * mvisc
             if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
                 _scatter_old(p, base, fxp, w, v, C, pv[3], gvo, dx)
         else:
@@ -729,10 +784,10 @@ class LiquidStep:
         f32 = ti.f32
         shape = s.shape if self.two_field else (1, 1, 1)
         self.grid_f = ti.Vector.ndarray(4, f32, shape)
-        self.gvisc = ti.ndarray(f32, shape)
+        self.gvisc = ti.Vector.ndarray(4, f32, shape)
         self.gvo = ti.Vector.ndarray(3, f32, s.shape if (FLIP > 0.0 and self.two_field) else (1, 1, 1))
         rig = self.two_field and s.has_rigid
-        self.grig = ti.ndarray(f32, s.shape if rig else (1, 1, 1))
+        self.grig = ti.Vector.ndarray(4, f32, s.shape if rig else (1, 1, 1))
         self.gbid = ti.ndarray(ti.i32, s.shape if rig else (1, 1, 1))
         nb = s.n_bodies
         self.r_m = ti.ndarray(f32, nb)

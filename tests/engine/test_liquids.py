@@ -20,7 +20,7 @@ def _taichi():
 @pytest.mark.parametrize("layout", ["_float_layout", "_float_rigid_layout"])
 def test_light_box_floats_at_its_archimedes_depth(layout):
     """A block of half the water's density, released with its bottom at the surface, settles
-    with half its height under water (within 15 % at 4 cells per block height), as an elastic
+    with half its height under water (within 15 % at 3 cells per block height), as an elastic
     MPM block and as a rigid one (the rigid projection, two-way coupled through the grid). The
     liquid's contact impulses on a rigid body's nodes are solved against the velocity of the
     whole body; with the node's own share of the body's mass as the partner (a node free to move
@@ -33,6 +33,32 @@ def test_light_box_floats_at_its_archimedes_depth(layout):
         b.close()
     assert r.finite
     assert err < 0.15, r.detail
+
+
+def test_rigid_box_floats_at_its_depth_with_liquid_beside_it():
+    """A rigid block of 0.8 of the water's density floats with 0.8 of its height under water
+    (within 8 %, grid 16), and the water reaches its sides. Before the contact at a rigid node
+    asked whether the body and the liquid touch there (liquid.py, 2c), the body's fringe nodes
+    held the water off about a cell: an empty column beside the block, and it floated at 0.70
+    (0.69 on grid 32). Measured with the test: 0.82."""
+    boxes, cfg, spacing = A._float_rigid_layout(16)
+    b = build(boxes, cfg, spacing)
+    try:
+        err, r = A.float_error(b, 10.0, A.BASE_CFL, ratios=(0.8,))
+    finally:
+        b.close()
+    assert r.finite
+    assert err < 0.08, r.detail
+    pos = r.positions[-1].astype(np.float64)
+    blk = b.particles.object == 1
+    w = pos[~blk]
+    s = b.particles.spacing
+    bottom = float(pos[blk, 2].min())
+    x0, x1 = float(pos[blk, 0].min()) - s / 2, float(pos[blk, 0].max()) + s / 2  # the block's faces
+    side = w[(w[:, 2] > bottom + 0.005) & (w[:, 2] < bottom + 0.015)]  # beside the submerged sides
+    gap = np.minimum(np.abs(side[:, 0] - x0), np.abs(side[:, 0] - x1))
+    # water particle centres within one spacing of a face (none before: the gap was 2 spacings)
+    assert np.count_nonzero(gap < s) >= 8, np.sort(gap)[:8]
 
 
 def _neutral_drift(material: str) -> float:
@@ -165,16 +191,19 @@ def test_hydrostatic_column_pressure():
     assert r.detail["max_displacement_m"] < 0.005, r.detail
 
 
-def test_stokes_settling_velocity():
+@pytest.mark.parametrize("layout", ["_stokes_layout", "_stokes_rigid_layout"])
+def test_stokes_settling_velocity(layout):
     """A ball of twice the density of a honey-like liquid (10 Pa s, Re about 0.03) settles at
     Stokes' velocity with the duct's wall retardation within 45 % at R = 2 cells (measured over
     0.16 s: 34 % with J-bar, 53 % without; over the bench's 0.25 s, 36 % at R = 2 cells and 16 %
-    at R = 3: `bench accuracy --cases settling_stokes`).
+    at R = 3: `bench accuracy --cases settling_stokes`), as an elastic ball and as a rigid one
+    (over the bench's 0.25 s: 36 %; 52 % before the rigid node's touching test, liquid.py 2c).
     J-bar is on for this liquid (grid Reynolds number 0.16)."""
-    boxes, cfg, spacing = A._stokes_layout(26)
+    boxes, cfg, spacing = getattr(A, layout)(26)
     b = build(boxes, cfg, spacing)
     try:
-        err, r = A.stokes_error(b, 10.0, A.BASE_CFL, duration=0.16)
+        # the rigid ball over the bench's whole run (0.16 s: 0.51 of the expected, still speeding up)
+        err, r = A.stokes_error(b, 10.0, A.BASE_CFL, duration=A.STK_T if "rigid" in layout else 0.16)
         jbar = b.sim.solver.liquid.jbar
     finally:
         b.close()
