@@ -740,7 +740,9 @@ def liquid_step(
             x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
             n_r, nb_rigid, has_pin, serial,
         )  # fmt: skip
-        S._rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, serial)
+        S._rigid_apply(
+            x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n_r, nb_rigid, dt, has_pin, serial
+        )  # fmt: skip
     return S._read_reductions()
 
 

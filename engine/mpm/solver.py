@@ -963,15 +963,46 @@ def _rigid_apply(
     b_c: ti.template(),
     b_V: ti.template(),
     b_W: ti.template(),
+    b_mx: ti.template(),
+    b_mv: ti.template(),
     geo: ti.template(),
     n,
+    nb,
     dt,
     has_pin,
     serial: ti.template(),
 ):
-    """v_p = V + omega x r_p, C_p = [omega]x, x_p += dt v_p for every rigid particle."""
+    """v_p = V + omega x r_p, C_p = [omega]x, x_p += dt v_p for every rigid particle.
+
+    The domain's walls hold a rigid body as a whole: before the move, V is corrected by the
+    deepest any of its particles would go beyond each wall (over dt), so the body stops at the
+    wall without losing its shape (clamping each particle on its own flattened a body pressed
+    into a wall). b_mx and b_mv, zero between _rigid_sums and the next step's sums, hold the
+    depths beyond the lower and the upper walls meanwhile, and are zero again after."""
     origin = _origin(geo)
     inv_dx = geo[GEO_INV_DX]
+    lo = ti.Vector([geo[GEO_XMIN], geo[GEO_XMIN + 1], geo[GEO_XMIN + 2]])
+    hi = ti.Vector([geo[GEO_XMAX], geo[GEO_XMAX + 1], geo[GEO_XMAX + 2]])
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        if mat[p] == RIGID:
+            pinned = 0
+            if has_pin:
+                pinned = pin[p]
+            if not pinned:
+                b = body[p]
+                xn = x[p] + dt * (b_V[b] + b_W[b].cross(x[p] - b_c[b]))
+                for k in ti.static(range(3)):
+                    ti.atomic_max(b_mx[b][k], lo[k] - xn[k])
+                    ti.atomic_max(b_mv[b][k], xn[k] - hi[k])
+    if ti.static(serial):
+        ti.loop_config(serialize=True)
+    for b in range(nb):
+        if dt > 0.0:  # (dt 0: a projection without a move, after a material switch)
+            b_V[b] += (b_mx[b] - b_mv[b]) / dt
+        b_mx[b] = ti.Vector.zero(ti.f32, 3)
+        b_mv[b] = ti.Vector.zero(ti.f32, 3)
     if ti.static(serial):
         ti.loop_config(serialize=True)
     for p in range(n):
@@ -1083,7 +1114,9 @@ def step(
             x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
             n_r, nb_rigid, has_pin, serial,
         )  # fmt: skip
-        _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n_r, dt, has_pin, serial)
+        _rigid_apply(
+            x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n_r, nb_rigid, dt, has_pin, serial
+        )
     return _read_reductions()
 
 
@@ -1117,7 +1150,7 @@ def rigid(
         x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo, n, nb,
         has_pin, False,
     )  # fmt: skip
-    _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, geo, n, dt, has_pin, False)
+    _rigid_apply(x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n, nb, dt, has_pin, False)
 
 
 # ---------------------------------------------------------------------- contacts

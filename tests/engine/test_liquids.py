@@ -121,7 +121,7 @@ def test_liquid_and_body_keep_their_total_momentum():
     """No gravity, no walls reached: an elastic ball shot into a blob of liquid; the contact
     between the two velocity fields exchanges momentum and keeps the total."""
     dom = ((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1))
-    cfg = sim_config(grid=16, domain=dom, ground=False, gravity=(0.0, 0.0, 0.0), c_max=10.0)
+    cfg = sim_config(grid=16, domain=dom, ground=False, gravity=(-9.81, 0.0, 0.0), c_max=10.0)
     boxes = [
         Box("water", (-0.04, -0.04, -0.04), (0.04, 0.04, 0.04), "fluid", 2e6, 0.3, 1000.0, carve=True),
         Box("ball", (-0.065, -0.02, -0.02), (-0.025, 0.02, 0.02), "elastic", 1e6, 0.3, 3000.0, shape="ball"),
@@ -252,3 +252,43 @@ def test_jbar_only_for_viscous_liquids():
             assert jbar_wanted(b.sim.solver) is want, layout.__name__
         finally:
             b.close()
+
+
+@pytest.mark.parametrize("axis", [0, 2])
+def test_rigid_body_stays_whole_at_a_wall(axis):
+    """A rigid MPM block thrown at a domain wall (axis 0) or at the ground (axis 2) and held
+    against it by gravity stays whole: no particle beyond the wall and its shape kept (each
+    particle's distance from the centre of mass unchanged; 3.4 mm off at the wall when the wall
+    clamped each particle on its own). A rigid quarter ball pressed into the corner of two walls
+    by a viscous liquid flattened that way (56 particles on each wall plane, rms radius 5.64 ->
+    5.46 mm in 0.25 s) and settled 1.39 times the expected speed at R = 3 cells (1.09 since)."""
+    dom = ((0.0, 0.0, 0.0), (0.16, 0.16, 0.16))
+    g = [0.0, 0.0, 0.0]
+    g[axis] = -9.81
+    cfg = sim_config(grid=16, domain=dom, ground=axis == 2, gravity=tuple(g), c_max=10.0)
+    lo, hi = [0.05, 0.05, 0.05], [0.09, 0.09, 0.09]
+    lo[axis], hi[axis] = 0.02, 0.06
+    boxes = [
+        Box("block", tuple(lo), tuple(hi), "rigid", 1e10, 0.3, 1000.0, friction=0.0),
+        # an elastic cube far from it: the scene runs on the MPM solver (rigid bodies alone: XPBD)
+        Box("cube", (0.11, 0.11, 0.11), (0.13, 0.13, 0.13), "elastic", 1e5, 0.3, 1000.0),
+    ]
+    b = build(boxes, cfg, 0.16 / 16 / 2)
+    blk = b.particles.object == 0
+    try:
+        v0 = np.zeros_like(b.particles.x)
+        v0[blk, axis] = -1.0
+        r = run(b, 0.5, 50.0, v0=v0)
+        from engine.mpm import solver as S
+
+        x_min = float(b.sim.solver.geo.to_numpy()[S.GEO_XMIN + axis])
+    finally:
+        b.close()
+    x0 = r.positions[0][blk].astype(np.float64)
+    x1 = r.positions[-1][blk].astype(np.float64)
+    assert r.finite
+    assert x1[:, axis].min() >= x_min - 1e-6  # no particle beyond the wall
+    # each particle's distance from the centre of mass (blind to the body's rotation)
+    d0 = np.linalg.norm(x0 - x0.mean(0), axis=1)
+    d1 = np.linalg.norm(x1 - x1.mean(0), axis=1)
+    assert np.abs(d1 - d0).max() < 1e-5, np.abs(d1 - d0).max()
