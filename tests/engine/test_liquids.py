@@ -121,7 +121,7 @@ def test_liquid_and_body_keep_their_total_momentum():
     """No gravity, no walls reached: an elastic ball shot into a blob of liquid; the contact
     between the two velocity fields exchanges momentum and keeps the total."""
     dom = ((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1))
-    cfg = sim_config(grid=16, domain=dom, ground=False, gravity=(-9.81, 0.0, 0.0), c_max=10.0)
+    cfg = sim_config(grid=16, domain=dom, ground=False, gravity=(0.0, 0.0, 0.0), c_max=10.0)
     boxes = [
         Box("water", (-0.04, -0.04, -0.04), (0.04, 0.04, 0.04), "fluid", 2e6, 0.3, 1000.0, carve=True),
         Box("ball", (-0.065, -0.02, -0.02), (-0.025, 0.02, 0.02), "elastic", 1e6, 0.3, 3000.0, shape="ball"),
