@@ -190,6 +190,11 @@ def job_finished(job) -> bool:
     return job.state not in ("idle", "running") and job.thread is not None and not job.thread.is_alive()
 
 
+def resim_done(app) -> bool:
+    """The re-simulation ended and no edit is waiting to start another."""
+    return job_finished(app.studio.sim_job) and not app._resim_pending
+
+
 def shot(page, name: str, readme: bool = False) -> None:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.wait_for_timeout(400)
@@ -415,9 +420,7 @@ def test_viewer_end_to_end(tmp_path):
             app.refresh_keyframes()
             app._after_timeline_edit()
             wait_until(lambda: app.tl.lane_sliders["jelly/body"].value == (0.041667, 0.125), WAIT, "the span")
-            wait_until(
-                lambda: job_finished(studio.sim_job) and not app._resim_pending, 300, "the re-simulation"
-            )
+            wait_until(lambda: resim_done(app), 300, "the re-simulation")
             assert studio.sim_job.state == "done", studio.sim_job.message
 
             # ---- a click on the crust lane's handle selects its keyframe (the form shows it)
@@ -486,11 +489,16 @@ def test_viewer_end_to_end(tmp_path):
             page.keyboard.press("ArrowRight")
             wait_until(lambda: app.frame_slider.value == 1, WAIT, "frame 1")
             key_edit(["k"], "K at frame 1")
+            # the re-simulation K started from frame 1 ends first: one still running when the
+            # paste comes is run again from frame 1, and following it would pull the playhead
+            # back from the last frame before ArrowLeft below
+            wait_until(lambda: resim_done(app), 300, "K's re-simulation")
             page.keyboard.press("Control+c")
             wait_until(lambda: app.tl.clipboard is not None, WAIT, "copy")
             page.keyboard.press("End")
             wait_until(lambda: app.frame_slider.value == nf - 1, WAIT, "End")
             key_edit(["Control+v"], "paste at the last frame")
+            wait_until(lambda: resim_done(app), 300, "the paste's re-simulation")
             page.keyboard.press("ArrowLeft")
             wait_until(
                 lambda: app.frame_slider.value == nf - 2,
@@ -517,9 +525,7 @@ def test_viewer_end_to_end(tmp_path):
                     WAIT,
                     lambda k=k: f"redo to state {k} (history {studio.history.labels()})",
                 )
-            wait_until(
-                lambda: job_finished(studio.sim_job) and not app._resim_pending, 300, "the last re-simulation"
-            )
+            wait_until(lambda: resim_done(app), 300, "the last re-simulation")
             assert studio.sim_job.state == "done", studio.sim_job.message
 
             # ---- the shortcut list in the panel
