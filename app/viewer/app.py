@@ -1121,8 +1121,10 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
         # (the initial camera it sets is sent to pages already open too)
         print(f"  scene {studio.scene_path}", flush=True)
         print(f"  timeline {studio.timeline_path}; output {studio.out_dir}", flush=True)
+        # short sleeps: Ctrl-C's handler may run on another thread, and a long sleep of the main
+        # thread would not wake for it (Python raises KeyboardInterrupt only in the main thread)
         while True:
-            time.sleep(3600)
+            time.sleep(0.25)
     except KeyboardInterrupt:
         pass
     finally:

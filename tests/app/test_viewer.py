@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import os
+import platform
+import sys
 import time
 
 import numpy as np
@@ -456,6 +458,52 @@ def test_view_command_prints_url_and_binds_localhost(scene_path):
         except subprocess.TimeoutExpired:
             proc.kill()
             rest, _ = proc.communicate()
+    assert proc.returncode == 0, rest
+
+
+_TGKILL = {"x86_64": 234, "aarch64": 131}  #: the tgkill syscall's number (Linux)
+
+
+@pytest.mark.skipif(
+    sys.platform != "linux" or platform.machine() not in _TGKILL, reason="tgkill: Linux x86_64 / aarch64"
+)
+def test_view_command_stops_on_ctrl_c_caught_by_another_thread(scene_path):
+    """The kernel may run a process's SIGINT handler on any of its threads; the main thread must
+    still see KeyboardInterrupt soon (a long sleep there was not woken by it: the server ran on)."""
+    import ctypes
+    import signal
+    import socket
+    import subprocess
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)],
+        cwd=root,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        lines = []
+        end = time.monotonic() + 90
+        while time.monotonic() < end and not any(ln.startswith("  timeline ") for ln in lines):
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+        assert any(ln.startswith("  timeline ") for ln in lines), "".join(lines)  # the Studio is up
+        time.sleep(0.5)  # the main thread in its serve loop
+        tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
+        libc = ctypes.CDLL(None, use_errno=True)
+        assert libc.syscall(_TGKILL[platform.machine()], proc.pid, tids[0], signal.SIGINT) == 0
+        rest, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 0, rest
 
 
