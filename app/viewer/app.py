@@ -10,6 +10,7 @@ The Timeline panel (transport, playhead, plot, lanes, hotkeys) is :mod:`.panel`.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 import traceback
@@ -1108,6 +1109,11 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
 
     print(f"loading {scene_path} …", flush=True)
     load_scene(scene_path)  # a bad scene file: its problems, before any server starts
+    # Ctrl-C and SIGTERM stop the server even when started where SIGINT is ignored (a background
+    # job of a script inherits SIG_IGN, and Python then keeps it)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in before:
+        signal.signal(sig, _interrupt)
     server = viser.ViserServer(host=host, port=port, label="PhysChoreo Studio", verbose=False)
     app = None
     try:
@@ -1131,7 +1137,14 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
         if app is not None:
             app.close()
         server.stop()
+        for sig, h in before.items():
+            if h is not None:  # (None: set outside Python, cannot be put back)
+                signal.signal(sig, h)
     return 0
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 __all__ = ["ViewerApp", "make_app", "serve", "Path"]

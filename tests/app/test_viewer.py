@@ -467,9 +467,11 @@ _TGKILL = {"x86_64": 234, "aarch64": 131}  #: the tgkill syscall's number (Linux
 @pytest.mark.skipif(
     sys.platform != "linux" or platform.machine() not in _TGKILL, reason="tgkill: Linux x86_64 / aarch64"
 )
-def test_view_command_stops_on_ctrl_c_caught_by_another_thread(scene_path):
-    """The kernel may run a process's SIGINT handler on any of its threads; the main thread must
-    still see KeyboardInterrupt soon (a long sleep there was not woken by it: the server ran on)."""
+@pytest.mark.parametrize("how", ["other_thread", "ignored_at_start", "sigterm"])
+def test_view_command_stops_on_signal(scene_path, how):
+    """Ctrl-C ends `physchoreo view` when the kernel runs the handler on one of its other threads
+    (a long sleep of the main thread was not woken: the server ran on), when it was started with
+    SIGINT ignored (a background job of a script; Python keeps SIG_IGN), and on SIGTERM."""
     import ctypes
     import signal
     import socket
@@ -479,13 +481,10 @@ def test_view_command_stops_on_ctrl_c_caught_by_another_thread(scene_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)],
-        cwd=root,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    cmd = [sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)]
+    if how == "ignored_at_start":  # SIG_IGN carries over exec
+        cmd = ["sh", "-c", 'trap "" INT; exec "$@"', "sh", *cmd]
+    proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         lines = []
         end = time.monotonic() + 90
@@ -496,9 +495,12 @@ def test_view_command_stops_on_ctrl_c_caught_by_another_thread(scene_path):
             lines.append(line)
         assert any(ln.startswith("  timeline ") for ln in lines), "".join(lines)  # the Studio is up
         time.sleep(0.5)  # the main thread in its serve loop
-        tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
-        libc = ctypes.CDLL(None, use_errno=True)
-        assert libc.syscall(_TGKILL[platform.machine()], proc.pid, tids[0], signal.SIGINT) == 0
+        if how == "other_thread":
+            tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
+            libc = ctypes.CDLL(None, use_errno=True)
+            assert libc.syscall(_TGKILL[platform.machine()], proc.pid, tids[0], signal.SIGINT) == 0
+        else:
+            proc.send_signal(signal.SIGTERM if how == "sigterm" else signal.SIGINT)
         rest, _ = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
