@@ -1109,12 +1109,12 @@ def serve(scene_path: str, timeline: str | None = None, host: str = "127.0.0.1",
 
     print(f"loading {scene_path} …", flush=True)
     load_scene(scene_path)  # a bad scene file: its problems, before any server starts
+    server = viser.ViserServer(host=host, port=port, label="PhysChoreo Studio", verbose=False)
     # Ctrl-C and SIGTERM stop the server even when started where SIGINT is ignored (a background
-    # job of a script inherits SIG_IGN, and Python then keeps it)
+    # job of a script inherits SIG_IGN, and Python then keeps it); put back in the finally below
     before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     for sig in before:
         signal.signal(sig, _interrupt)
-    server = viser.ViserServer(host=host, port=port, label="PhysChoreo Studio", verbose=False)
     app = None
     try:
         shown = "127.0.0.1" if host in ("127.0.0.1", "localhost") else host

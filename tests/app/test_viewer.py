@@ -416,34 +416,43 @@ def test_viewer_package_import_is_light():
     assert out.stdout.strip() == "False"
 
 
-def test_view_command_prints_url_and_binds_localhost(scene_path):
-    import signal
+def _start_view(scene_path, prefix: tuple[str, ...] = ()):
+    """`physchoreo view scene_path` on a free loopback port (after the `prefix` command, which
+    execs it): (process, port)."""
     import socket
     import subprocess
-    import sys
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)],
-        cwd=root,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    cmd = [*prefix, sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)]
+    proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return proc, port
+
+
+def _read_until(proc, found, timeout: float = 90) -> list[str]:
+    """The process's output lines up to the first for which found(line) holds (asserted)."""
+    lines: list[str] = []
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if found(line):
+            return lines
+    raise AssertionError("".join(lines))
+
+
+def test_view_command_prints_url_and_binds_localhost(scene_path):
+    import signal
+    import subprocess
+
+    proc, port = _start_view(scene_path)
     try:
-        lines = []
-        end = time.monotonic() + 90
-        while time.monotonic() < end:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if f"PhysChoreo Studio: http://127.0.0.1:{port}" in line:  # (viser's banner comes first)
-                break
-        assert any(f"PhysChoreo Studio: http://127.0.0.1:{port}" in ln for ln in lines), "".join(lines)
+        # (viser's banner comes first)
+        _read_until(proc, lambda ln: f"PhysChoreo Studio: http://127.0.0.1:{port}" in ln)
         import urllib.request
 
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as r:
@@ -464,9 +473,6 @@ def test_view_command_prints_url_and_binds_localhost(scene_path):
 _TGKILL = {"x86_64": 234, "aarch64": 131}  #: the tgkill syscall's number (Linux)
 
 
-@pytest.mark.skipif(
-    sys.platform != "linux" or platform.machine() not in _TGKILL, reason="tgkill: Linux x86_64 / aarch64"
-)
 @pytest.mark.parametrize("how", ["other_thread", "ignored_at_start", "sigterm"])
 def test_view_command_stops_on_signal(scene_path, how):
     """Ctrl-C ends `physchoreo view` when the kernel runs the handler on one of its other threads
@@ -474,26 +480,14 @@ def test_view_command_stops_on_signal(scene_path, how):
     SIGINT ignored (a background job of a script; Python keeps SIG_IGN), and on SIGTERM."""
     import ctypes
     import signal
-    import socket
-    import subprocess
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    cmd = [sys.executable, "-m", "app.cli", "view", str(scene_path), "--port", str(port)]
-    if how == "ignored_at_start":  # SIG_IGN carries over exec
-        cmd = ["sh", "-c", 'trap "" INT; exec "$@"', "sh", *cmd]
-    proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if how == "other_thread" and (sys.platform != "linux" or platform.machine() not in _TGKILL):
+        pytest.skip("tgkill: Linux x86_64 / aarch64")
+    # SIG_IGN carries over exec
+    prefix = ("sh", "-c", 'trap "" INT; exec "$@"', "sh") if how == "ignored_at_start" else ()
+    proc, _port = _start_view(scene_path, prefix)
     try:
-        lines = []
-        end = time.monotonic() + 90
-        while time.monotonic() < end and not any(ln.startswith("  timeline ") for ln in lines):
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-        assert any(ln.startswith("  timeline ") for ln in lines), "".join(lines)  # the Studio is up
+        _read_until(proc, lambda ln: ln.startswith("  timeline "))  # the Studio is up
         time.sleep(0.5)  # the main thread in its serve loop
         if how == "other_thread":
             tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
