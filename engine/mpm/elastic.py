@@ -6,9 +6,9 @@ sign-corrected SVD gives) and J = det F. Robust to inversion; no plasticity.
 
 R is found by the iterative rotation extraction of Müller et al. 2016 ("A Robust Method to
 Extract the Rotational Part of Deformations"), warm-started from each particle's rotation of the
-previous step (a quaternion kept in the state): one or two iterations per step instead of a full
-3x3 SVD, which was about 97% of the constitutive cost on the CPU. Inverted or nearly flat
-elements (J < J_FAST_MIN) still take the SVD.
+previous step (a quaternion kept in the state), with Newton's step near the solution (see
+``extract_rotation``): usually one step and no second evaluation, instead of a full 3x3 SVD.
+Inverted or nearly flat elements (J < J_FAST_MIN) still take the SVD.
 
 The fixed-corotated energy stays finite as F collapses (stress -> 0 as J -> 0), so an impact
 far above the wave speed can crush an element flat or past flat. ``update`` (the solver's
@@ -23,9 +23,14 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 import taichi as ti  # noqa: E402
 
 #: Iteration limit of the rotation extraction (it stops when the correction is below ROT_TOL;
-#: warm-started, one or two iterations; from the identity, up to about 20 for a half turn).
+#: warm-started, usually one Newton step; from the identity, up to about 20 near a half turn).
 ROT_ITERS = 24
 ROT_TOL = 1e-6
+#: Newton's step is taken once Müller's step is below this (radians) ...
+NEWTON_RADIUS = 0.1
+#: ... and a Newton step below this ends the iteration (what it leaves, of order its square
+#: times the stretch's anisotropy, is below ROT_TOL).
+NEWTON_LAST = 1e-4
 #: Below this J (inverted or nearly flat elements, where the iteration converges slowly) R comes
 #: from the full SVD, whose sign convention puts the reflection on the smallest stretch.
 J_FAST_MIN = 0.05
@@ -48,23 +53,53 @@ def quat_to_mat(q):
 
 @ti.func
 def extract_rotation(A, q0):
-    """Unit quaternion of the rotation closest to A, iterated from the guess q:
-    omega = sum_i r_i x a_i / (|sum_i r_i . a_i| + eps) (r_i, a_i the columns of R(q) and A),
-    q <- rot(|omega|, omega / |omega|) q, until |omega| < ROT_TOL."""
+    """Unit quaternion of the rotation closest to A (the maximizer of tr(R^T A)), iterated from
+    the guess q0 by q <- rot(|omega|, omega / |omega|) q until |omega| < ROT_TOL.
+
+    With B = A R(q)^T, g = sum_i r_i x a_i (r_i, a_i the columns of R(q) and A) is the gradient
+    of tr(R^T A) in omega and H = tr(B) I - sym(B) its Hessian. Far from the solution (or where
+    H is not positive definite) the step is Müller et al.'s omega = g / |tr B|, which always
+    converges but only linearly (near the identity each step leaves a third of the error).
+    Within NEWTON_RADIUS of the solution it is Newton's omega = H^-1 g, which converges
+    quadratically: a step smaller than NEWTON_LAST leaves an error below ROT_TOL and ends it."""
     q = q0 / q0.norm()
     for _ in range(ROT_ITERS):
         R = quat_to_mat(q)
-        num = ti.Vector([0.0, 0.0, 0.0])
-        den = 0.0
-        for c in ti.static(range(3)):
-            r = ti.Vector([R[0, c], R[1, c], R[2, c]])
-            a = ti.Vector([A[0, c], A[1, c], A[2, c]])
-            num += r.cross(a)
-            den += r.dot(a)
-        omega = num / (ti.abs(den) + 1e-9)
+        B = A @ R.transpose()
+        g = ti.Vector([B[2, 1] - B[1, 2], B[0, 2] - B[2, 0], B[1, 0] - B[0, 1]])
+        tr = B[0, 0] + B[1, 1] + B[2, 2]
+        omega = g / (ti.abs(tr) + 1e-9)
         w = omega.norm()
         if w < ROT_TOL:
             break
+        last = False
+        if w < NEWTON_RADIUS:
+            h00 = tr - B[0, 0]
+            h11 = tr - B[1, 1]
+            h22 = tr - B[2, 2]
+            h01 = -0.5 * (B[0, 1] + B[1, 0])
+            h02 = -0.5 * (B[0, 2] + B[2, 0])
+            h12 = -0.5 * (B[1, 2] + B[2, 1])
+            c00 = h11 * h22 - h12 * h12
+            c01 = h02 * h12 - h01 * h22
+            c02 = h01 * h12 - h02 * h11
+            c11 = h00 * h22 - h02 * h02
+            c12 = h01 * h02 - h00 * h12
+            c22 = h00 * h11 - h01 * h01
+            det = h00 * c00 + h01 * c01 + h02 * c02
+            if h00 > 0.0 and c22 > 0.0 and det > 0.0:  # H positive definite
+                omega = (
+                    ti.Vector(
+                        [
+                            c00 * g[0] + c01 * g[1] + c02 * g[2],
+                            c01 * g[0] + c11 * g[1] + c12 * g[2],
+                            c02 * g[0] + c12 * g[1] + c22 * g[2],
+                        ]
+                    )
+                    / det
+                )
+                w = omega.norm()
+                last = w < NEWTON_LAST
         axis = omega / w
         h = 0.5 * w
         s = 0.0
@@ -82,6 +117,8 @@ def extract_rotation(A, q0):
         nv = dw * qv + q[0] * dv + dv.cross(qv)
         q = ti.Vector([nw, nv[0], nv[1], nv[2]])
         q = q / q.norm()
+        if last:
+            break
     return q
 
 

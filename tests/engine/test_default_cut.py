@@ -2,7 +2,10 @@
 beak, sand heap; 5,888 particles, grid 64, clamp bound) against the positions the engine gave
 before the step was made faster (tests/engine/data/default_cut.npz, see default_cut.py).
 
-Tolerances: the knife, jelly and duck within 2e-5 m (measured 3e-7 m). The sand heap (which
+Tolerances: the knife, jelly and duck within 5e-5 m. The reference was made with an elastic
+rotation extraction converged to its tolerance only linearly; the exact rotation (full SVD of
+every elastic F) moves the duck by 2.6e-5 m from it in 0.25 s, and the Newton-step extraction
+now in use by 2.6e-5 m too (3.0e-6 m from the exact one). The sand heap (which
 moves up to 4 mm in that time) within 1 mm at most and 0.15 mm on average (measured 0.57 mm and
 0.06 mm): the heap amplifies the float32 SVD's own rounding — the old engine with its sand SVD
 done in float64 instead of float32 moves the sand by 0.56 mm (0.10 mm on average) too.
@@ -14,7 +17,7 @@ import numpy as np
 
 from .default_cut import build, load, run
 
-OTHER_ATOL = 2e-5
+OTHER_ATOL = 5e-5
 SAND_MAX = 1e-3
 SAND_MEAN = 1.5e-4
 
