@@ -361,6 +361,20 @@ def test_plastic_deforms_permanently_elastic_recovers():
     assert heights["metal"] > 0.97, heights
 
 
+def _rot(a):
+    """Rotation matrix of the rotation vector a (Rodrigues)."""
+    th = np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]) / th
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+
+
+def _quat(R):
+    """Unit quaternion (w, x, y, z) of a rotation matrix R of less than a half turn."""
+    w = np.sqrt(max(1e-12, 1 + np.trace(R))) / 2
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (4 * w)
+    return np.array([w, *v])
+
+
 def test_rotation_extraction_matches_svd_stress():
     """The fixed-corotated stress with R from the rotation extraction equals the SVD-based one:
     random rotations (up to 180 degrees) of stretched F started cold from the identity, and
@@ -374,34 +388,20 @@ def test_rotation_extraction_matches_svd_stress():
     init_taichi("cpu")
     rng = np.random.default_rng(0)
 
-    def rot(a):
-        th = np.linalg.norm(a)
-        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]) / th
-        return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K, a / th, th
-
     n = 400
     Fs, q0 = [], []
     for i in range(n):
         a = rng.normal(size=3)
         a *= rng.uniform(0.01, np.pi) / np.linalg.norm(a)
-        R, axis, th = rot(a)
+        R = _rot(a)
         S = np.diag(rng.uniform(0.5, 1.6, 3))
         guess = np.array([1.0, 0, 0, 0])
         if i % 2:
             S = np.diag(np.sort(rng.uniform(0.2, 1.5, 3))[::-1]) * np.array([1, 1, -1])  # inverted
             b = rng.normal(size=3)
             b *= rng.uniform(0.01, np.radians(30)) / np.linalg.norm(b)
-            Rg = rot(b)[0] @ R
-            w = np.sqrt(max(1e-12, 1 + np.trace(Rg))) / 2
-            guess = np.array(
-                [
-                    w,
-                    (Rg[2, 1] - Rg[1, 2]) / (4 * w),
-                    (Rg[0, 2] - Rg[2, 0]) / (4 * w),
-                    (Rg[1, 0] - Rg[0, 1]) / (4 * w),
-                ]
-            )
-        U = rot(rng.normal(size=3))[0]
+            guess = _quat(_rot(b) @ R)
+        U = _rot(rng.normal(size=3))
         Fs.append(R @ U @ S @ U.T)
         q0.append(guess)
     F = ti.Matrix.ndarray(3, 3, ti.f32, n)
@@ -423,6 +423,53 @@ def test_rotation_extraction_matches_svd_stress():
     err = np.abs(a - b).max(axis=(1, 2)) / np.maximum(1.0, np.abs(b).max(axis=(1, 2)))
     print(f"rotation extraction vs SVD: largest relative stress difference {err.max():.2e}")
     assert err.max() < 1e-3, np.nonzero(err > 1e-3)
+
+
+def test_rotation_extraction_converges_quadratically_when_warm():
+    """Warm-started within 0.05 rad of the answer (as from the previous step), two iterations
+    of the rotation extraction give R to 2e-6 for stretches from 0.6 to 1.5: its Newton step
+    converges quadratically. With Müller's step alone (a third of the error left per step near
+    the identity, more with anisotropic stretch) two iterations leave about 9e-3."""
+    import taichi as ti
+
+    from engine.mpm import elastic
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+    rng = np.random.default_rng(3)
+
+    n = 256
+    Fs, q0, Rs = [], [], []
+    for _ in range(n):
+        a = rng.normal(size=3)
+        a *= rng.uniform(0.01, np.pi * 0.9) / np.linalg.norm(a)
+        R = _rot(a)
+        U = _rot(rng.normal(size=3))
+        Fs.append(R @ U @ np.diag(rng.uniform(0.6, 1.5, 3)) @ U.T)
+        b = rng.normal(size=3)
+        b *= rng.uniform(0.005, 0.05) / np.linalg.norm(b)
+        q0.append(_quat(_rot(b) @ R))
+        Rs.append(R)
+    F = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    F.from_numpy(np.asarray(Fs, np.float32))
+    Q = ti.Vector.ndarray(4, ti.f32, n)
+    Q.from_numpy(np.asarray(q0, np.float32))
+    out = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    old_iters = elastic.ROT_ITERS
+    elastic.ROT_ITERS = 2  # read when the kernel below compiles
+    try:
+
+        @ti.kernel
+        def run(F: ti.types.ndarray(), Q: ti.types.ndarray(), out: ti.types.ndarray()):
+            for p in range(F.shape[0]):
+                out[p] = elastic.quat_to_mat(elastic.extract_rotation(F[p], Q[p]))
+
+        run(F, Q, out)
+    finally:
+        elastic.ROT_ITERS = old_iters
+    err = np.abs(out.to_numpy() - np.asarray(Rs)).max()
+    print(f"two warm-started iterations: largest |R - R_exact| {err:.2e}")
+    assert err < 2e-6, err
 
 
 def _impact_sim(E, nu, v):
