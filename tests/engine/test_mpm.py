@@ -375,6 +375,18 @@ def _quat(R):
     return np.array([w, *v])
 
 
+def _rotation_inputs(Fs, q0):
+    """Taichi arrays of the F matrices and the guess quaternions, and one for the results."""
+    import taichi as ti
+
+    n = len(Fs)
+    F = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    F.from_numpy(np.asarray(Fs, np.float32))
+    Q = ti.Vector.ndarray(4, ti.f32, n)
+    Q.from_numpy(np.asarray(q0, np.float32))
+    return F, Q, ti.Matrix.ndarray(3, 3, ti.f32, n)
+
+
 def test_rotation_extraction_matches_svd_stress():
     """The fixed-corotated stress with R from the rotation extraction equals the SVD-based one:
     random rotations (up to 180 degrees) of stretched F started cold from the identity, and
@@ -404,11 +416,7 @@ def test_rotation_extraction_matches_svd_stress():
         U = _rot(rng.normal(size=3))
         Fs.append(R @ U @ S @ U.T)
         q0.append(guess)
-    F = ti.Matrix.ndarray(3, 3, ti.f32, n)
-    F.from_numpy(np.asarray(Fs, np.float32))
-    Q = ti.Vector.ndarray(4, ti.f32, n)
-    Q.from_numpy(np.asarray(q0, np.float32))
-    out = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    F, Q, out = _rotation_inputs(Fs, q0)
     ref = ti.Matrix.ndarray(3, 3, ti.f32, n)
 
     @ti.kernel
@@ -450,11 +458,7 @@ def test_rotation_extraction_converges_quadratically_when_warm():
         b *= rng.uniform(0.005, 0.05) / np.linalg.norm(b)
         q0.append(_quat(_rot(b) @ R))
         Rs.append(R)
-    F = ti.Matrix.ndarray(3, 3, ti.f32, n)
-    F.from_numpy(np.asarray(Fs, np.float32))
-    Q = ti.Vector.ndarray(4, ti.f32, n)
-    Q.from_numpy(np.asarray(q0, np.float32))
-    out = ti.Matrix.ndarray(3, 3, ti.f32, n)
+    F, Q, out = _rotation_inputs(Fs, q0)
     old_iters = elastic.ROT_ITERS
     elastic.ROT_ITERS = 2  # read when the kernel below compiles
     try:
