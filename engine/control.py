@@ -114,18 +114,24 @@ def wave_bound_scale(E, nu, rho, material, c_max: float | None) -> float:
     return bound_scale(np.asarray(E)[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max)
 
 
-def bounded_E(E, nu, rho, material, c_max: float | None, mode: str = "shared") -> tuple[np.ndarray, float]:
+def bounded_E(
+    E, nu, rho, material, c_max: float | None, mode: str = "shared", factor=None
+) -> tuple[np.ndarray, float]:
     """E' (float32) under the wave-speed bound, and the scale to report (the shared s; for
     "clamp", the smallest per-particle s_p). Rigid particles are never scaled (see
-    `wave_bound_scale`)."""
+    `wave_bound_scale`). `factor` ("clamp" only): stiffness_factor(nu) for every particle,
+    precomputed by a caller whose nu does not change (the same values, without recomputing)."""
     E = np.asarray(E, dtype=np.float32)
     if c_max is None:
         return E.copy(), 1.0
     if mode == "clamp":
         keep = np.asarray(material) != RIGID
         sp = np.ones(E.shape, dtype=np.float64)
-        if np.any(keep):
-            sp[keep] = clamp_scales(E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max)
+        if np.all(keep):
+            sp = clamp_scales(E, nu, rho, c_max, factor)
+        elif np.any(keep):
+            f = None if factor is None else np.asarray(factor)[keep]
+            sp[keep] = clamp_scales(E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max, f)
         return (E * sp).astype(np.float32), float(sp.min(initial=1.0))
     s = wave_bound_scale(E, nu, rho, material, c_max)
     return (E * np.float32(s)).astype(np.float32), s

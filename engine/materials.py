@@ -102,11 +102,11 @@ def scale_for(c2, c_max: float):
     return np.minimum(1.0, c_max * c_max / (c2 + BOUND_EPS))
 
 
-def clamp_scales(E, nu, rho, c_max: float) -> np.ndarray:
-    """Per-particle scales s_p = scale_for(c_p^2) of the "clamp" bound (float64)."""
-    return scale_for(
-        wave_speed_sq(np.asarray(E, dtype=np.float64), np.asarray(nu, dtype=np.float64), rho), c_max
-    )
+def clamp_scales(E, nu, rho, c_max: float, factor=None) -> np.ndarray:
+    """Per-particle scales s_p = scale_for(c_p^2) of the "clamp" bound (float64). `factor`: a
+    precomputed stiffness_factor(nu), as in wave_speed_sq."""
+    nu64 = None if factor is not None else np.asarray(nu, dtype=np.float64)
+    return scale_for(wave_speed_sq(np.asarray(E, dtype=np.float64), nu64, rho, factor), c_max)
 
 
 def bound_scale(E, nu, rho, c_max: float | None) -> float:

@@ -434,7 +434,7 @@ class TimelineController:
         if self.c_max is None:
             Eout, s = E.astype(np.float32), 1.0
         elif self.bound == "clamp":  # each particle scaled only as far as its own wave speed needs
-            Eout, s = bounded_E(E, nu, rho, self._mat_out, self.c_max, "clamp")
+            Eout, s = bounded_E(E, nu, rho, self._mat_out, self.c_max, "clamp", self._fnu)
         else:
             if self._union.size == 0:
                 c2 = self._c2_static

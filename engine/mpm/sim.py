@@ -16,7 +16,7 @@ import numpy as np
 from .. import domain as _domain
 from ..control import ContactInfo, Control, safe_values
 from ..fields import Fields, ParticleSet
-from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, max_wave_speed_sq
+from ..materials import FLUID, MATERIAL_ID, MATERIALS, METAL, RIGID, max_wave_speed_sq, stiffness_factor
 from ..runtime import init_taichi
 from ..scene import Scene
 from ..simulation import MPMState
@@ -178,6 +178,7 @@ class MPMSimulation:
         self._c_raw: dict[str, np.ndarray | None] = {"E": None, "nu": None, "rho": None}
         self._c2 = 0.0  # max P-wave speed^2 over stress-carrying particles, m^2/s^2
         self._pending_c2: tuple | None = None  # ((E, nu, rho, material), safe values, c2) of max_dt
+        self._fac: tuple | None = None  # (a control's nu array, stiffness factor of its safe values)
         self._visc_limit = math.inf
         self._pin_raw: np.ndarray | None = None
         self._ident: dict[str, object] = {}  # key -> the array object known to hold those values
@@ -229,15 +230,28 @@ class MPMSimulation:
         }
 
     # ------------------------------------------------------------------ control upload
-    def _update_wave_speed(self, E, nu, rho, material, c2: float | None = None) -> None:
-        """The largest wave speed (c2 when max_dt already found it) and the viscous limit."""
-        self._c2 = max_wave_speed_sq(E, nu, rho, material) if c2 is None else c2
+    def _update_wave_speed(self, E, nu, rho, material, c2: float | None = None, factor=None) -> None:
+        """The largest wave speed (c2 when max_dt already found it) and the viscous limit.
+        factor: stiffness_factor(nu) when known (see _nu_factor)."""
+        self._c2 = max_wave_speed_sq(E, nu, rho, material, factor) if c2 is None else c2
         fl = material == FLUID
         if np.any(fl) and np.any(self._viscosity[fl] > 0):
             nu_k = self._viscosity[fl] / rho[fl]
             self._visc_limit = float(self.dx * self.dx / (6.0 * np.max(nu_k)))
         else:
             self._visc_limit = math.inf
+
+    def _nu_factor(self, nu_obj, nus) -> np.ndarray:
+        """stiffness_factor(nus) for nus = the safe values of the control's nu array nu_obj, kept
+        while controls hand that same array again (a Control's arrays are not changed in place):
+        a timeline that smooths E or rho leaves nu as it is, and its wave speed is then found
+        without recomputing the factor each step."""
+        k = self._fac
+        if k is not None and k[0] is nu_obj:
+            return k[1]
+        f = stiffness_factor(nus)
+        self._fac = (nu_obj, f)
+        return f
 
     def _unchanged(self, key: str, arr, ref) -> bool:
         """True when `arr` holds the values `ref` the solver has for `key`: either the very array
@@ -279,7 +293,9 @@ class MPMSimulation:
             self._pending_c2 = None
             E, nu, rho = (np.ascontiguousarray(a, dtype=np.float32) for a in (E, nu, rho))
             s.set_prm(E, nu, rho)
-            self._update_wave_speed(E, nu, rho, self._mat_last, c2 if not mat_changed else None)
+            c2 = c2 if not mat_changed else None
+            f = self._nu_factor(c.nu, nu) if c2 is None else None
+            self._update_wave_speed(E, nu, rho, self._mat_last, c2, f)
         if not self._unchanged("pinned", c.pinned, self._pin_raw):
             self._pin_raw = np.array(c.pinned, dtype=bool, copy=True)
             self._ident["pinned"] = c.pinned
@@ -357,7 +373,7 @@ class MPMSimulation:
             c2 = self._c2
         else:
             Es, nus, rhos = safe_values(E, nu, rho)
-            c2 = max_wave_speed_sq(Es, nus, rhos, control.material)
+            c2 = max_wave_speed_sq(Es, nus, rhos, control.material, self._nu_factor(nu, nus))
             # the step that follows with this very control reuses the safe values and c2
             self._pending_c2 = ((E, nu, rho, control.material), (Es, nus, rhos), c2)
         vmax = math.sqrt(max(self._v2, 0.0))
