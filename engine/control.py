@@ -126,12 +126,13 @@ def bounded_E(
         return E.copy(), 1.0
     if mode == "clamp":
         keep = np.asarray(material) != RIGID
-        sp = np.ones(E.shape, dtype=np.float64)
         if np.all(keep):
             sp = clamp_scales(E, nu, rho, c_max, factor)
-        elif np.any(keep):
-            f = None if factor is None else np.asarray(factor)[keep]
-            sp[keep] = clamp_scales(E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max, f)
+        else:
+            sp = np.ones(E.shape, dtype=np.float64)
+            if np.any(keep):
+                f = None if factor is None else np.asarray(factor)[keep]
+                sp[keep] = clamp_scales(E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max, f)
         return (E * sp).astype(np.float32), float(sp.min(initial=1.0))
     s = wave_bound_scale(E, nu, rho, material, c_max)
     return (E * np.float32(s)).astype(np.float32), s
