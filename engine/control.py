@@ -88,6 +88,10 @@ class Controller(Protocol):
     def commit(self, t: float, dt: float) -> None:
         """The step from t to t + dt was taken with the last control(t, dt): accept its values."""
 
+    # Optional: ``control_depends_on_dt() -> bool``, True while control(t, dt) differs with dt
+    # (values being smoothed); the rollout then bounds its trial dt by the CFL dt of the last
+    # step's control, so that control() is called once a step, not twice.
+
     def get_state(self) -> dict: ...
 
     def set_state(self, state: dict) -> None: ...

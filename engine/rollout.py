@@ -1,9 +1,13 @@
 """The rollout loop: adaptive steps between frames, one Control per step, divergence guard.
 
 Per step: controller.begin_step(t, sim); trial dt = min(time to the next frame, 1.5 x the
-previous dt); c = controller.control(t, dt); if sim.max_dt(c) is smaller, dt is shortened (to an
-even split of the time left to the frame) and c recomputed for it, so stiffening never outruns
-the CFL condition; sim.step(c, dt); controller.commit(t, dt).
+previous dt, and for a controller whose control depends on dt (``control_depends_on_dt()``) 0.99
+x the CFL dt of the previous step's control at the current velocities), split evenly over the
+time left to the frame; c = controller.control(t, dt); if sim.max_dt(c) is smaller, dt is
+shortened (to an even split of the time left to the frame) and c recomputed for it, so
+stiffening never outruns the CFL condition; sim.step(c, dt); controller.commit(t, dt). (With the
+previous control's CFL dt in the trial, a timeline smoothing its values is asked for one control
+a step instead of two.)
 A non-finite state stops the rollout without raising: the frames so far are kept and
 ``diverged`` says where and why.
 """
@@ -24,6 +28,11 @@ from .control import Control, Controller
 DT_FLOOR = 1e-9
 #: Growth limit of dt from one step to the next.
 DT_GROWTH = 1.5
+#: The trial dt of a control that depends on dt is at most this fraction of the last step's CFL
+#: dt: room for the values' change over one step (the wave speed of values smoothed with tau a
+#: few steps or more moves by less than 1 % a step), so that the CFL check after control()
+#: rarely has to shorten dt and call it again.
+TRIAL_MARGIN = 0.99
 #: Key of the rollout's last dt in sim states written by older versions (read, never written:
 #: the dt now travels in the snapshot's ``prev_dt``).
 PREV_DT_KEY = "rollout_prev_dt"
@@ -158,6 +167,7 @@ def rollout(
         progress(start, n_frames)
     step = 0
     frames_done = 1
+    depends_on_dt = getattr(controller, "control_depends_on_dt", None) or (lambda: False)
     first_control = True
     c: Control | None = None
     checked: Control | None = None
@@ -167,6 +177,12 @@ def rollout(
             controller.begin_step(t, sim)
             remaining = t_next - t
             dt = remaining if prev_dt is None else min(remaining, prev_dt * DT_GROWTH)
+            if c is not None and depends_on_dt():
+                # the last step's control at today's velocities: a smoothing controller is then
+                # asked once a step (its values at the trial dt give the CFL dt again below)
+                dt_last = TRIAL_MARGIN * sim.max_dt(c)
+                if DT_FLOOR < dt_last < dt:
+                    dt = dt_last
             dt = remaining / math.ceil(remaining / dt - 1e-9)  # no sliver at the frame's end
             c = controller.control(t, dt)
             if c is not checked and not _finite_control(c):

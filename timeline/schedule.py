@@ -391,6 +391,10 @@ class TimelineController:
             out["g"] = self._g
         return out
 
+    def control_depends_on_dt(self) -> bool:
+        """Whether control(t, dt) depends on dt now (values are being smoothed)."""
+        return self._moving()
+
     def _moving(self) -> bool:
         return any(self._active[q].size for q in SMOOTHED) or not np.array_equal(self._g, self._g_target)
 

@@ -294,13 +294,20 @@ class _LaunchCounter:
 
 
 def _steps(sim, ctrl, k: int, t: float, label: str) -> float:
-    """k steps from time t with the rollout's per-step calls (controller.begin_step, control,
-    sim.max_dt, control again when the CFL dt is shorter, sim.step, controller.commit,
-    sim.finite), dt = min(CFL dt, 1.5 x the last dt, 1/240 s); returns the time reached."""
+    """k steps from time t with the rollout's per-step calls (controller.begin_step, the CFL dt
+    of the last control when the control depends on dt, control, sim.max_dt, control again when
+    the CFL dt is shorter, sim.step, controller.commit, sim.finite), dt = min(CFL dt, 1.5 x the
+    last dt, 1/240 s); returns the time reached."""
+    from engine.rollout import TRIAL_MARGIN
+
     prev = None
+    c = None
+    depends_on_dt = getattr(ctrl, "control_depends_on_dt", None) or (lambda: False)
     for _ in range(k):
         ctrl.begin_step(t, sim)
         dt = 1.0 / 240.0 if prev is None else min(1.0 / 240.0, prev * 1.5)
+        if c is not None and depends_on_dt():
+            dt = min(dt, TRIAL_MARGIN * sim.max_dt(c))
         c = ctrl.control(t, dt)
         dt_cfl = sim.max_dt(c)
         if dt_cfl < dt:
