@@ -13,12 +13,32 @@ _BACKEND: str | None = None
 
 #: Where compiled kernels are kept between runs unless $PHYSCHOREO_CACHE says otherwise.
 DEFAULT_CACHE = Path.home() / ".cache" / "physchoreo" / "taichi"
+#: Largest size of the kernel cache before Taichi drops its least recently used quarter, bytes
+#: ($PHYSCHOREO_CACHE_MB in MiB overrides it). Taichi's own default, 100 MiB, holds about 28 of
+#: the step kernels (3.5 MB each, one per set of materials, ground and friction; the liquid
+#: step's besides): a user of a few scenes and timelines, or the test suite, went past it, and
+#: each kernel dropped was compiled again later, 0.5 to 6 minutes each on two cores.
+CACHE_MAX_BYTES = 1 << 30
 
 
 def cache_dir() -> Path:
     """The folder of Taichi's offline cache: ``$PHYSCHOREO_CACHE`` or ``~/.cache/physchoreo/taichi``."""
     env = os.environ.get("PHYSCHOREO_CACHE")
     return Path(env) if env else DEFAULT_CACHE
+
+
+def cache_max_bytes() -> int:
+    """The kernel cache's size limit: $PHYSCHOREO_CACHE_MB (MiB, a positive number, at most
+    2047: Taichi keeps the limit in a 32-bit integer) or CACHE_MAX_BYTES."""
+    env = os.environ.get("PHYSCHOREO_CACHE_MB", "").strip()
+    if env:
+        try:
+            mb = float(env)
+        except ValueError:
+            mb = 0.0
+        if mb > 0:
+            return min(int(mb * (1 << 20)), (1 << 31) - 1)
+    return CACHE_MAX_BYTES
 
 
 def backend() -> str | None:
@@ -67,6 +87,7 @@ def init_taichi(arch: str = "auto") -> str:
         default_ip=ti.i32,
         offline_cache=True,
         offline_cache_file_path=str(cache),
+        offline_cache_max_size_of_files=cache_max_bytes(),
         log_level=ti.WARN,
         random_seed=0,
     )

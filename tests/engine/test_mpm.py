@@ -585,3 +585,23 @@ def test_elastic_update_keeps_f_away_from_flat_and_inverted():
     assert np.linalg.det(Fout[~ok]).min() > 0.0
     assert sig.min() >= elastic.SIG_FLOOR * (1 - 1e-4), sig.min()
     assert np.abs(tau.to_numpy() - ref.to_numpy()).max() < 1e-3
+
+
+def test_kernel_cache_keeps_far_more_than_taichis_default(monkeypatch):
+    """Taichi drops the least recently used quarter of its kernel cache past 100 MiB, about 28
+    step kernels: the process starts it with a limit of gigabytes ($PHYSCHOREO_CACHE_MB to
+    change it), so that kernels once compiled stay compiled."""
+    from taichi.lang import impl
+
+    from engine import runtime
+    from engine.runtime import cache_max_bytes, init_taichi
+
+    init_taichi("cpu")
+    assert impl.current_cfg().offline_cache_max_size_of_files == cache_max_bytes() >= 1 << 30
+    monkeypatch.setenv("PHYSCHOREO_CACHE_MB", "512")
+    assert cache_max_bytes() == 512 << 20
+    monkeypatch.setenv("PHYSCHOREO_CACHE_MB", "99999")
+    assert cache_max_bytes() == (1 << 31) - 1
+    for bad in ("0", "-3", "lots"):
+        monkeypatch.setenv("PHYSCHOREO_CACHE_MB", bad)
+        assert cache_max_bytes() == runtime.CACHE_MAX_BYTES
