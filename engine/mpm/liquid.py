@@ -90,8 +90,8 @@ alone keeps the solver's own step):
    average was unstable; going a quarter of the way to the average kept water still but
    settled the ball only 6 % faster.
 
-The solver's per-particle functions (``solver._constitutive``, ``solver._scatter``,
-``solver._grid_update``, the rigid projection) do the physics of each field unchanged.
+The solver's per-particle functions (``solver._constitutive``, ``solver._scatter_fast``,
+``solver._grid_update_blocks``, the rigid projection) do the physics of each field unchanged.
 """
 
 import os
@@ -155,13 +155,19 @@ def _weights(xp, origin, inv_dx):
 @ti.func
 def _scatter_old(p, base, fx, w, v: ti.template(), C: ti.template(), mass, gvo: ti.template(), dx):
     """The momentum the particle brings, without this step's forces: w (m v + m C (x_i - x_p))."""
-    vp = v[p]
-    Cp = C[p]
-    for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
-        offset = ti.Vector([a, b, c])
-        dpos = (ti.cast(offset, ti.f32) - fx) * dx
-        weight = w[a][0] * w[b][1] * w[c][2]
-        gvo[base + offset] += (weight * mass) * (vp + Cp @ dpos)
+    # separable, as solver._scatter_fast: v + C (o - fx) dx = b + dx C o, b = v - dx C fx
+    Cd = dx * C[p]
+    a0 = ti.Vector([Cd[0, 0], Cd[1, 0], Cd[2, 0]])
+    a1 = ti.Vector([Cd[0, 1], Cd[1, 1], Cd[2, 1]])
+    a2 = ti.Vector([Cd[0, 2], Cd[1, 2], Cd[2, 2]])
+    b = v[p] - Cd @ fx
+    for i in ti.static(range(3)):
+        bi = b + ti.static(float(i)) * a0
+        for j in ti.static(range(3)):
+            bij = bi + ti.static(float(j)) * a1
+            wij = w[i][0] * w[j][1] * mass
+            for k in ti.static(range(3)):
+                gvo[base + ti.Vector([i, j, k])] += (wij * w[k][2]) * (bij + ti.static(float(k)) * a2)
 
 
 @ti.func
@@ -632,9 +638,9 @@ def liquid_step(
             fl = mat[p] == FLUID
         base, fxp, w = _weights(x[p], origin, inv_dx)
         if fl:
-            S._scatter(
-                p, x[p], A[p], mv, pv[3], fric, pin, grid_f, gpin, gmu_f, origin, dx, inv_dx, ground_g,
-                has_pin, cfg,
+            S._scatter_fast(
+                p, x[p], A[p], mv, pv[3], fric, pin, grid_f, gpin, gmu_f, gblk, origin, dx, inv_dx,
+                ground_g, has_pin, cfg,
             )  # fmt: skip
             mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
             for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
@@ -649,14 +655,13 @@ def liquid_step(
             if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
                 _scatter_old(p, base, fxp, w, v, C, pv[3], gvo, dx)
         else:
-            S._scatter(
-                p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, origin, dx, inv_dx, ground_g,
+            S._scatter_fast(
+                p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, gblk, origin, dx, inv_dx, ground_g,
                 has_pin, cfg,
             )  # fmt: skip
             if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
                 if has_rigid and mat[p] == RIGID:
                     _scatter_rigid(p, x[p], pv[3], body, grig, gbid, r_m, origin, inv_dx)
-        S._mark_blocks(gblk, base)
     gl = ti.static(grid_f if cfg & CFG_TWO_FIELD else grid)
     if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
         # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
@@ -691,23 +696,33 @@ def liquid_step(
         fl = False
         if ti.static(cfg & CFG_TWO_FIELD):
             fl = mat[p] == FLUID
+        # v = sum w v_i, C = 4/dx (sum w v_i o^T - v fx^T), o the node's integer offset (as
+        # solver._g2p)
         new_v = ti.Vector.zero(ti.f32, 3)
-        new_C = ti.Matrix.zero(ti.f32, 3, 3)
+        mo = [ti.Vector.zero(ti.f32, 3) for _ in ti.static(range(3))]
         old_v = ti.Vector.zero(ti.f32, 3)
-        for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
-            offset = ti.Vector([a, b, c])
-            dpos = ti.cast(offset, ti.f32) - fx
-            weight = w[a][0] * w[b][1] * w[c][2]
-            node = grid[base + offset]
-            if ti.static(cfg & CFG_TWO_FIELD):
-                if fl:
-                    node = grid_f[base + offset]
-            gv = ti.Vector([node[0], node[1], node[2]])
-            new_v += weight * gv
-            new_C += (4.0 * inv_dx * weight) * gv.outer_product(dpos)
-            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
-                if fl:
-                    old_v += weight * gvo[base + offset]
+        for i in ti.static(range(3)):
+            for j in ti.static(range(3)):
+                wij = w[i][0] * w[j][1]
+                for k in ti.static(range(3)):
+                    offset = ti.Vector([i, j, k])
+                    weight = wij * w[k][2]
+                    node = grid[base + offset]
+                    if ti.static(cfg & CFG_TWO_FIELD):
+                        if fl:
+                            node = grid_f[base + offset]
+                    wv = weight * ti.Vector([node[0], node[1], node[2]])
+                    new_v += wv
+                    if ti.static(i > 0):
+                        mo[0] += wv if ti.static(i == 1) else 2.0 * wv
+                    if ti.static(j > 0):
+                        mo[1] += wv if ti.static(j == 1) else 2.0 * wv
+                    if ti.static(k > 0):
+                        mo[2] += wv if ti.static(k == 1) else 2.0 * wv
+                    if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                        if fl:
+                            old_v += weight * gvo[base + offset]
+        new_C = (4.0 * inv_dx) * (ti.Matrix.cols([mo[0], mo[1], mo[2]]) - new_v.outer_product(fx))
         move_v = new_v  # particles move with the grid's velocity (the FLIP part only in v)
         if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
             if fl:

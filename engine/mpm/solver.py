@@ -212,28 +212,6 @@ def _add_impulse(v: ti.template(), imp: ti.template(), n):
         v[p] += imp[p]
 
 
-@ti.func
-def _clear_grid(
-    grid: ti.template(),
-    gpin: ti.template(),
-    gmu: ti.template(),
-    l0,
-    l1,
-    l2,
-    h0,
-    h1,
-    h2,
-    has_pin,
-    cfg: ti.template(),
-):
-    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        grid[i, j, k] = ti.Vector([0.0, 0.0, 0.0, 0.0])
-        if ti.static(cfg & CFG_PP_FRICTION):
-            gmu[i, j, k] = 0.0
-        if has_pin:
-            gpin[i, j, k] = 0
-
-
 # ---------------------------------------------------------------------- P2G
 @ti.func
 def _constitutive(
@@ -307,47 +285,6 @@ def _constitutive(
 
 
 @ti.func
-def _scatter(
-    p,
-    xp,
-    affine,
-    mv,
-    mass,
-    fric: ti.template(),
-    pin: ti.template(),
-    grid: ti.template(),
-    gpin: ti.template(),
-    gmu: ti.template(),
-    origin,
-    dx,
-    inv_dx,
-    ground_g,
-    has_pin,
-    cfg: ti.template(),
-):
-    """P2G scatter, MLS form (Hu et al. 2018, eq. 29): node i gets w_ip (m v + A (x_i - x_p), m)."""
-    Xp = (xp - origin) * inv_dx
-    base = ti.cast(Xp - 0.5, ti.i32)
-    fx = Xp - ti.cast(base, ti.f32)
-    w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
-    for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-        offset = ti.Vector([i, j, k])
-        dpos = (ti.cast(offset, ti.f32) - fx) * dx
-        weight = w[i][0] * w[j][1] * w[k][2]
-        mom = weight * (mv + affine @ dpos)
-        grid[base + offset] += ti.Vector([mom[0], mom[1], mom[2], weight * mass])
-    if ti.static((cfg & CFG_PP_FRICTION) and (cfg & CFG_GROUND)):
-        if Xp[2] - ground_g < FRICTION_BAND:
-            mf = mass * fric[p]
-            for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-                gmu[base + ti.Vector([i, j, k])] += w[i][0] * w[j][1] * w[k][2] * mf
-    if has_pin:
-        if pin[p]:
-            for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
-                gpin[base + ti.Vector([i, j, k])] = 1
-
-
-@ti.func
 def _scatter_fast(
     p,
     xp,
@@ -367,9 +304,9 @@ def _scatter_fast(
     has_pin,
     cfg: ti.template(),
 ):
-    """`_scatter` in separable form, marking the stencil's blocks (the main step's): with o the
-    node's integer offset, m v + A (x_i - x_p) = b + dx A o, b = m v - dx A fx, summed up
-    along o one axis at a time."""
+    """P2G scatter, MLS form (Hu et al. 2018, eq. 29): node i gets w_ip (m v + A (x_i - x_p), m),
+    in separable form, and the stencil's blocks are marked: with o the node's integer offset,
+    m v + A (x_i - x_p) = b + dx A o, b = m v - dx A fx, summed up along o one axis at a time."""
     Xp = (xp - origin) * inv_dx
     base = ti.cast(Xp - 0.5, ti.i32)
     fx = Xp - ti.cast(base, ti.f32)
@@ -588,33 +525,6 @@ def _walls(I, v, hi_wall):
 
 
 @ti.func
-def _grid_update(
-    grid: ti.template(),
-    gpin: ti.template(),
-    gmu: ti.template(),
-    geo: ti.template(),
-    l0,
-    l1,
-    l2,
-    h0,
-    h1,
-    h2,
-    dt,
-    gx,
-    gy,
-    gz,
-    has_pin,
-    cfg: ti.template(),
-):
-    g = ti.Vector([gx, gy, gz])
-    ground_g = geo[GEO_GROUND]
-    hi_wall = ti.Vector([grid.shape[0] - 1 - PAD, grid.shape[1] - 1 - PAD, grid.shape[2] - 1 - PAD])
-    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        _node_update(grid, gpin, ti.Vector([i, j, k]), dt, g, ground_g, hi_wall, has_pin, cfg)
-    _ground_columns(grid, gmu, geo, l0, l1, l2, h0, h1, h2, hi_wall, cfg)
-
-
-@ti.func
 def _node_update(
     grid: ti.template(), gpin: ti.template(), I, dt, g, ground_g, hi_wall, has_pin, cfg: ti.template()
 ):
@@ -768,7 +678,7 @@ def _grid_update_blocks(
     has_pin,
     cfg: ti.template(),
 ):
-    """The grid update (_grid_update) on the marked blocks; the ground's column pass on the box."""
+    """The grid update (_node_update) on the marked blocks; the ground's column pass on the box."""
     g = ti.Vector([gx, gy, gz])
     ground_g = geo[GEO_GROUND]
     hi_wall = ti.Vector([grid.shape[0] - 1 - PAD, grid.shape[1] - 1 - PAD, grid.shape[2] - 1 - PAD])
