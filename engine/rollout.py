@@ -7,7 +7,8 @@ time left to the frame; c = controller.control(t, dt); if sim.max_dt(c) is small
 shortened (to an even split of the time left to the frame) and c recomputed for it, so
 stiffening never outruns the CFL condition; sim.step(c, dt); controller.commit(t, dt). (With the
 previous control's CFL dt in the trial, a timeline smoothing its values is asked for one control
-a step instead of two.)
+a step instead of two. A rollout resumed from a snapshot has no previous control yet: its first
+step takes the plain trial.)
 A non-finite state stops the rollout without raising: the frames so far are kept and
 ``diverged`` says where and why.
 """
