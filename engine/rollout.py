@@ -7,8 +7,7 @@ time left to the frame; c = controller.control(t, dt); if sim.max_dt(c) is small
 shortened (to an even split of the time left to the frame) and c recomputed for it, so
 stiffening never outruns the CFL condition; sim.step(c, dt); controller.commit(t, dt). (With the
 previous control's CFL dt in the trial, a timeline smoothing its values is asked for one control
-a step instead of two. A rollout resumed from a snapshot has no previous control yet: its first
-step takes the plain trial.)
+a step instead of two. A rollout resumed from a snapshot takes that bound from the snapshot.)
 A non-finite state stops the rollout without raising: the frames so far are kept and
 ``diverged`` says where and why.
 """
@@ -39,17 +38,31 @@ TRIAL_MARGIN = 0.99
 PREV_DT_KEY = "rollout_prev_dt"
 
 
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
 class Snapshot(tuple):
     """A frame-boundary record ``(frame, sim_state, controller_state)`` (unpacks as that
     3-tuple), with the rollout's own bookkeeping beside it: ``prev_dt``, the dt of the last step
-    before the boundary (None before the first step), so that a rollout resumed from it takes
-    the same steps. The simulation's state holds only the simulation's state."""
+    before the boundary (None before the first step), and ``trial_cap``, TRIAL_MARGIN x the CFL
+    dt of the last step's control there (None before the first step), so that a rollout resumed
+    from it takes the same steps. The simulation's state holds only the simulation's state."""
 
     prev_dt: float | None
+    trial_cap: float | None
 
-    def __new__(cls, frame: int, sim_state: Any, controller_state: Any, prev_dt: float | None = None):
+    def __new__(
+        cls,
+        frame: int,
+        sim_state: Any,
+        controller_state: Any,
+        prev_dt: float | None = None,
+        trial_cap: float | None = None,
+    ):
         self = super().__new__(cls, (frame, sim_state, controller_state))
-        self.prev_dt = None if prev_dt is None or not math.isfinite(float(prev_dt)) else float(prev_dt)
+        self.prev_dt = _finite_or_none(prev_dt)
+        self.trial_cap = _finite_or_none(trial_cap)
         return self
 
     @property
@@ -118,6 +131,8 @@ def rollout(
     n_frames = int(round(duration * fps)) + 1
     start = 0
     prev_dt: float | None = None
+    resume_cap: float | None = None
+    c: Control | None = None
     if start_state is not None:
         start = int(start_state[0])
         st = start_state[1]
@@ -130,6 +145,7 @@ def rollout(
         controller.set_state(start_state[2])
         if pd is not None and math.isfinite(float(pd)):
             prev_dt = float(pd)
+        resume_cap = _finite_or_none(getattr(start_state, "trial_cap", None))
     frame_t = np.arange(n_frames, dtype=np.float64) / float(fps)
     n = sim.n
     F = n_frames - start
@@ -156,7 +172,9 @@ def rollout(
         rho[i] = c.rho
 
     def snapshot(frame: int) -> Snapshot:
-        return Snapshot(frame, sim.get_state(), controller.get_state(), prev_dt)
+        # the bound the next step's trial takes when the control depends on dt (see below)
+        cap = TRIAL_MARGIN * sim.max_dt(c) if c is not None else (resume_cap if frame == start else None)
+        return Snapshot(frame, sim.get_state(), controller.get_state(), prev_dt, cap)
 
     t = float(frame_t[start])
     positions[0] = sim.positions()
@@ -170,7 +188,6 @@ def rollout(
     frames_done = 1
     depends_on_dt = getattr(controller, "control_depends_on_dt", None) or (lambda: False)
     first_control = True
-    c: Control | None = None
     checked: Control | None = None
     for f in range(start + 1, n_frames):
         t_next = float(frame_t[f])
@@ -178,11 +195,12 @@ def rollout(
             controller.begin_step(t, sim)
             remaining = t_next - t
             dt = remaining if prev_dt is None else min(remaining, prev_dt * DT_GROWTH)
-            if c is not None and depends_on_dt():
-                # the last step's control at today's velocities: a smoothing controller is then
-                # asked once a step (its values at the trial dt give the CFL dt again below)
-                dt_last = TRIAL_MARGIN * sim.max_dt(c)
-                if DT_FLOOR < dt_last < dt:
+            if (c is not None or resume_cap is not None) and depends_on_dt():
+                # the last step's control at today's velocities (resumed: the snapshot's bound):
+                # a smoothing controller is then asked once a step (its values at the trial dt
+                # give the CFL dt again below)
+                dt_last = TRIAL_MARGIN * sim.max_dt(c) if c is not None else resume_cap
+                if dt_last is not None and DT_FLOOR < dt_last < dt:
                     dt = dt_last
             dt = remaining / math.ceil(remaining / dt - 1e-9)  # no sliver at the frame's end
             c = controller.control(t, dt)

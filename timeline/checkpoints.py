@@ -39,6 +39,7 @@ class Checkpoint:
     sim_state: Any  #: the simulation's get_state() (engine.mpm.MPMState, or a dict)
     controller_state: dict
     prev_dt: float | None = None  #: s, the rollout's last dt before the boundary (resume exactly)
+    trial_cap: float | None = None  #: s, the rollout's trial bound for the next step (Snapshot)
 
     def start_state(self, controller_state: dict | None = None) -> Any:
         """The rollout's start_state for this checkpoint (engine.rollout.Snapshot), with another
@@ -46,7 +47,7 @@ class Checkpoint:
         from engine.rollout import Snapshot
 
         cs = self.controller_state if controller_state is None else controller_state
-        return Snapshot(self.frame, self.sim_state, cs, self.prev_dt)
+        return Snapshot(self.frame, self.sim_state, cs, self.prev_dt, self.trial_cap)
 
 
 @dataclass
@@ -227,7 +228,14 @@ def _store_from(
     result: Any, ctrl: TimelineController, timeline: Timeline, fps: float, every: int = 1
 ) -> CheckpointStore:
     cks = [
-        Checkpoint(int(r[0]), float(r[0]) / float(fps), r[1], r[2], getattr(r, "prev_dt", None))
+        Checkpoint(
+            int(r[0]),
+            float(r[0]) / float(fps),
+            r[1],
+            r[2],
+            getattr(r, "prev_dt", None),
+            getattr(r, "trial_cap", None),
+        )
         for r in getattr(result, "checkpoints", [])
     ]
     return CheckpointStore(

@@ -174,3 +174,24 @@ def test_sparse_checkpoints_resimulate_from_the_one_before_the_edit(scene_sim, t
     full_b, _ = run_with_checkpoints(sim, b, p, f, s)
     np.testing.assert_allclose(merged.positions, full_b.positions, atol=2e-4)
     np.testing.assert_array_equal(merged.positions[:5], res_a.positions[:5])
+
+
+def test_resume_mid_smoothing_repeats_the_full_run_bit_for_bit(scene_sim, tmp_path):
+    """A rollout resumed at a frame boundary while a timeline is smoothing takes the steps the
+    whole run took from there: the snapshot carries the rollout's trial bound (0.99 x the CFL dt
+    of the last step's control) besides its last dt."""
+    from engine.rollout import rollout
+
+    p, f, s, sim, s0 = scene_sim
+    text = "keyframes:\n  - t: 0.0\n    target: block\n    set: {E: 6.0e5}\n    tau: 0.2\n"
+    tl = tl_of(tmp_path, text, s, p, "smooth.yaml")
+    sim.set_state(s0)
+    full = rollout(sim, TimelineController(tl, p, f, s), 0.15, 40, checkpoint_every_frame=True)
+    assert full.diverged is None
+    snap = full.checkpoints[3]
+    assert snap.trial_cap is not None  # smoothing was under way at frame 3
+    res = rollout(sim, TimelineController(tl, p, f, s), 0.15, 40, start_state=snap)
+    assert res.start_frame == 3 and res.stats["steps"] > 0
+    np.testing.assert_array_equal(res.positions, full.positions[3:])
+    # (a result's frame 0 records its first step's values, the full run's frame 3 its last)
+    np.testing.assert_array_equal(res.E[1:], full.E[4:])
