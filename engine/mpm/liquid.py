@@ -699,7 +699,7 @@ def liquid_step(
         # v = sum w v_i, C = 4/dx (sum w v_i o^T - v fx^T), o the node's integer offset (as
         # solver._g2p)
         new_v = ti.Vector.zero(ti.f32, 3)
-        mo = [ti.Vector.zero(ti.f32, 3) for _ in ti.static(range(3))]
+        mo = ti.Matrix.zero(ti.f32, 3, 3)  # sum w v_i o^T, column by column
         old_v = ti.Vector.zero(ti.f32, 3)
         for i in ti.static(range(3)):
             for j in ti.static(range(3)):
@@ -713,16 +713,11 @@ def liquid_step(
                             node = grid_f[base + offset]
                     wv = weight * ti.Vector([node[0], node[1], node[2]])
                     new_v += wv
-                    if ti.static(i > 0):
-                        mo[0] += wv if ti.static(i == 1) else 2.0 * wv
-                    if ti.static(j > 0):
-                        mo[1] += wv if ti.static(j == 1) else 2.0 * wv
-                    if ti.static(k > 0):
-                        mo[2] += wv if ti.static(k == 1) else 2.0 * wv
+                    mo += wv.outer_product(ti.Vector([float(i), float(j), float(k)]))
                     if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
                         if fl:
                             old_v += weight * gvo[base + offset]
-        new_C = (4.0 * inv_dx) * (ti.Matrix.cols([mo[0], mo[1], mo[2]]) - new_v.outer_product(fx))
+        new_C = (4.0 * inv_dx) * (mo - new_v.outer_product(fx))
         move_v = new_v  # particles move with the grid's velocity (the FLIP part only in v)
         if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
             if fl:
