@@ -17,7 +17,7 @@ DEFAULT_CACHE = Path.home() / ".cache" / "physchoreo" / "taichi"
 #: ($PHYSCHOREO_CACHE_MB in MiB overrides it). Taichi's own default, 100 MiB, holds about 28 of
 #: the step kernels (3.5 MB each, one per set of materials, ground and friction; the liquid
 #: step's besides): a user of a few scenes and timelines, or the test suite, went past it, and
-#: each kernel dropped was compiled again later, 0.5 to 6 minutes each on two cores.
+#: each kernel dropped was compiled again later, half a minute to several minutes on two cores.
 CACHE_MAX_BYTES = 1 << 30
 
 
