@@ -18,9 +18,8 @@ One step (``MPMSimulation.step`` drives it):
 
 A step is ONE launch of the `step` kernel (its stages are separate loops, run in order; on the
 CPU two of them parallel, stress and G2P, the others on the launching thread; it returns the
-reductions),
-through a cached launch (engine/mpm/_launch.py). (engine/mpm/liquid.py's step, for a liquid
-beside other materials, still clears and updates the whole box.) All arrays are
+reductions), through a cached launch (engine/mpm/_launch.py). (A liquid beside other materials
+steps through engine/mpm/liquid.py's kernel, on the same marked blocks.) All arrays are
 Taichi ndarrays passed as arguments, so one compiled kernel serves every particle count and grid
 size (and Taichi's offline cache keeps it between runs). What a scene uses is a
 compile-time bit set ``cfg`` (``ti.static``): the material models present, single-material,
