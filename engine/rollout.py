@@ -171,9 +171,15 @@ def rollout(
         nu[i] = c.nu
         rho[i] = c.rho
 
+    takes_cap = getattr(controller, "control_depends_on_dt", None) is not None
+    depends_on_dt = getattr(controller, "control_depends_on_dt", None) or (lambda: False)
+
     def snapshot(frame: int) -> Snapshot:
-        # the bound the next step's trial takes when the control depends on dt (see below)
-        cap = TRIAL_MARGIN * sim.max_dt(c) if c is not None else (resume_cap if frame == start else None)
+        # the bound the next step's trial takes when the control depends on dt (see below); a
+        # controller without control_depends_on_dt never takes it
+        cap = None
+        if takes_cap:
+            cap = TRIAL_MARGIN * sim.max_dt(c) if c is not None else (resume_cap if frame == start else None)
         return Snapshot(frame, sim.get_state(), controller.get_state(), prev_dt, cap)
 
     t = float(frame_t[start])
@@ -186,7 +192,6 @@ def rollout(
         progress(start, n_frames)
     step = 0
     frames_done = 1
-    depends_on_dt = getattr(controller, "control_depends_on_dt", None) or (lambda: False)
     first_control = True
     checked: Control | None = None
     for f in range(start + 1, n_frames):
