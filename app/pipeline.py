@@ -7,11 +7,13 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from engine import fill_cache
 from engine.assemble import assemble_fields, needs_prediction, part_prompts
 from engine.fields import Fields, ParticleSet
 from engine.loader import load_scene
@@ -31,7 +33,7 @@ logging.getLogger("trimesh").setLevel(logging.ERROR)
 @dataclass
 class Prepared:
     scene: Scene
-    meshes: list
+    meshes: Sequence  # the ObjectMesh of each object, read on first use when the fill was cached
     particles: ParticleSet
     timings: dict
 
@@ -43,21 +45,53 @@ def prepare(scene: Scene | str | Path, timeline=None, progress=None) -> Prepared
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     t0 = time.perf_counter()
-    meshes = []
-    for i, obj in enumerate(scene.objects):
-        try:
-            meshes.append(load_object_mesh(obj))
-        except MeshError as exc:
-            raise InputError([Problem(str(scene.path), None, f"objects[{i}].mesh", str(exc))]) from None
-    t1 = time.perf_counter()
-    particles = fill_scene(scene, meshes, timeline=timeline, progress=progress)
+    key = fill_cache.fill_key(scene, timeline)
+    particles = fill_cache.load(key)
+    meshes: Sequence = _Meshes(scene)
+    if particles is None:
+        meshes = list(meshes)
+        t1 = time.perf_counter()
+        particles = fill_scene(scene, meshes, timeline=timeline, progress=progress)
+        fill_cache.store(key, particles)
+    else:  # filled before from the same meshes and settings: the meshes load only when asked for
+        t1 = time.perf_counter()
     scene = _apply_paint_sidecar(scene, particles)
     t2 = time.perf_counter()
     if particles.n > scene.sim.max_particles:
         raise InputError([_too_many_particles(scene, particles)])
     for w in particles.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    return Prepared(scene, meshes, particles, {"mesh_s": t1 - t0, "fill_s": t2 - t1})
+    cached = not isinstance(meshes, list)
+    return Prepared(scene, meshes, particles, {"mesh_s": t1 - t0, "fill_s": t2 - t1, "fill_cached": cached})
+
+
+def _load_meshes(scene: Scene) -> list:
+    meshes = []
+    for i, obj in enumerate(scene.objects):
+        try:
+            meshes.append(load_object_mesh(obj))
+        except MeshError as exc:
+            raise InputError([Problem(str(scene.path), None, f"objects[{i}].mesh", str(exc))]) from None
+    return meshes
+
+
+class _Meshes(Sequence):
+    """The scene's meshes (engine.meshes.ObjectMesh), read on first use."""
+
+    def __init__(self, scene: Scene):
+        self._scene = scene
+        self._meshes: list | None = None
+
+    def _get(self) -> list:
+        if self._meshes is None:
+            self._meshes = _load_meshes(self._scene)
+        return self._meshes
+
+    def __getitem__(self, i):  # type: ignore[override]
+        return self._get()[i]
+
+    def __len__(self) -> int:
+        return len(self._get())
 
 
 def _too_many_particles(scene: Scene, particles: ParticleSet) -> Problem:

@@ -252,6 +252,7 @@ def build_report(
         "sim_wall_s": float(stats.get("wall_s", 0.0)),
         "predict_s": timings.get("predict_s"),
         "fill_s": timings.get("fill_s"),
+        "fill_cached": bool(timings.get("fill_cached", False)),
         "build_s": float(outcome.build_s),
         "steps": int(stats.get("steps", 0)),
         "dt_min": stats.get("dt_min"),
@@ -377,7 +378,11 @@ def simulate(
         outcome,
         timeline_path=inputs.timeline_path,
         wall_s=time.perf_counter() - t_start,
-        timings={"predict_s": float(t_predict), "fill_s": float(prep.timings["fill_s"])},
+        timings={
+            "predict_s": float(t_predict),
+            "fill_s": float(prep.timings["fill_s"]),
+            "fill_cached": bool(prep.timings.get("fill_cached")),
+        },
         source=source,
         extra=extra,
     )

@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from . import fill_cache
 from .materials import BOUND_MODES, MATERIALS
 from .meshes import MeshError, part_names
 from .scene import (
@@ -134,7 +135,11 @@ def _cached_part_names(mp: Path) -> list[str]:
     if key not in _NAMES_CACHE:
         if len(_NAMES_CACHE) > 64:
             _NAMES_CACHE.clear()
-        _NAMES_CACHE[key] = part_names(mp)
+        names = fill_cache.load_part_names(mp)  # kept from an earlier run: no mesh reading
+        if names is None:
+            names = part_names(mp)
+            fill_cache.store_part_names(mp, names)
+        _NAMES_CACHE[key] = names
     return list(_NAMES_CACHE[key])
 
 

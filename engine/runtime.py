@@ -105,6 +105,7 @@ def init_taichi(arch: str = "auto") -> str:
             raise RuntimeError("arch cuda was asked for but no CUDA device is available")
     if os.environ.get("PHYSCHOREO_TAICHI_SOURCE_HINTS", "") != "1":
         _short_source_hints()
+    _quick_class_check()
     _BACKEND = chosen
     return chosen
 
@@ -129,3 +130,42 @@ def _short_source_hints() -> None:
 
     ASTTransformerContext.get_pos_info = get_pos_info
     ASTTransformerContext._physchoreo_short = True
+
+
+def _quick_class_check() -> None:
+    """Make Taichi's "is this function defined inside a class?" check read one source line.
+
+    Each ``@ti.func`` and ``@ti.kernel`` decoration asks it, and the MPM step's functions are
+    decorated as the step is built for a scene. Taichi answers with ``inspect.getframeinfo``,
+    which looks the frame's module up by scanning every loaded module (about 2 ms a call here, 80
+    calls for the default scene). The same answer comes from the frame's file and line through
+    ``linecache``, which ``inspect`` reads in the end too."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:
+        return
+    patterns = getattr(kernel_impl, "_KERNEL_CLASS_STACKFRAME_STMT_RES", None)
+    if patterns is None or getattr(kernel_impl, "_physchoreo_quick", False):
+        return
+    import itertools
+    import linecache
+    import sys
+
+    original = kernel_impl._inside_class
+
+    def _inside_class(level_of_class_stackframe):
+        try:
+            frame = sys._getframe(level_of_class_stackframe)
+            lineno = frame.f_lineno
+            if frame.f_lasti >= 0 and hasattr(frame.f_code, "co_positions"):
+                # the first line of the running instruction, as inspect.getframeinfo takes it
+                pos = next(itertools.islice(frame.f_code.co_positions(), frame.f_lasti // 2, None))
+                lineno = pos[0] if pos[0] is not None else lineno
+            line = linecache.getline(frame.f_code.co_filename, lineno).strip()
+        except (ValueError, AttributeError, StopIteration):
+            return False
+        return any(p.match(line) for p in patterns)
+
+    kernel_impl._inside_class = _inside_class
+    kernel_impl._physchoreo_quick = True
+    kernel_impl._physchoreo_original_inside_class = original

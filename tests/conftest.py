@@ -5,6 +5,8 @@ from pathlib import Path
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+# every test fills its particles anew (tests/engine/test_fill_cache.py turns the fill cache on)
+os.environ.setdefault("PHYSCHOREO_FILL_CACHE", "0")
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))

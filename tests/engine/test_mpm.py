@@ -605,3 +605,49 @@ def test_kernel_cache_keeps_far_more_than_taichis_default(monkeypatch):
     for bad in ("0", "-3", "lots"):
         monkeypatch.setenv("PHYSCHOREO_CACHE_MB", bad)
         assert cache_max_bytes() == runtime.CACHE_MAX_BYTES
+
+
+def test_quick_class_check_answers_as_taichis(tmp_path):
+    """The start-up patch of Taichi's "defined inside a class?" check (engine.runtime) gives
+    Taichi's own answer at every frame it may be asked about: a function, a call spread over
+    lines, a class body, a one-line class (the one case it says yes), code with no source."""
+    import taichi as ti
+    from taichi.lang import kernel_impl
+
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+    quick = kernel_impl._inside_class
+    orig = kernel_impl._physchoreo_original_inside_class
+    assert quick is not orig and kernel_impl._physchoreo_quick
+
+    def both(level=1):  # level 1: the frame that called both()
+        return quick(level_of_class_stackframe=level + 1), orig(level_of_class_stackframe=level + 1)
+
+    got = [both(), both(2), both(3)]
+    got.append(
+        both(
+            1,
+        )
+    )
+
+    class Body:
+        inside = both()
+
+    src = "class OneLine: inside = both()\n"
+    one = tmp_path / "one_line.py"
+    one.write_text(src, encoding="utf-8")
+    ns: dict = {"both": both}
+    exec(compile(src, str(one), "exec"), ns)  # noqa: S102  (a source file on disk)
+    exec(compile(src.replace("OneLine", "Made"), "<no file>", "exec"), ns)  # noqa: S102
+    got += [Body.inside, ns["OneLine"].inside, ns["Made"].inside]
+    assert all(a == b for a, b in got), got
+    assert ns["OneLine"].inside == (True, True) and Body.inside == (False, False)
+
+    @ti.data_oriented
+    class Holder:  # a real decoration inside a data-oriented class
+        @ti.kernel
+        def k(self) -> ti.i32:
+            return 1
+
+    assert Holder().k() == 1
