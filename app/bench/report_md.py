@@ -366,12 +366,20 @@ def _speed(rep: dict) -> list[str]:
     d = rep.get("end_to_end")
     if d and "total_s" in d:
         r = d.get("report", {})
+        anew = d.get("fill_anew") or {}
+        cached = " (kernels and particle fill cached, as when a run is repeated after an edit)"
         lines += [
-            f"End to end (the bundled demo: simulate with prediction and fill, then export): "
+            f"End to end (the bundled demo: simulate with prediction, then export; fresh process)"
+            f"{cached if r.get('fill_cached') else ''}: "
             f"**{d['total_s']:.1f} s** — simulate {d['simulate_s']:.1f} s (compile "
             f"{r.get('compile_s') or 0:.1f} s, predict {r.get('predict_s') or 0:.1f} s, "
             f"{_num(r.get('steps'))} steps of {_num(r.get('particles'))} particles), export "
-            f"{d['export_s']:.1f} s.",
+            f"{d['export_s']:.1f} s."
+            + (
+                f" Filling the particles anew (kernels cached): {anew['total_s']:.1f} s."
+                if "total_s" in anew
+                else ""
+            ),
             "",
         ]
     elif d:

@@ -493,7 +493,11 @@ def _worker(n: int, grid: int, work: float, timeout: float) -> dict:
 
 def end_to_end(out: Path, timeout: float = 600) -> dict:
     """Bundled demo: predict + fill + simulate (app.pipeline.simulate) and export (tracking +
-    depth video), in a fresh process; times from its report.json and export.json."""
+    depth video), each run in a fresh process; times from its report.json and export.json.
+
+    Three runs in turn: one that fills the caches (kernels, the fill), then one that fills the
+    particles anew (``PHYSCHOREO_FILL_CACHE=0``: a new scene whose kernels exist), then the
+    repeat of an edited run (kernels and fill cached), whose figures are the section's own."""
     code = (
         "import json, sys, time\n"
         "t0 = time.perf_counter()\n"
@@ -507,15 +511,22 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
         "t2 = time.perf_counter()\n"
         "print(json.dumps({'simulate_s': t1 - t0, 'export_s': t2 - t1, 'total_s': t2 - t0,\n"
         "  'report': {k: rep.get(k) for k in ('wall_s','compile_s','sim_wall_s','predict_s',\n"
-        "  'fill_s','build_s',\n"
+        "  'fill_s','fill_cached','build_s',\n"
         "  'steps','particles','frames','backend','diverged')}, 'export_wall_s': ex['wall_s']}))\n"
     )
     out.mkdir(parents=True, exist_ok=True)
-    d, p, _, wall = _child(["-c", code, str(out / "demo")], timeout)
-    if d is None:
-        return {"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode, "process_wall_s": wall}
-    d["process_wall_s"] = wall
-    return d
+    runs: dict[str, dict] = {}
+    for name, env in (("first", {}), ("fill_anew", {"PHYSCHOREO_FILL_CACHE": "0"}), ("repeat", {})):
+        d, p, _, wall = _child(["-c", code, str(out / "demo")], timeout, **env)
+        if d is None:
+            err = (p.stderr or p.stdout)[-1500:]
+            return {"error": err, "returncode": p.returncode, "process_wall_s": wall, "run": name}
+        d["process_wall_s"] = wall
+        runs[name] = d
+    res = dict(runs["repeat"])
+    res["first"] = runs["first"]
+    res["fill_anew"] = runs["fill_anew"]
+    return res
 
 
 #: The predictor section's child: a two-part object of 10k points with the default scene's duck
