@@ -13,8 +13,9 @@ depends on:
   embreex and libigl, so a new version of any of them fills anew.
 
 The files live in ``$PHYSCHOREO_CACHE/fill`` (default ``~/.cache/physchoreo/fill``); at most
-``MAX_ENTRIES`` are kept, the least recently used dropped first. ``PHYSCHOREO_FILL_CACHE=0``
-turns the cache off. A file that cannot be read is ignored and filled anew; writes are atomic.
+``MAX_ENTRIES`` of them and ``MAX_BYTES`` in all are kept, the least recently used dropped
+first. ``PHYSCHOREO_FILL_CACHE=0`` turns the cache off. A file that cannot be read is ignored
+and filled anew; writes are atomic.
 """
 
 from __future__ import annotations
@@ -30,8 +31,11 @@ import numpy as np
 
 from .fields import ParticleSet
 
-#: Entries kept (particle sets of a few MB each at authoring sizes).
+#: Entries kept, and their total size at most (a particle set takes about 37 bytes a particle:
+#: 0.2 MB for the default demo, 7 MB at 200,000 particles).
 MAX_ENTRIES = 64
+MAX_BYTES = 256 << 20
+MAX_NAME_FILES = 256
 _FORMAT = 1
 _CODE = ("meshes.py", "particles.py", "domain.py", "fields.py", "fill_cache.py")
 _LIBS = ("numpy", "trimesh", "embreex", "libigl")
@@ -182,12 +186,26 @@ def store(key: str | None, ps: ParticleSet) -> None:
 
 
 def _trim(d: Path) -> None:
-    files = sorted(d.glob("*.npz"), key=lambda p: p.stat().st_mtime)
-    for p in files[: max(0, len(files) - MAX_ENTRIES)]:
-        try:
-            p.unlink()
-        except OSError:
-            pass
+    """Drop the least recently used entries past MAX_ENTRIES or MAX_BYTES (and part-name files
+    past MAX_NAME_FILES)."""
+    for pattern, keep, limit in (("*.npz", MAX_ENTRIES, MAX_BYTES), ("names-*.json", MAX_NAME_FILES, None)):
+        files = []
+        for p in d.glob(pattern):
+            try:
+                st = p.stat()
+            except OSError:
+                continue
+            if ".tmp" not in p.name:
+                files.append((st.st_mtime, st.st_size, p))
+        files.sort(key=lambda f: -f[0])  # newest first
+        total = 0
+        for i, (_, size, p) in enumerate(files):
+            total += size
+            if i >= keep or (limit is not None and total > limit and i > 0):
+                try:
+                    p.unlink()
+                except OSError:
+                    pass
 
 
 def part_names_key(path: Path) -> Path | None:
@@ -220,5 +238,6 @@ def store_part_names(path: Path, names: list[str]) -> None:
         f.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_text(json.dumps(list(names)), encoding="utf-8")
         os.replace(tmp, f)
+        _trim(f.parent)
     except OSError:
         pass

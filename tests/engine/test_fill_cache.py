@@ -8,6 +8,7 @@ import json
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -116,3 +117,15 @@ def test_a_cached_run_reads_no_mesh(tmp_path, cache_on):
         runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
     assert runs[0] == {"cached": False, "n": runs[0]["n"], "trimesh": True}
     assert runs[1] == {"cached": True, "n": runs[0]["n"], "trimesh": False}
+
+
+def test_the_cache_keeps_the_most_recent_entries(tmp_path, cache_on, monkeypatch):
+    monkeypatch.setattr(fill_cache, "MAX_ENTRIES", 2)
+    scene = _scene_file(tmp_path)
+    ps = prepare(scene).particles
+    for i in range(4):
+        fill_cache.store(f"k{i}", ps)
+        time.sleep(0.02)
+    kept = sorted(p.stem for p in cache_on.glob("*.npz"))
+    assert kept == ["k2", "k3"]
+    assert fill_cache.load("k3") is not None and fill_cache.load("k0") is None
