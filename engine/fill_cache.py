@@ -5,8 +5,8 @@ particles from the same meshes. The fill and the mesh reading (trimesh's import 
 a second) are then skipped: the particle set is read back from a file keyed by everything the fill
 depends on:
 
-- each mesh file's content (SHA-256 of its bytes, not its name or date), the object's name, part
-  names, position, rotation, scale, size and up axis;
+- each mesh file's content (SHA-256 of its bytes, not its name or date; a .gltf's external
+  buffers too), the object's name, part names, position, rotation, scale, size and up axis;
 - the whole ``sim`` block and each object's motion as the fitted domain sees it (velocity, pins,
   the timeline's impulses and accelerations, gravity changes), since they size the domain;
 - the source of the modules that read meshes and fill them, and the versions of numpy, trimesh,
@@ -67,6 +67,27 @@ def file_digest(path: Path) -> str:
     return _DIGESTS[key]
 
 
+def mesh_digest(path: Path) -> str:
+    """The digest of a mesh file and of the files it draws its geometry from (a .gltf's external
+    buffers)."""
+    d = file_digest(path)
+    if path.suffix.lower() != ".gltf":
+        return d
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        uris = [b.get("uri") for b in doc.get("buffers") or [] if isinstance(b, dict)]
+    except (ValueError, AttributeError, TypeError):
+        return d
+    from urllib.parse import unquote
+
+    extra = [
+        file_digest(path.parent / unquote(u))
+        for u in uris
+        if isinstance(u, str) and not u.startswith("data:")
+    ]
+    return hashlib.sha256(" ".join([d, *extra]).encode()).hexdigest() if extra else d
+
+
 def code_digest() -> str:
     """The fill's own code and libraries: a change to either fills anew."""
     if not _CODE_DIGEST:
@@ -112,7 +133,7 @@ def fill_key(scene: Any, timeline: Any = None) -> str | None:
         objs = [
             {
                 "name": o.name,
-                "mesh": file_digest(Path(o.mesh)),
+                "mesh": mesh_digest(Path(o.mesh)),
                 "suffix": Path(o.mesh).suffix.lower(),
                 "parts": [p.name for p in o.parts],
                 "position": o.position,
@@ -213,7 +234,7 @@ def part_names_key(path: Path) -> Path | None:
     if not enabled():
         return None
     try:
-        return cache_dir() / f"names-{file_digest(path)[:24]}-{code_digest()[:12]}.json"
+        return cache_dir() / f"names-{mesh_digest(path)[:24]}-{code_digest()[:12]}.json"
     except OSError:
         return None
 

@@ -129,3 +129,17 @@ def test_the_cache_keeps_the_most_recent_entries(tmp_path, cache_on, monkeypatch
     kept = sorted(p.stem for p in cache_on.glob("*.npz"))
     assert kept == ["k2", "k3"]
     assert fill_cache.load("k3") is not None and fill_cache.load("k0") is None
+
+
+def test_a_gltf_is_keyed_by_its_external_buffers_too(tmp_path, cache_on):
+    import trimesh
+
+    files = trimesh.exchange.gltf.export_gltf(trimesh.creation.box(extents=(0.05, 0.05, 0.05)))
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    gltf = tmp_path / "model.gltf"
+    doc = json.loads(gltf.read_text(encoding="utf-8"))
+    buf = next(b["uri"] for b in doc["buffers"] if not b["uri"].startswith("data:"))
+    k1 = fill_cache.mesh_digest(gltf)
+    (tmp_path / buf).write_bytes((tmp_path / buf).read_bytes() + b"\0")
+    assert fill_cache.mesh_digest(gltf) != k1
