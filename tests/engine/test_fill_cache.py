@@ -143,3 +143,20 @@ def test_a_gltf_is_keyed_by_its_external_buffers_too(tmp_path, cache_on):
     k1 = fill_cache.mesh_digest(gltf)
     (tmp_path / buf).write_bytes((tmp_path / buf).read_bytes() + b"\0")
     assert fill_cache.mesh_digest(gltf) != k1
+
+
+def test_simulate_twice_reads_the_fill_back_and_moves_the_same(tmp_path, cache_on):
+    """`physchoreo simulate` run again: report.json says the fill was cached, and the rollout is
+    the same bit for bit."""
+    from app.cli import main
+
+    scene = _scene_file(tmp_path)
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"out{k}"
+        assert main(["simulate", str(scene), "--out", str(out), "--quiet"]) == 0
+        report = json.loads((out / "report.json").read_text(encoding="utf-8"))
+        with np.load(out / "trajectory.npz") as z:
+            runs.append((report["fill_cached"], z["positions"].copy()))
+    assert [r[0] for r in runs] == [False, True]
+    assert np.array_equal(runs[0][1], runs[1][1])
