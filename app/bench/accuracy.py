@@ -50,15 +50,12 @@ compression under the run's bounded bulk modulus, so no pressure wave starts the
   of 2, 4, 8 rho_w released at rest 6 R above the floor of a pool 8 R wide and deep; the time to
   sink to 2.5 R against the drag law with added mass (``sink_time``). Error: the largest
   |t / t_drag - 1| over the three.
-- ``settling_stokes`` / ``_rigid``: a quarter ball (R 1 cm, twice the liquid's density) in a
-  honey-like liquid (rho 1400, viscosity 10 Pa s; Re about 0.05) in a square duct 8 R wide, 6 R
-  above the floor and below the surface; its terminal velocity (slope of its height after 0.08 s,
-  some ten relaxation times) against Stokes' law with the walls' retardation
-  (``stokes_velocity``: Faxen's factor of a no-slip cylinder of the duct's cross-section area
-  plus the first reflections of a no-slip floor and of the free surface). The domain's walls
-  and floor are slip walls, which retard less, so the reference is a lower bound of the
-  velocity (by up to about 20 % here); the grid sweep's extrapolation is in the report. Error:
-  |v / v_expected - 1|.
+- ``settling_stokes`` / ``_rigid``: a ball (R 1 cm, twice the liquid's density) in a
+  honey-like liquid (rho 1400, viscosity 10 Pa s; Re about 0.05) on the axis of a square duct
+  8 R wide, 6 R above the floor and below the surface; its terminal velocity (slope of its height
+  after 0.08 s, some ten relaxation times) against Stokes' law with the retardation of the
+  duct's slip walls, slip floor and free surface (``stokes_velocity``: the ball's images in
+  them, to first order in its radius). Error: |v / v_expected - 1|.
 - ``hydrostatic``: a water column at rest; mean |p - rho g h| / (rho g H) over the particles,
   p = K' (1 - J), h the liquid above each particle's start (the weight above it); the largest
   displacement in detail.
@@ -567,14 +564,49 @@ def hydro_error(b: Built, c_max, cfl) -> tuple[float, Any]:
     return err, r
 
 
-# settling (Stokes): a small ball in a honey-like liquid (viscosity STK_MU) in a square duct,
-# quarter ball against two symmetry walls, far from the floor and the surface; its terminal
-# velocity against Stokes' law with the walls' retardation (``stokes_velocity``)
+# settling (Stokes): a small ball in a honey-like liquid (viscosity STK_MU) on the axis of a
+# square duct, far from the floor and the surface; its terminal velocity against Stokes' law
+# with the retardation of the duct's slip walls, its slip floor and its free surface
+# (``stokes_velocity``)
 STK_R = 0.01
 STK_RHO_W, STK_RHO_B, STK_MU = 1400.0, 2800.0, 10.0  #: honey-like liquid, ball of twice its density
-STK_HALF_W, STK_DEPTH, STK_Z0 = 4 * STK_R, 12 * STK_R, 6 * STK_R  #: quarter duct, liquid depth, ball
+STK_HALF_W, STK_DEPTH, STK_Z0 = 4 * STK_R, 12 * STK_R, 6 * STK_R  #: duct half width, liquid depth, ball
 STK_TOP = 13 * STK_R
 STK_T, STK_T1 = 0.25, 0.08  #: run, and the start of the fit window (many relaxation times), s
+
+
+def slip_box_factor(
+    r: float = STK_R,
+    half_width: float = STK_HALF_W,
+    h_floor: float = STK_Z0,
+    h_surface: float = STK_DEPTH - STK_Z0,
+    columns: int = 8,
+    images: int = 2000,
+) -> float:
+    """v / v_Stokes of a small sphere settling on the axis of a square duct whose walls and floor
+    let the liquid slip, under a free surface, to first order in the radius.
+
+    A plane the liquid slips along (no normal velocity, no shear) is a mirror for Stokes flow:
+    the flow is that of the sphere's images, point forces of the same sign in the side walls (a
+    square lattice of period 2 half_width) and of the opposite sign in the floor and the surface
+    (period 2 (h_floor + h_surface) in z). The sphere moves with the velocity the images induce
+    at its centre besides its own: v / v_Stokes = 1 + (3 r / 4) sum_k s_k (1/d_k + dz_k^2 / d_k^3)
+    (the Oseen tensor's vertical component; a free surface alone gives 1 - 3 r / (4 h)). Summed
+    over (2 columns + 1)^2 columns of 2 images + 1 a column each way (converged to 1e-5 here)."""
+    import numpy as np
+
+    L = 2.0 * half_width
+    P = 2.0 * (h_floor + h_surface)
+    m = np.arange(-images, images + 1, dtype=np.float64)
+    i = np.arange(-columns, columns + 1, dtype=np.float64) * L
+    X, Y = np.meshgrid(i, i, indexing="ij")
+    rho2 = (X * X + Y * Y).ravel()[:, None]
+    total = 0.0
+    for dz, sign in ((P * m, 1.0), (-2.0 * h_floor + P * m, -1.0)):
+        d2 = rho2 + (dz * dz)[None, :]
+        d2 = np.where(d2 == 0.0, np.inf, d2)  # the sphere itself
+        total += sign * float(np.sum(1.0 / np.sqrt(d2) + (dz * dz)[None, :] / d2**1.5))
+    return 1.0 + 0.75 * r * total
 
 
 def stokes_velocity(
@@ -586,31 +618,31 @@ def stokes_velocity(
     h_floor: float = STK_Z0,
     h_surface: float = STK_DEPTH - STK_Z0,
 ) -> tuple[float, float]:
-    """(Stokes' v = 2 (rho_b - rho_w) g r^2 / (9 mu), the velocity expected in the duct): the drag
-    grows by Faxen's factor of a sphere on the axis of a cylinder (1 - 2.104 l + 2.09 l^3
-    - 0.95 l^5)^-1, l = r / R_c, R_c the radius of the cylinder of the duct's cross-section area,
-    plus the first reflections of the floor (9/8 r / h) and of the free surface (3/4 r / h) for
-    motion normal to them."""
+    """(Stokes' v = 2 (rho_b - rho_w) g r^2 / (9 mu), the velocity expected in the duct): the
+    domain's walls and the frictionless ground let the liquid slip, so the retardation is that of
+    ``slip_box_factor`` (0.634 of v here; the walls' no-slip retardation, Faxen's factor of a
+    cylinder and Lorentz's of the floor, would give 0.474)."""
     v = 2.0 * (rho_b - rho_w) * G * r * r / (9.0 * mu)
-    lam = r / (2.0 * half_width / math.sqrt(math.pi))
-    k_side = 1.0 / (1.0 - 2.104 * lam + 2.09 * lam**3 - 0.95 * lam**5)
-    k = k_side + 9.0 / 8.0 * r / h_floor + 3.0 / 4.0 * r / h_surface
-    return v, v / k
+    return v, v * slip_box_factor(r, half_width, h_floor, h_surface)
 
 
 def _stokes_layout(grid: int, material: str = "elastic") -> tuple[list[Box], Any, float]:
-    """grid: nodes over the domain height 13 R (26, 39, 52: R = 2, 3, 4 cells)."""
+    """grid: nodes over the domain height 13 R (26, 39, 52: R = 2, 3, 4 cells). The whole ball in
+    the whole duct: a quarter ball against two symmetry walls settled far slower (0.64 of the
+    expected speed at R = 2 cells, elastic or rigid, against 0.91 and 0.73 for the whole ball),
+    the walls being no mirror for a ball of a few cells, and a rigid quarter ball free to turn."""
     R = STK_R
-    dom = ((0.0, 0.0, 0.0), (STK_HALF_W, STK_HALF_W, STK_TOP))
+    W = STK_HALF_W
+    dom = ((-W, -W, 0.0), (W, W, STK_TOP))
     cfg = sim_config(grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL)
     honey = Box(
-        "honey", (0.0, 0.0, 0.0), (STK_HALF_W, STK_HALF_W, STK_DEPTH), "fluid", LIQ_E, LIQ_NU, STK_RHO_W,
+        "honey", (-W, -W, 0.0), (W, W, STK_DEPTH), "fluid", LIQ_E, LIQ_NU, STK_RHO_W,
         friction=0.0, carve=True, viscosity=STK_MU,
     )  # fmt: skip
     E = 1e10 if material == "rigid" else SINK_E
     ball = Box(
         "ball", (-R, -R, STK_Z0 - R), (R, R, STK_Z0 + R), material, E, 0.3, STK_RHO_B, friction=0.0,
-        shape="ball", cut_below=(0.0, 0.0, 0.0),
+        shape="ball",
     )  # fmt: skip
     return [honey, ball], cfg, STK_TOP / grid / 2
 

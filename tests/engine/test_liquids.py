@@ -191,18 +191,18 @@ def test_hydrostatic_column_pressure():
     assert r.detail["max_displacement_m"] < 0.005, r.detail
 
 
-@pytest.mark.parametrize("layout", ["_stokes_layout", "_stokes_rigid_layout"])
-def test_stokes_settling_velocity(layout):
-    """A ball of twice the density of a honey-like liquid (10 Pa s, Re about 0.03) settles at
-    Stokes' velocity with the duct's wall retardation within 45 % at R = 2 cells (measured over
-    0.16 s: 34 % with J-bar, 53 % without; over the bench's 0.25 s, 36 % at R = 2 cells and 16 %
-    at R = 3: `bench accuracy --cases settling_stokes`), as an elastic ball and as a rigid one
-    (over the bench's 0.25 s: 36 %; 52 % before the rigid node's touching test, liquid.py 2c).
-    J-bar is on for this liquid (grid Reynolds number 0.16)."""
+@pytest.mark.parametrize(("layout", "tol"), [("_stokes_layout", 0.15), ("_stokes_rigid_layout", 0.35)])
+def test_stokes_settling_velocity(layout, tol):
+    """A ball of twice the density of a honey-like liquid (10 Pa s, Re about 0.05) settles at
+    Stokes' velocity with the retardation of the duct's slip walls, slip floor and free surface
+    (``stokes_velocity``) at R = 2 cells: measured 3.2 % slow as an elastic ball over 0.16 s and
+    27 % slow as a rigid one over the bench's 0.25 s (the whole ball; a quarter ball against
+    symmetry walls settled 52 % slow either way against this reference). J-bar is on for this
+    liquid (grid Reynolds number 0.16)."""
     boxes, cfg, spacing = getattr(A, layout)(26)
     b = build(boxes, cfg, spacing)
     try:
-        # the rigid ball over the bench's whole run (0.16 s: 0.51 of the expected, still speeding up)
+        # the rigid ball over the bench's whole run (it still speeds up after 0.16 s)
         err, r = A.stokes_error(b, 10.0, A.BASE_CFL, duration=A.STK_T if "rigid" in layout else 0.16)
         jbar = b.sim.solver.liquid.jbar
     finally:
@@ -211,15 +211,27 @@ def test_stokes_settling_velocity(layout):
     assert r.finite
     assert r.detail["reynolds"] < 0.5, r.detail
     assert r.detail["velocity_m_s"] > 0.0, r.detail
-    assert err < 0.45, r.detail
+    assert err < tol, r.detail
+
+
+def test_slip_box_factor_matches_a_free_surface_alone():
+    """The settling reference's image sum: one free surface (or slip floor) at distance h gives
+    the first reflection 1 - 3 r / (4 h); the bench's duct 0.634 of Stokes' speed."""
+    r, h, far = 0.01, 0.06, 1e4
+    one = 1.0 - 0.75 * r / h
+    assert abs(A.slip_box_factor(r, far, far, h, columns=0, images=1) - one) < 1e-6
+    assert abs(A.slip_box_factor(r, far, h, far, columns=0, images=1) - one) < 1e-6
+    assert abs(A.slip_box_factor() - 0.6337) < 5e-4
+    assert abs(A.slip_box_factor(columns=16, images=20000) - A.slip_box_factor()) < 1e-4
 
 
 def test_viscous_liquid_with_jbar_stays_at_rest():
     """J-bar takes away the particles' own pressure against disorder at the scale of a cell;
     in a viscous liquid that must not set the liquid moving. The settling layout with a ball of
     the honey's own density, 0.16 s from rest at its hydrostatic compression: measured largest
-    displacement of the liquid 0.77 mm and largest speed 6.3 mm/s at the end (0.68 mm and
-    5.6 mm/s without J-bar; water with J-bar circulated at 5 cm/s)."""
+    displacement of the liquid 1.81 mm and largest speed 13.7 mm/s at the end, both at the duct's
+    corners by the surface (1.61 mm and 11.0 mm/s without J-bar; water with J-bar circulated at
+    5 cm/s)."""
     boxes, cfg, spacing = A._stokes_layout(26)
     b = build(boxes, cfg, spacing)
     try:
@@ -235,8 +247,8 @@ def test_viscous_liquid_with_jbar_stays_at_rest():
         b.close()
     assert jbar and r.finite
     d = np.linalg.norm(r.positions[-1].astype(np.float64) - x0, axis=1)
-    assert float(np.max(d[~ball])) < 0.0015, float(np.max(d[~ball]))
-    assert float(np.max(v[~ball])) < 0.012, float(np.max(v[~ball]))
+    assert float(np.max(d[~ball])) < 0.0025, float(np.max(d[~ball]))
+    assert float(np.max(v[~ball])) < 0.018, float(np.max(v[~ball]))
 
 
 def test_jbar_only_for_viscous_liquids():
@@ -261,7 +273,8 @@ def test_rigid_body_stays_whole_at_a_wall(axis):
     particle's distance from the centre of mass unchanged; 3.4 mm off at the wall when the wall
     clamped each particle on its own). A rigid quarter ball pressed into the corner of two walls
     by a viscous liquid flattened that way (56 particles on each wall plane, rms radius 5.64 ->
-    5.46 mm in 0.25 s) and settled 1.39 times the expected speed at R = 3 cells (1.09 since)."""
+    5.46 mm in 0.25 s) and settled 1.39 times the then expected speed (no-slip walls) at R = 3
+    cells (1.09 since)."""
     dom = ((0.0, 0.0, 0.0), (0.16, 0.16, 0.16))
     g = [0.0, 0.0, 0.0]
     g[axis] = -9.81
