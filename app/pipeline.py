@@ -47,13 +47,14 @@ def prepare(scene: Scene | str | Path, timeline=None, progress=None) -> Prepared
     t0 = time.perf_counter()
     key = fill_cache.fill_key(scene, timeline)
     particles = fill_cache.load(key)
-    meshes: Sequence = _Meshes(scene)
+    cached = particles is not None
+    meshes: Sequence = _Meshes(scene)  # with a cached fill, read only when asked for
     if particles is None:
         meshes = list(meshes)
         t1 = time.perf_counter()
         particles = fill_scene(scene, meshes, timeline=timeline, progress=progress)
         fill_cache.store(key, particles)
-    else:  # filled before from the same meshes and settings: the meshes load only when asked for
+    else:
         t1 = time.perf_counter()
     scene = _apply_paint_sidecar(scene, particles)
     t2 = time.perf_counter()
@@ -61,7 +62,6 @@ def prepare(scene: Scene | str | Path, timeline=None, progress=None) -> Prepared
         raise InputError([_too_many_particles(scene, particles)])
     for w in particles.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    cached = not isinstance(meshes, list)
     return Prepared(scene, meshes, particles, {"mesh_s": t1 - t0, "fill_s": t2 - t1, "fill_cached": cached})
 
 

@@ -628,7 +628,7 @@ def stokes_velocity(
 
 def _stokes_layout(grid: int, material: str = "elastic") -> tuple[list[Box], Any, float]:
     """grid: nodes over the domain height 13 R (26, 39, 52: R = 2, 3, 4 cells). The whole ball in
-    the whole duct: a quarter ball against two symmetry walls settled far slower (0.64 of the
+    the whole duct: a quarter ball against two symmetry walls settled far slower (0.48 of the
     expected speed at R = 2 cells, elastic or rigid, against 0.91 and 0.73 for the whole ball),
     the walls being no mirror for a ball of a few cells, and a rigid quarter ball free to turn."""
     R = STK_R
