@@ -407,9 +407,9 @@ def float_error(b: Built, c_max, cfl, ratios=FLOAT_RATIOS, duration: float = FLO
     return float(max(detail["error"])), r
 
 
-# sinking: a quarter of a ball against two symmetry walls (slip walls through its centre) in a
-# pool 8 R wide and 8 R deep, released at rest with its centre 6 R above the floor; the time its
-# centre takes to reach 2.5 R (1.5 R above the floor) against the drag law
+# sinking: a ball on the axis of a square pool 8 R wide and 8 R deep, released at rest with its
+# centre 6 R above the floor; the time its centre takes to reach 2.5 R (1.5 R above the floor)
+# against the drag law
 SINK_R = 0.02
 SINK_RATIOS = (2.0, 4.0, 8.0)
 SINK_Z0, SINK_Z1 = 6.0 * SINK_R, 2.5 * SINK_R
@@ -453,21 +453,27 @@ def sink_time(
     return t
 
 
-def _sink_layout(grid: int, material: str = "elastic") -> tuple[list[Box], Any, float]:
+def _sink_layout(grid: int, material: str = "elastic", quarter: bool = False) -> tuple[list[Box], Any, float]:
+    """grid: nodes over the domain height 9 R (18, 27, 36: R = 2, 3, 4 cells). The whole ball in
+    the whole pool; ``quarter``: a quarter of both against two symmetry walls through the ball's
+    centre (a quarter of the particles, for the tests: at grid 18 the elastic ball takes 2.14 /
+    1.55 / 1.29 times the drag law's time against 2.00 / 1.46 / 1.25 whole, the rigid one 2.18 /
+    1.67 / 1.36 against 2.50 or more / 2.02 / 1.47, a rigid quarter ball being free to turn)."""
     R = SINK_R
-    dom = ((0.0, 0.0, 0.0), (4 * R, 4 * R, 9 * R))
+    w0 = 0.0 if quarter else -4 * R
+    dom = ((w0, w0, 0.0), (4 * R, 4 * R, 9 * R))
     bound = "clamp" if material == "metal" else "shared"
     cfg = sim_config(
         grid=grid, domain=dom, ground=True, gravity=(0.0, 0.0, -G), c_max=None, cfl=BASE_CFL, bound=bound
     )
     water = Box(
-        "water", (0.0, 0.0, 0.0), (4 * R, 4 * R, 8 * R), "fluid", LIQ_E, LIQ_NU, LIQ_RHO, friction=0.0,
+        "water", (w0, w0, 0.0), (4 * R, 4 * R, 8 * R), "fluid", LIQ_E, LIQ_NU, LIQ_RHO, friction=0.0,
         carve=True,
     )  # fmt: skip
     E = {"rigid": 1e10, "metal": 2.0e11}.get(material, SINK_E)
     ball = Box(
         "ball", (-R, -R, SINK_Z0 - R), (R, R, SINK_Z0 + R), material, E, 0.3, 3 * LIQ_RHO, friction=0.0,
-        shape="ball", cut_below=(0.0, 0.0, 0.0),
+        shape="ball", cut_below=(0.0, 0.0, 0.0) if quarter else None,
     )  # fmt: skip
     return [water, ball], cfg, 9 * R / grid / 2
 

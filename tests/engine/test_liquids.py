@@ -95,7 +95,7 @@ def test_neutral_rigid_body_neither_sinks_nor_rises():
 
 
 def _sink(material: str, ratio: float = 4.0):
-    boxes, cfg, spacing = A._sink_layout(18, material)
+    boxes, cfg, spacing = A._sink_layout(18, material, quarter=True)
     b = build(boxes, cfg, spacing)
     try:
         return A.sink_error(b, 10.0, A.BASE_CFL, ratios=(ratio,))
@@ -161,12 +161,12 @@ def test_floating_fractions_archimedes(layout):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("layout", ["_sink_layout", "_sink_rigid_layout", "_sink_metal_layout"])
-def test_sinking_times_drag_law(layout):
+@pytest.mark.parametrize("material", ["elastic", "rigid", "metal"])
+def test_sinking_times_drag_law(material):
     """Density ratios 2, 4, 8: each ball reaches 2.5 R above the floor within 2.3x the drag law's
     time at R = 3 cells (the excess is the liquid's own transfer dissipation, see
     test_dense_ball_sinks_like_a_liquid_blob_of_its_density)."""
-    boxes, cfg, spacing = getattr(A, layout)(27)
+    boxes, cfg, spacing = A._sink_layout(27, material, quarter=True)
     b = build(boxes, cfg, spacing)
     try:
         err, r = A.sink_error(b, 10.0, A.BASE_CFL)
