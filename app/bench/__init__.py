@@ -78,9 +78,12 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print, cases
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from app.io import atomic_path, write_json_atomic
 
+    from .report_md import cpu_ticks, load_1min, machine, write_benchmarks_md
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    load0, ticks0 = load_1min(), cpu_ticks()
     import importlib
 
     if name not in BENCHES:
@@ -106,9 +109,7 @@ def run_report(name: str, out: str | Path, quick: bool = False, log=print, cases
     )
     report["wall_s"] = time.perf_counter() - t0
     report["date"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
-    from .report_md import machine, write_benchmarks_md
-
-    report["machine"] = machine()
+    report["machine"] = machine(load=load0, ticks0=ticks0)
     write_json_atomic(out / f"{stem}.json", report)
     with atomic_path(out / f"{stem}.png") as tmp:
         mod.plot(report, tmp)

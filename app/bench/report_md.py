@@ -29,9 +29,12 @@ RUN_KEYS = ("command", "date", "machine", "wall_s", "backend", "quick", "table")
 # ----------------------------------------------------------------------------- machine
 
 
-def machine() -> dict[str, Any]:
+def machine(load: float | None = None, ticks0: tuple[int, int] | None = None) -> dict[str, Any]:
     """This computer as a benchmark report records it: CPU model, logical cores, memory, OS,
-    Python, GPU names (from nvidia-smi when it is installed) and the 1-minute load average."""
+    Python, GPU names (from nvidia-smi when it is installed), the 1-minute load average (`load`,
+    taken when the run started; now when None) and, given the CPU ticks of the start (`ticks0`,
+    from :func:`cpu_ticks`), the share of the CPU time the hypervisor gave to others over the
+    run (``steal_share``: a virtual machine's stolen time, which slows every figure)."""
     info: dict[str, Any] = {
         "cpu": _cpu_model(),
         "cores": os.cpu_count(),
@@ -40,11 +43,34 @@ def machine() -> dict[str, Any]:
         "python": platform.python_version(),
         "gpus": _gpus(),
     }
-    try:
-        info["load_1min"] = round(os.getloadavg()[0], 2)
-    except (OSError, AttributeError):  # not available on every platform
-        info["load_1min"] = None
+    info["load_1min"] = load_1min() if load is None else load
+    ticks1 = cpu_ticks()
+    if ticks0 is not None and ticks1 is not None and ticks1[1] > ticks0[1]:
+        info["steal_share"] = round((ticks1[0] - ticks0[0]) / (ticks1[1] - ticks0[1]), 3)
     return info
+
+
+def load_1min() -> float | None:
+    """The 1-minute load average, None where the platform has none."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except (OSError, AttributeError):
+        return None
+
+
+def cpu_ticks() -> tuple[int, int] | None:
+    """(stolen, total) CPU ticks since boot, all CPUs (Linux /proc/stat), None elsewhere."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu" or len(fields) < 9:
+        return None
+    # user nice system idle iowait irq softirq steal [guest guest_nice]: guest time is also
+    # counted in user, so the total is the first eight
+    ticks = [int(v) for v in fields[1:9]]
+    return ticks[7], sum(ticks)
 
 
 def _cpu_model() -> str:
@@ -108,6 +134,8 @@ def machine_line(m: Any) -> str:
         parts.append(f"Python {m['python']}")
     if m.get("load_1min") is not None:
         parts.append(f"load average {m['load_1min']:g} at the start")
+    if m.get("steal_share") is not None:
+        parts.append(f"{100 * m['steal_share']:.0f} % of the CPU time stolen by the hypervisor over the run")
     return "; ".join(parts)
 
 

@@ -252,6 +252,22 @@ def test_each_bench_run_writes_benchmarks_md(tmp_path, monkeypatch):
     assert report_md.machine_line(rep["machine"]) in md
 
 
+@pytest.mark.skipif(sys.platform != "linux", reason="/proc/stat")
+def test_machine_records_the_stolen_share_over_the_run():
+    """A virtual machine's stolen CPU time slows every figure, so a report records its share
+    between the start's ticks and now, and the page says it."""
+    ticks0 = report_md.cpu_ticks()
+    assert ticks0 is not None and 0 <= ticks0[0] <= ticks0[1]
+    sum(i * i for i in range(300_000))  # some CPU time between the two readings
+    m = report_md.machine(load=1.5, ticks0=ticks0)
+    assert m["load_1min"] == 1.5
+    assert 0.0 <= m["steal_share"] <= 1.0
+    line = report_md.machine_line({**m, "steal_share": 0.6})
+    assert "load average 1.5 at the start" in line
+    assert "60 % of the CPU time stolen by the hypervisor over the run" in line
+    assert "stolen" not in report_md.machine_line(MACHINE)  # older reports have no share
+
+
 @pytest.mark.parametrize(
     ("value", "text"),
     [(None, "-"), (True, "yes"), (12345, "12,345"), (2.5e-5, "2.50e-05"), (0.1234, "0.123")],
