@@ -222,12 +222,15 @@ def render_videos(
                 if progress is not None:
                     progress(k + 1, frames)
         finally:
+            # the writers encode in threads of their own: closing waits for the last frames
+            t0 = time.perf_counter()
             if wt is not None:
                 wt.close()
             if wd is not None:
                 wd.close()
             if wj is not None:
                 wj.close()
+            t_encode += time.perf_counter() - t0
     info: dict[str, Any] = {
         "render_s": t_render,
         "encode_s": t_encode,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import queue
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -23,10 +25,19 @@ class VideoWriter:
     cannot be had, as RGB. A grey frame passed again as the same array object is taken to be
     unchanged (its planes are reused): pass a new array for new content.
 
+    ``background=True`` (the default): frames go to ffmpeg from a thread of their own (a queue of
+    QUEUE_FRAMES), so the caller renders the next frame while ffmpeg encodes the last; a frame
+    array must not be changed once written. An encoder error is raised by the next ``write``
+    or by ``close``.
+
     Use as a context manager; the file is complete after the block exits without error.
     """
 
-    def __init__(self, path: str | Path, width: int, height: int, fps: float, gray: bool = False) -> None:
+    QUEUE_FRAMES = 8
+
+    def __init__(
+        self, path: str | Path, width: int, height: int, fps: float, gray: bool = False, background: bool = True
+    ) -> None:
         import imageio_ffmpeg
 
         self.size = (int(width), int(height))
@@ -51,6 +62,27 @@ class VideoWriter:
         )
         self._gen.send(None)
         self.frames = 0
+        self._error: BaseException | None = None  # the writer thread's, raised once
+        self._raised = False
+        self._queue: queue.Queue | None = None
+        self._thread: threading.Thread | None = None
+        if background:
+            self._queue = queue.Queue(self.QUEUE_FRAMES)
+            self._thread = threading.Thread(target=self._drain, name="video-writer", daemon=True)
+            self._thread.start()
+
+    def _drain(self) -> None:
+        q = self._queue
+        assert q is not None
+        while True:
+            frame = q.get()
+            if frame is None:
+                return
+            if self._error is None:
+                try:
+                    self._send(frame)
+                except BaseException as e:  # noqa: BLE001  (raised in the caller's thread)
+                    self._error = e
 
     def write(self, rgb: np.ndarray) -> None:
         h, w = rgb.shape[:2]
@@ -58,6 +90,20 @@ class VideoWriter:
         if (w, h) != self.size or rgb.dtype != np.uint8 or not ok_shape:
             want = f"{self.size[1]}x{self.size[0]}" + ("" if self.gray else "x3")
             raise ValueError(f"frame must be {want} uint8, got {rgb.shape} {rgb.dtype}")
+        self._raise()
+        if self._queue is not None:
+            self._queue.put(rgb)
+        else:
+            self._send(rgb)
+        self.frames += 1
+
+    def _raise(self) -> None:
+        if self._error is not None and not self._raised:
+            self._raised = True
+            raise self._error
+
+    def _send(self, rgb: np.ndarray) -> None:
+        """Convert (grey planes) and hand one frame to ffmpeg."""
         if self.gray:
             g = rgb if rgb.ndim == 2 else rgb[..., 0]
             if self._luma is None:
@@ -68,10 +114,14 @@ class VideoWriter:
                 self._gen.send(self._last_out)
         else:
             self._gen.send(np.ascontiguousarray(rgb))
-        self.frames += 1
 
     def close(self) -> None:
+        if self._thread is not None and self._queue is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
         self._gen.close()
+        self._raise()
 
     def __enter__(self) -> VideoWriter:
         return self

@@ -4,6 +4,7 @@ packet count."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from app.export._camera import default_camera
 from app.export._render import _OFFSETS, MAX_RADIUS_PX, NEAR_CLIP, SplatRenderer, tracking_colors
@@ -99,3 +100,31 @@ def test_gray_writer_gives_the_bytes_of_the_rgb_writer(tmp_path):
         for d in frames:
             w.write(depth_to_levels(d, 1.0, 3.5))
     assert hashlib.sha1(a.read_bytes()).digest() == hashlib.sha1(b.read_bytes()).digest()
+
+
+def test_background_writer_gives_the_same_file_and_reports_encoder_errors(tmp_path):
+    from app.export._video import VideoWriter
+
+    frames = [np.full((48, 64, 3), 25 * k, np.uint8) for k in range(10)]
+    a, b = tmp_path / "fg.mp4", tmp_path / "bg.mp4"
+    with VideoWriter(a, 64, 48, 24.0, background=False) as w:
+        for f in frames:
+            w.write(f)
+    with VideoWriter(b, 64, 48, 24.0) as w:
+        assert w._thread is not None  # frames go to ffmpeg from the writer's own thread
+        for f in frames:
+            w.write(f)
+    assert a.read_bytes() == b.read_bytes()
+
+    w = VideoWriter(tmp_path / "broken.mp4", 64, 48, 24.0)
+
+    def fail(frame):
+        raise OSError("encoder went away")
+
+    w._send = fail  # what a dead ffmpeg pipe does to the writer thread
+    w.write(frames[0])
+    with pytest.raises(OSError, match="encoder went away"):
+        for f in frames:  # the next writes (or close) raise the thread's error
+            w.write(f)
+        w.close()
+    w.close()
