@@ -36,7 +36,13 @@ class VideoWriter:
     QUEUE_FRAMES = 8
 
     def __init__(
-        self, path: str | Path, width: int, height: int, fps: float, gray: bool = False, background: bool = True
+        self,
+        path: str | Path,
+        width: int,
+        height: int,
+        fps: float,
+        gray: bool = False,
+        background: bool = True,
     ) -> None:
         import imageio_ffmpeg
 
