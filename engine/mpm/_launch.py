@@ -7,6 +7,13 @@ ndarray arguments, far more than the work of a step at a few thousand particles.
 keeps the compiled kernel and the argument slots, and per call fills a fresh launch context with
 plain setter calls (a context cannot be reused: its launch rewrites its argument block).
 
+On the CPU a launch context is even kept: Taichi ndarrays are handed to it as the host pointers
+of their memory (``Program.get_ndarray_data_ptr_as_int``), the way numpy arrays are, and a context
+holding only such pointers and scalars survives its launch, so each call resets only the
+arguments that change. Setting an ndarray argument costs about 1.5 us (the step kernel takes
+31), so a step saves about 50 us of its launch. On other backends (an ndarray's memory is not the
+host's) each launch fills a fresh context.
+
 It relies on Taichi 1.7's Python launch internals (``Kernel.ensure_compiled``,
 ``make_launch_context``, ``Program.compile_kernel`` / ``launch_kernel``). When any of them is
 missing or fails at set-up, the launch falls back to the plain ``kernel(*args)`` call, which
@@ -30,10 +37,16 @@ class CachedLaunch:
     are passed by pointer, so the array must stay alive and keep its shape, dtype and
     C-contiguity while the launch may run (the call is synchronous up to the return)."""
 
+    #: Keep one launch context on the CPU (see the module's docstring); False fills a fresh one
+    #: per launch everywhere (the results are the same).
+    REUSE = True
+
     def __init__(self, kernel: Any, args: list):
         self.kernel = kernel
         self.args = list(args)
         self.fast = False
+        self.reuse = False
+        self._ctx: Any = None
         self._ret_n = 0
         self._ret_float = True
         try:
@@ -59,6 +72,7 @@ class CachedLaunch:
         self._runtime = impl.get_runtime()
         # (argument position, setter kind, launch-context index) of every non-template argument
         self._slots: list[tuple[int, str, tuple[int, ...]]] = []
+        self._slot_of: dict[int, tuple[str, tuple[int, ...]]] = {}
         self._ann: dict[int, Any] = {}
         k = 0
         for i, a in enumerate(primal.arguments):
@@ -80,6 +94,15 @@ class CachedLaunch:
             else:
                 raise TypeError(f"argument {a.name}: no fast path for {type(v).__name__}")
             self._slots.append((i, kind, idx))
+            self._slot_of[i] = (kind, idx)
+        arch = impl.current_cfg().arch
+        from taichi._lib import core as _ti_core
+
+        self.reuse = bool(
+            self.REUSE
+            and arch in (_ti_core.Arch.x64, _ti_core.Arch.arm64)
+            and hasattr(prog, "get_ndarray_data_ptr_as_int")
+        )
         ret = primal.return_type
         if ret:
             if len(ret) != 1:
@@ -104,12 +127,48 @@ class CachedLaunch:
         shape = v.shape[: v.ndim - ed] if ed else v.shape
         ctx.set_arg_external_array_with_shape(idx, int(v.ctypes.data), v.nbytes, list(shape), 0)
 
+    def _set_nd_host(self, ctx: Any, idx: tuple[int, ...], v: Any) -> None:
+        """A Taichi ndarray by the host pointer of its memory (CPU backends only)."""
+        a = v.arr
+        ptr = int(self._prog.get_ndarray_data_ptr_as_int(a))
+        nbytes = int(a.nelement() * a.element_size())
+        ctx.set_arg_external_array_with_shape(idx, ptr, nbytes, list(v.shape), 0)
+
+    def _set(self, ctx: Any, kind: str, idx: tuple[int, ...], v: Any, i: int) -> None:
+        if kind == "f":
+            ctx.set_arg_float(idx, float(v))
+        elif kind == "i":
+            ctx.set_arg_int(idx, int(v))
+        elif kind == "nd":
+            self._set_nd_host(ctx, idx, v)
+        else:
+            self._set_np(ctx, idx, v, self._ann[i])
+
+    def _launch_kept(self, values: dict[int, Any] | None) -> Any:
+        """Launch the kept context with only `values` set anew (the first call fills it)."""
+        ctx = self._ctx
+        if ctx is None:
+            ctx = self._t_kernel.make_launch_context()
+            for i, kind, idx in self._slots:
+                self._set(ctx, kind, idx, self.args[i], i)
+            self._ctx = ctx
+        elif values:
+            slot_of = self._slot_of
+            for i, v in values.items():
+                kind, idx = slot_of[i]
+                self._set(ctx, kind, idx, v, i)
+        self._prog.launch_kernel(self._compiled, ctx)
+        return ctx
+
     # ------------------------------------------------------------------ call
     def launch(self, values: dict[int, Any] | None = None) -> tuple | None:
         """Launch with the arguments in `values` replaced (by position)."""
         if values:
             for i, v in values.items():
                 self.args[i] = v
+        if self.fast and self.reuse:
+            ctx = self._launch_kept(values)
+            return self._result(ctx)
         if not self.fast:
             out = self.kernel(*self.args)
             if out is None:
@@ -118,8 +177,10 @@ class CachedLaunch:
                 return tuple(float(x) for x in out)
             except TypeError:
                 return (float(out),)
-        # A launch context is consumed by its launch (its argument block is rewritten), so each
-        # launch fills a fresh one: a few dozen plain setter calls, no checks, no cache lookup.
+        # A context holding ndarrays as device allocations is consumed by its launch (its
+        # argument block is rewritten), so each launch fills a fresh one: a few dozen plain setter
+        # calls, no checks, no cache lookup.
+        self._ctx = None  # a kept context would miss the arguments changed here
         ctx = self._t_kernel.make_launch_context()
         args = self.args
         for i, kind, idx in self._slots:
@@ -133,6 +194,9 @@ class CachedLaunch:
             else:
                 self._set_np(ctx, idx, v, self._ann[i])
         self._prog.launch_kernel(self._compiled, ctx)
+        return self._result(ctx)
+
+    def _result(self, ctx: Any) -> tuple | None:
         if not self._ret_n:
             return None
         # the runtime's sync() without its materialize(): the fields this kernel uses were

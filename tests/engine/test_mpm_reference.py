@@ -58,8 +58,9 @@ def test_mixed_rollout_matches_committed_reference():
 
 
 def test_cached_launch_matches_plain_call():
-    """The same steps through the cached launch and through Taichi's own kernel call (the
-    fallback) give bit-identical states, impulses and pins included."""
+    """The same steps through the cached launch (its kept launch context on the CPU, and a fresh
+    context per launch) and through Taichi's own kernel call (the fallback) give bit-identical
+    states, impulses and pins included."""
     p, f, sc = _scene()
     sim = make_simulation(p, f, sc)
     c = StaticController(p, f, sc).control(0.0, 0.0)
@@ -67,17 +68,19 @@ def test_cached_launch_matches_plain_call():
     imp[p.object == 0] = (0.0, 0.0, 1.0)
     kick = type(c)(**{**c.__dict__, "impulse": imp})
     s0 = sim.get_state()
+    la = sim.solver._launcher()
+    assert la.reuse, "the CPU launch should keep its launch context"
     out = []
-    for fast in (True, False):
+    for fast, reuse in ((True, True), (True, False), (False, False)):
         sim.set_state(s0)
-        la = sim.solver._launcher()
-        la.fast = fast
+        la.fast, la.reuse = fast, reuse
         for i in range(12):
             sim.step(kick if i == 3 else c, sim.max_dt(c))
         out.append(sim.get_state())
-        la.fast = True
-    for k in ("x", "v", "C", "F", "q"):
-        np.testing.assert_array_equal(out[0][k], out[1][k], err_msg=k)
+        la.fast, la.reuse = True, True
+    for other in out[1:]:
+        for k in ("x", "v", "C", "F", "q"):
+            np.testing.assert_array_equal(out[0][k], other[k], err_msg=k)
     assert np.abs(out[0]["x"] - s0["x"]).max() > 1e-4
 
 
