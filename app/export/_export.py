@@ -134,7 +134,7 @@ def render_videos(
     surface particles, see `_blobs`) to `trajectory_video` (each when given), in one pass.
     Writes are atomic. Returns timings, the depth range and the tracked points."""
     from ._blobs import TrajectoryDrawer, blob_radius_px, pick_track_points, visible_points
-    from ._video import VideoWriter
+    from ._video import CONTROL_PRESET, VideoWriter
 
     W, H = size
     if stretch:
@@ -191,9 +191,10 @@ def render_videos(
         atomic_path(depth_video) if depth_video is not None else _Null() as dv,
         atomic_path(trajectory_video) if trajectory_video is not None else _Null() as jv,
     ):
-        wt = VideoWriter(tv, W, H, fps) if tv is not None else None
-        wd = VideoWriter(dv, W, H, fps, gray=True) if dv is not None else None
-        wj = VideoWriter(jv, W, H, fps) if jv is not None else None
+        cp = CONTROL_PRESET
+        wt = VideoWriter(tv, W, H, fps, preset=cp) if tv is not None else None
+        wd = VideoWriter(dv, W, H, fps, gray=True, preset=cp) if dv is not None else None
+        wj = VideoWriter(jv, W, H, fps, preset=cp) if jv is not None else None
         try:
             last_key = None
             for k in range(frames):

@@ -13,6 +13,11 @@ import numpy as np
 #: x264 constant rate factor (lower: better; 18 is visually near-lossless) and speed preset.
 CRF = 18
 PRESET = "veryfast"
+#: The preset of the conditioning videos (tracking, depth, trajectory): at the same CRF x264's
+#: fastest preset spends more bits and comes nearer to lossless on these flat, synthetic frames
+#: (the default demo: PSNR 59.4 / 64.1 dB against a lossless encoding for the tracking / depth
+#: video, 51.3 / 55.1 dB with veryfast), and the export took 0.84 of the time.
+CONTROL_PRESET = "ultrafast"
 
 
 class VideoWriter:
@@ -30,6 +35,9 @@ class VideoWriter:
     array must not be changed once written. An encoder error is raised by the next ``write``
     or by ``close``.
 
+    ``preset``: x264's speed preset (default PRESET; the export's control videos take
+    CONTROL_PRESET).
+
     Use as a context manager; the file is complete after the block exits without error.
     """
 
@@ -43,6 +51,7 @@ class VideoWriter:
         fps: float,
         gray: bool = False,
         background: bool = True,
+        preset: str | None = None,
     ) -> None:
         import imageio_ffmpeg
 
@@ -64,7 +73,7 @@ class VideoWriter:
             quality=None,
             macro_block_size=16,
             ffmpeg_log_level="error",
-            output_params=["-crf", str(CRF), "-preset", PRESET, "-movflags", "+faststart"],
+            output_params=["-crf", str(CRF), "-preset", preset or PRESET, "-movflags", "+faststart"],
         )
         self._gen.send(None)
         self.frames = 0

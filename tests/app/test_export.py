@@ -94,6 +94,7 @@ def test_default_video_size_and_frames(tmp_path):
     s = export(tmp_path, render="tracking")  # defaults: 121 frames, 24 fps, 1280x704, DIR/control.mp4
     meta = probe_video(tmp_path / "control.mp4")
     assert (meta["frames"], meta["fps"], meta["width"], meta["height"]) == (121, 24.0, 1280, 704)
+    assert b"options: cabac=0 " in (tmp_path / "control.mp4").read_bytes()  # x264's ultrafast
     assert not (tmp_path / "control_depth.mp4").exists()
     assert s["warnings"] == []
 

@@ -128,3 +128,30 @@ def test_background_writer_gives_the_same_file_and_reports_encoder_errors(tmp_pa
             w.write(f)
         w.close()
     w.close()
+
+
+def test_control_preset_comes_nearer_the_frames_than_the_default(tmp_path):
+    """The conditioning videos' preset (ultrafast) against the default (veryfast) at the same CRF,
+    on flat synthetic frames like the tracking video's: decoded, nearer the frames written."""
+    from app.export._video import CONTROL_PRESET, PRESET, VideoWriter, read_video
+
+    yy, xx = np.mgrid[0:176, 0:320]
+    frames = []
+    for k in range(9):
+        f = np.full((176, 320, 3), 30, np.uint8)
+        for j, col in enumerate(((230, 60, 40), (40, 200, 90), (60, 90, 240))):
+            disc = (xx - 60 - 90 * j - 6 * k) ** 2 + (yy - 60 - 20 * j - 3 * k) ** 2 < 500
+            f[disc] = col
+        frames.append(f)
+    err = {}
+    for preset in (CONTROL_PRESET, PRESET):
+        path = tmp_path / f"{preset}.mp4"
+        with VideoWriter(path, 320, 176, 24.0, preset=preset) as w:
+            for f in frames:
+                w.write(f)
+        got = np.stack(list(read_video(path))).astype(np.float64)
+        err[preset] = float(np.mean((got - np.stack(frames)) ** 2))
+        assert (b"cabac=0 " in path.read_bytes()) == (preset == "ultrafast")
+    assert CONTROL_PRESET == "ultrafast" and PRESET == "veryfast"
+    print(f"mean squared error of the decoded frames: {err}")
+    assert err[CONTROL_PRESET] <= err[PRESET], err
