@@ -396,9 +396,11 @@ def _speed(rep: dict) -> list[str]:
         r = d.get("report", {})
         anew = d.get("fill_anew") or {}
         cached = " (kernels and particle fill cached, as when a run is repeated after an edit)"
+        reps = d.get("repeats_total_s") or []
+        median_of = f", the median of {len(reps)} repeats (" + ", ".join(f"{x:.1f}" for x in reps) + " s)"
         lines += [
             f"End to end (the bundled demo: simulate with prediction, then export; fresh process)"
-            f"{cached if r.get('fill_cached') else ''}: "
+            f"{cached if r.get('fill_cached') else ''}{median_of if reps else ''}: "
             f"**{d['total_s']:.1f} s** — simulate {d['simulate_s']:.1f} s (compile "
             f"{r.get('compile_s') or 0:.1f} s, predict {r.get('predict_s') or 0:.1f} s, "
             f"{_num(r.get('steps'))} steps of {_num(r.get('particles'))} particles), export "

@@ -491,13 +491,19 @@ def _worker(n: int, grid: int, work: float, timeout: float) -> dict:
     return d
 
 
+#: Repeats of the edited run in `end_to_end` (the median is reported).
+E2E_REPEATS = 3
+
+
 def end_to_end(out: Path, timeout: float = 600) -> dict:
     """Bundled demo: predict + fill + simulate (app.pipeline.simulate) and export (tracking +
     depth video), each run in a fresh process; times from its report.json and export.json.
 
-    Three runs in turn: one that fills the caches (kernels, the fill), then one that fills the
-    particles anew (``PHYSCHOREO_FILL_CACHE=0``: a new scene whose kernels exist), then the
-    repeat of an edited run (kernels and fill cached), whose figures are the section's own."""
+    Runs in turn: one that fills the caches (kernels, the fill), then one that fills the
+    particles anew (``PHYSCHOREO_FILL_CACHE=0``: a new scene whose kernels exist), then
+    E2E_REPEATS repeats of an edited run (kernels and fill cached); the section's own figures are
+    those of the median repeat (by total time), and ``repeats_total_s`` lists them all (the same
+    run's time moves by a fifth from run to run on a shared machine)."""
     code = (
         "import json, sys, time\n"
         "t0 = time.perf_counter()\n"
@@ -516,14 +522,19 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
     )
     out.mkdir(parents=True, exist_ok=True)
     runs: dict[str, dict] = {}
-    for name, env in (("first", {}), ("fill_anew", {"PHYSCHOREO_FILL_CACHE": "0"}), ("repeat", {})):
+    plan = [("first", {}), ("fill_anew", {"PHYSCHOREO_FILL_CACHE": "0"})]
+    plan += [(f"repeat{i}", {}) for i in range(E2E_REPEATS)]
+    for name, env in plan:
         d, p, _, wall = _child(["-c", code, str(out / "demo")], timeout, **env)
         if d is None:
             err = (p.stderr or p.stdout)[-1500:]
             return {"error": err, "returncode": p.returncode, "process_wall_s": wall, "run": name}
         d["process_wall_s"] = wall
         runs[name] = d
-    res = dict(runs["repeat"])
+    repeats = [runs[f"repeat{i}"] for i in range(E2E_REPEATS)]
+    res = dict(sorted(repeats, key=lambda r: r["total_s"])[len(repeats) // 2])
+    res["repeats_total_s"] = [r["total_s"] for r in repeats]
+    res["repeats_rollout_s"] = [r["report"].get("sim_wall_s") for r in repeats]
     res["first"] = runs["first"]
     res["fill_anew"] = runs["fill_anew"]
     return res
@@ -885,10 +896,13 @@ def table(report: dict) -> str:
     d = report.get("end_to_end")
     if d and "total_s" in d:
         rep = d.get("report", {})
+        reps = d.get("repeats_total_s") or []
+        median_of = f"; median of {len(reps)} repeats: " + ", ".join(f"{x:.1f}" for x in reps) + " s"
         lines.append(
             f"end-to-end demo: {d['total_s']:.1f} s (simulate {d['simulate_s']:.1f} s of which compile "
             f"{rep.get('compile_s') or 0:.1f} s, predict {rep.get('predict_s') or 0:.1f} s; export "
             f"{d['export_s']:.1f} s; {rep.get('particles')} particles, {rep.get('steps')} steps)"
+            + (median_of if reps else "")
         )
     elif d:
         lines.append("end-to-end demo: failed (see speed.json)")

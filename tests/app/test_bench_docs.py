@@ -168,6 +168,7 @@ def test_render_every_bench_from_its_json(tmp_path, capsys):
                 "simulate_s": 54.7,
                 "export_s": 3.4,
                 "report": {"compile_s": 2.6, "predict_s": 1.9, "steps": 8089, "particles": 5888},
+                "repeats_total_s": [60.2, 58.1, 57.9],
             },
         },
     )
@@ -205,6 +206,7 @@ def test_render_every_bench_from_its_json(tmp_path, capsys):
     assert "| halves E=1e2\\|1e12 | yes |" in md  # a '|' in a case name stays inside its cell
     assert "| 1.00e-08 | 6.70e-05 / 100 | 0.3 |" in md  # the solver's E' range of a case
     assert "max \\|x_ours - x_ref\\| (m)" in md
+    assert "median of 3 repeats (60.2, 58.1, 57.9 s)" in md
     assert "**3.81**" in md and "**58.1 s**" in md and "| 50,653 | 5.6 | 1.47 | 3.81 |" in md
     assert "at 4,913 particles: **1.50**" in md
     assert "scene `mixed`: host overhead (fitted intercept) **0.6 ms/step**, 0.2 ms per 1,000" in md
