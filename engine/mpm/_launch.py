@@ -4,15 +4,16 @@ Taichi's ``kernel(*args)`` re-checks and re-packs every argument, looks the comp
 its cache and builds a fresh launch context on each call: about 0.3-0.5 ms for a kernel with 30
 ndarray arguments, far more than the work of a step at a few thousand particles.
 :class:`CachedLaunch` does that once: it compiles the kernel for one set of template values,
-keeps the compiled kernel and the argument slots, and per call fills a fresh launch context with
-plain setter calls (a context cannot be reused: its launch rewrites its argument block).
+keeps the compiled kernel and the argument slots, and fills launch contexts with plain setter
+calls.
 
-On the CPU a launch context is even kept: Taichi ndarrays are handed to it as the host pointers
-of their memory (``Program.get_ndarray_data_ptr_as_int``), the way numpy arrays are, and a context
-holding only such pointers and scalars survives its launch, so each call resets only the
+On the CPU one launch context is kept: Taichi ndarrays are handed to it as the host addresses of
+their memory (``Program.get_ndarray_data_ptr_as_int``), the way numpy arrays are, and a context
+holding only such addresses and scalars survives its launch, so each call sets only the
 arguments that change. Setting an ndarray argument costs about 1.5 us (the step kernel takes
-31), so a step saves about 50 us of its launch. On other backends (an ndarray's memory is not the
-host's) each launch fills a fresh context.
+31), so a step saves about 50 us of its launch. On other backends (an ndarray's memory is not
+the host's) each launch fills a fresh context: one holding ndarrays as device allocations is
+consumed by its launch (its argument block is rewritten).
 
 It relies on Taichi 1.7's Python launch internals (``Kernel.ensure_compiled``,
 ``make_launch_context``, ``Program.compile_kernel`` / ``launch_kernel``). When any of them is
