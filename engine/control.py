@@ -129,14 +129,16 @@ def bounded_E(
     if c_max is None:
         return E.copy(), 1.0
     if mode == "clamp":
-        keep = np.asarray(material) != RIGID
-        if np.all(keep):
+        rigid = np.asarray(material) == RIGID
+        if not np.any(rigid):
             sp = clamp_scales(E, nu, rho, c_max, factor)
         else:
-            sp = np.ones(E.shape, dtype=np.float64)
-            if np.any(keep):
-                f = None if factor is None else np.asarray(factor)[keep]
-                sp[keep] = clamp_scales(E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep], c_max, f)
+            # every particle's scale, elementwise as over the others alone (the same bits), then
+            # the rigid ones' back to 1: cheaper than gathering the others (this runs every step
+            # of a smoothing timeline); a rigid particle's own values may be anything
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                sp = clamp_scales(E, nu, rho, c_max, factor)
+            sp[rigid] = 1.0
         return (E * sp).astype(np.float32), float(sp.min(initial=1.0))
     s = wave_bound_scale(E, nu, rho, material, c_max)
     return (E * np.float32(s)).astype(np.float32), s

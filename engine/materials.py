@@ -86,14 +86,19 @@ def max_wave_speed_sq(E, nu, rho, material=None, factor=None) -> float:
     """max_j c_j^2 (m^2/s^2) over the particles that carry stress on the MPM grid: rigid particles
     (material == RIGID) are left out; 0.0 when none is left."""
     E = np.asarray(E)
-    if material is not None:
-        keep = np.asarray(material) != RIGID
-        if not np.all(keep):
-            E, nu, rho = E[keep], np.asarray(nu)[keep], np.asarray(rho)[keep]
-            factor = None if factor is None else np.asarray(factor)[keep]
     if E.size == 0:
         return 0.0
-    return float(np.max(wave_speed_sq(E, nu, rho, factor)))
+    keep = None if material is None else np.asarray(material) != RIGID
+    if keep is None or keep.all():
+        return float(np.max(wave_speed_sq(E, nu, rho, factor)))
+    if not keep.any():
+        return 0.0
+    # every particle's c^2 (a rigid particle's values may be anything), the max over the others:
+    # the same value as over the others gathered, without the gathers (it runs every step of a
+    # smoothing timeline)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        c2 = wave_speed_sq(E, nu, rho, factor)
+    return float(np.max(c2, where=keep, initial=-np.inf))
 
 
 def scale_for(c2, c_max: float):

@@ -368,3 +368,38 @@ def test_clamp_keeps_a_soft_jelly_next_to_a_stiff_block():
         assert c.scale == pytest.approx(s_block, rel=1e-5)
         Eb, sc = bounded_E(f.E, f.nu, f.rho, f.material, None, bound)
         assert sc == 1.0 and np.array_equal(Eb, f.E.astype(np.float32))
+
+
+def test_bounds_over_a_mix_with_rigid_particles_equal_those_over_the_others_alone():
+    """bounded_E ("clamp") and max_wave_speed_sq compute every particle's value and leave the
+    rigid ones out afterwards: the bits equal those over the other particles gathered, whatever
+    the rigid particles' own values (nu 0.5, rho 0, NaN)."""
+    from engine.control import bounded_E
+    from engine.materials import MATERIAL_ID, RIGID, clamp_scales, max_wave_speed_sq, stiffness_factor
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    E = (10.0 ** rng.uniform(2, 12, n)).astype(np.float32)
+    nu = rng.uniform(0.0, 0.49, n).astype(np.float32)
+    rho = rng.uniform(1.0, 2e4, n).astype(np.float32)
+    for share in (0.0, 0.1, 1.0):
+        mat = np.where(rng.random(n) < share, RIGID, MATERIAL_ID["elastic"]).astype(np.int8)
+        rigid = mat == RIGID
+        nu_r, rho_r = nu.copy(), rho.copy()
+        nu_r[rigid], rho_r[rigid] = 0.5, 0.0
+        E_r = E.copy()
+        E_r[np.flatnonzero(rigid)[:3]] = np.nan
+        keep = ~rigid
+        with np.errstate(divide="ignore"):  # the rigid particles' nu 0.5
+            f_all = stiffness_factor(nu_r)
+        for factor in (None, f_all):
+            Eb, s = bounded_E(E_r, nu_r, rho_r, mat, 30.0, "clamp", factor)
+            fk = None if factor is None else factor[keep]
+            sp = np.ones(n)
+            if keep.any():
+                sp[keep] = clamp_scales(E_r[keep], nu_r[keep], rho_r[keep], 30.0, fk)
+            assert np.array_equal(Eb[keep], (E_r * sp).astype(np.float32)[keep])
+            assert np.array_equal(Eb[rigid], E_r[rigid], equal_nan=True)
+            assert s == float(sp.min(initial=1.0))
+            want = float(np.max(wave_speed_sq(E_r[keep], nu_r[keep], rho_r[keep], fk))) if keep.any() else 0.0
+            assert max_wave_speed_sq(E_r, nu_r, rho_r, mat, factor) == want
