@@ -106,6 +106,7 @@ def init_taichi(arch: str = "auto") -> str:
     if os.environ.get("PHYSCHOREO_TAICHI_SOURCE_HINTS", "") != "1":
         _short_source_hints()
     _quick_class_check()
+    _source_once()
     _BACKEND = chosen
     return chosen
 
@@ -169,3 +170,45 @@ def _quick_class_check() -> None:
     kernel_impl._inside_class = _inside_class
     kernel_impl._physchoreo_quick = True
     kernel_impl._physchoreo_original_inside_class = original
+
+
+def _source_once() -> None:
+    """Look each Taichi function's source up once per process instead of at every call site.
+
+    Taichi inlines a ``@ti.func`` at each call and reads its source again each time through
+    ``inspect.getsourcelines`` (which looks the module up by scanning every loaded module) and
+    ``inspect.getsourcefile``: 283 lookups for the default scene's step, about a seventh of
+    building its kernels in a new process. A function's source does not change while the process
+    runs (``inspect`` itself answers from ``linecache``), so the answers are kept per code object;
+    each call gets its own copy of the lines."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:
+        return
+    if getattr(kernel_impl, "_physchoreo_source_once", False):
+        return
+    lines_of, file_of = kernel_impl.getsourcelines, kernel_impl.getsourcefile
+    seen_lines: dict = {}
+    seen_file: dict = {}
+
+    def getsourcelines(obj):
+        key = getattr(obj, "__code__", None)
+        if key is None:
+            return lines_of(obj)
+        got = seen_lines.get(key)
+        if got is None:
+            got = seen_lines[key] = lines_of(obj)
+        return list(got[0]), got[1]
+
+    def getsourcefile(obj):
+        key = getattr(obj, "__code__", None)
+        if key is None:
+            return file_of(obj)
+        got = seen_file.get(key)
+        if got is None:
+            got = seen_file[key] = file_of(obj)
+        return got
+
+    kernel_impl.getsourcelines = getsourcelines
+    kernel_impl.getsourcefile = getsourcefile
+    kernel_impl._physchoreo_source_once = True

@@ -651,3 +651,36 @@ def test_quick_class_check_answers_as_taichis(tmp_path):
             return 1
 
     assert Holder().k() == 1
+
+
+def test_source_lookups_once_answer_as_taichis():
+    """The start-up patch that keeps each Taichi function's source lines (engine.runtime) answers
+    as Taichi's own lookup, hands every caller its own list, and a kernel built through it
+    still runs."""
+    import taichi as ti
+    from taichi.lang import _wrap_inspect, kernel_impl
+
+    from engine.mpm import elastic
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+    assert kernel_impl._physchoreo_source_once
+    assert kernel_impl.getsourcelines is not _wrap_inspect.getsourcelines
+    fns = (elastic.extract_rotation.__wrapped__, elastic.quat_to_mat.__wrapped__)
+    for fn in (*fns, test_source_lookups_once_answer_as_taichis):
+        want = _wrap_inspect.getsourcelines(fn)
+        a = kernel_impl.getsourcelines(fn)
+        a[0].append("changed by a caller\n")
+        b = kernel_impl.getsourcelines(fn)
+        assert b == want and a[0] is not b[0]
+        assert kernel_impl.getsourcefile(fn) == _wrap_inspect.getsourcefile(fn)
+
+    @ti.func
+    def twice(x):
+        return 2.0 * x
+
+    @ti.kernel
+    def k(y: ti.f32) -> ti.f32:
+        return twice(y) + twice(1.0)
+
+    assert k(3.0) == 8.0
