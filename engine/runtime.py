@@ -187,28 +187,21 @@ def _source_once() -> None:
         return
     if getattr(kernel_impl, "_physchoreo_source_once", False):
         return
-    lines_of, file_of = kernel_impl.getsourcelines, kernel_impl.getsourcefile
-    seen_lines: dict = {}
-    seen_file: dict = {}
 
-    def getsourcelines(obj):
-        key = getattr(obj, "__code__", None)
-        if key is None:
-            return lines_of(obj)
-        got = seen_lines.get(key)
-        if got is None:
-            got = seen_lines[key] = lines_of(obj)
-        return list(got[0]), got[1]
+    def once(lookup, copy):
+        seen: dict = {}
 
-    def getsourcefile(obj):
-        key = getattr(obj, "__code__", None)
-        if key is None:
-            return file_of(obj)
-        got = seen_file.get(key)
-        if got is None:
-            got = seen_file[key] = file_of(obj)
-        return got
+        def cached(obj):
+            key = getattr(obj, "__code__", None)
+            if key is None:
+                return lookup(obj)
+            got = seen.get(key)
+            if got is None:
+                got = seen[key] = lookup(obj)
+            return copy(got)
 
-    kernel_impl.getsourcelines = getsourcelines
-    kernel_impl.getsourcefile = getsourcefile
+        return cached
+
+    kernel_impl.getsourcelines = once(kernel_impl.getsourcelines, lambda got: (list(got[0]), got[1]))
+    kernel_impl.getsourcefile = once(kernel_impl.getsourcefile, lambda got: got)
     kernel_impl._physchoreo_source_once = True
