@@ -135,13 +135,18 @@ class CachedLaunch:
         nbytes = int(a.nelement() * a.element_size())
         ctx.set_arg_external_array_with_shape(idx, ptr, nbytes, list(v.shape), 0)
 
-    def _set(self, ctx: Any, kind: str, idx: tuple[int, ...], v: Any, i: int) -> None:
+    def _set(self, ctx: Any, kind: str, idx: tuple[int, ...], v: Any, i: int, host: bool = True) -> None:
+        """One argument; an ndarray by its host address (`host`, a kept context) or as a device
+        allocation (a fresh context)."""
         if kind == "f":
             ctx.set_arg_float(idx, float(v))
         elif kind == "i":
             ctx.set_arg_int(idx, int(v))
         elif kind == "nd":
-            self._set_nd_host(ctx, idx, v)
+            if host:
+                self._set_nd_host(ctx, idx, v)
+            else:
+                ctx.set_arg_ndarray(idx, v.arr)
         else:
             self._set_np(ctx, idx, v, self._ann[i])
 
@@ -183,17 +188,8 @@ class CachedLaunch:
         # calls, no checks, no cache lookup.
         self._ctx = None  # a kept context would miss the arguments changed here
         ctx = self._t_kernel.make_launch_context()
-        args = self.args
         for i, kind, idx in self._slots:
-            v = args[i]
-            if kind == "nd":
-                ctx.set_arg_ndarray(idx, v.arr)
-            elif kind == "f":
-                ctx.set_arg_float(idx, float(v))
-            elif kind == "i":
-                ctx.set_arg_int(idx, int(v))
-            else:
-                self._set_np(ctx, idx, v, self._ann[i])
+            self._set(ctx, kind, idx, self.args[i], i, host=False)
         self._prog.launch_kernel(self._compiled, ctx)
         return self._result(ctx)
 
