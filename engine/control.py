@@ -91,6 +91,9 @@ class Controller(Protocol):
     # Optional: ``control_depends_on_dt() -> bool``, True while control(t, dt) differs with dt
     # (values being smoothed); the rollout then bounds its trial dt by the CFL dt of the last
     # step's control, so that control() is called once a step, not twice.
+    # Optional: ``static_control() -> Control | None``, the Control every step from now on gets
+    # while begin_step and commit do nothing (None: not so now); the rollout may then hand the
+    # steps to a frame to the simulation in one call.
 
     def get_state(self) -> dict: ...
 
@@ -191,6 +194,11 @@ class StaticController:
         return None
 
     def control(self, t: float, dt: float) -> Control:
+        return self._control
+
+    def static_control(self) -> Control:
+        """The control of every step from now on (begin_step and commit do nothing): a rollout
+        may take the steps to a frame in one call (engine/rollout.py)."""
         return self._control
 
     def commit(self, t: float, dt: float) -> None:

@@ -10,6 +10,11 @@ previous control's CFL dt in the trial, a timeline smoothing its values is asked
 a step instead of two. A rollout resumed from a snapshot takes that bound from the snapshot.)
 A non-finite state stops the rollout without raising: the frames so far are kept and
 ``diverged`` says where and why.
+
+A controller whose control stays one and the same from now on (``static_control()`` returns
+it, and its begin_step and commit do nothing) lets a simulation that can (``can_advance(c)``)
+take the steps up to each frame in one call, ``advance``, which chooses each dt by the rule
+above in the same float64 operations: the same steps, without the host's work per step.
 """
 
 from __future__ import annotations
@@ -28,6 +33,11 @@ from .control import Control, Controller
 DT_FLOOR = 1e-9
 #: Growth limit of dt from one step to the next.
 DT_GROWTH = 1.5
+#: The split of the time left to a frame takes ceil(left / dt - SPLIT_EPS) steps: a dt that
+#: divides it to rounding takes that many, not one more.
+SPLIT_EPS = 1e-9
+#: A frame's time counts as reached within END_TOL x max(1, t) s.
+END_TOL = 1e-12
 #: The trial dt of a control that depends on dt is at most this fraction of the last step's CFL
 #: dt: room for the values' change over one step (the wave speed of values smoothed with tau a
 #: few steps or more moves by less than 1 % a step), so that the CFL check after control()
@@ -172,6 +182,8 @@ def rollout(
         rho[i] = c.rho
 
     takes_cap = getattr(controller, "control_depends_on_dt", None) is not None
+    static_control = getattr(controller, "static_control", None)
+    can_advance = getattr(sim, "can_advance", None)
     depends_on_dt = getattr(controller, "control_depends_on_dt", None) or (lambda: False)
 
     def snapshot(frame: int) -> Snapshot:
@@ -196,7 +208,32 @@ def rollout(
     checked: Control | None = None
     for f in range(start + 1, n_frames):
         t_next = float(frame_t[f])
-        while t < t_next - 1e-12 * max(1.0, t_next):
+        end_tol = END_TOL * max(1.0, t_next)
+        while t < t_next - end_tol:
+            if c is not None and static_control is not None and can_advance is not None:
+                # the same control to the end: the steps to the frame in one call (see above)
+                if static_control() is c and can_advance(c):
+                    a = sim.advance(
+                        c, t, t_next, prev_dt, growth=DT_GROWTH, dt_floor=DT_FLOOR, split_eps=SPLIT_EPS,
+                        end_tol=end_tol,
+                    )  # fmt: skip
+                    if a.steps:
+                        step += a.steps
+                        stats["dt_min"] = min(stats["dt_min"], a.dt_min)
+                        stats["dt_max"] = max(stats["dt_max"], a.dt_max)
+                        stats["scale_min"] = min(stats["scale_min"], float(c.scale))
+                        t, prev_dt = a.t, a.prev_dt
+                    if a.status == "bad":
+                        diverged = {
+                            "step": step,
+                            "time": t,
+                            "frame": f,
+                            "reason": "non-finite particle state (NaN/inf)",
+                        }
+                        break
+                    if a.status != "collapsed":
+                        continue
+                    # a collapsed CFL dt: the step below finds it again and reports it
             controller.begin_step(t, sim)
             remaining = t_next - t
             dt = remaining if prev_dt is None else min(remaining, prev_dt * DT_GROWTH)
@@ -207,7 +244,7 @@ def rollout(
                 dt_last = TRIAL_MARGIN * sim.max_dt(c) if c is not None else resume_cap
                 if dt_last is not None and DT_FLOOR < dt_last < dt:
                     dt = dt_last
-            dt = remaining / math.ceil(remaining / dt - 1e-9)  # no sliver at the frame's end
+            dt = remaining / math.ceil(remaining / dt - SPLIT_EPS)  # no sliver at the frame's end
             c = controller.control(t, dt)
             if c is not checked and not _finite_control(c):
                 diverged = {"step": step, "time": t, "frame": f, "reason": "non-finite control values"}
@@ -224,7 +261,7 @@ def rollout(
                 break
             if dt_cfl < dt:
                 # even split of the time left to the frame, no step above the CFL dt
-                dt = remaining / math.ceil(remaining / dt_cfl - 1e-9)
+                dt = remaining / math.ceil(remaining / dt_cfl - SPLIT_EPS)
                 dt = min(dt, dt_cfl)
                 c = controller.control(t, dt)
             if first_control:
@@ -236,7 +273,7 @@ def rollout(
             stats["dt_min"] = min(stats["dt_min"], dt)
             stats["dt_max"] = max(stats["dt_max"], dt)
             stats["scale_min"] = min(stats["scale_min"], float(c.scale))
-            t = t + dt if remaining - dt > 1e-12 * max(1.0, t_next) else t_next
+            t = t + dt if remaining - dt > end_tol else t_next
             prev_dt = dt
             if not sim.finite():
                 diverged = {

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,6 +32,30 @@ from .slots import (
     RED_LO,
     RED_V2,
 )
+
+#: The term max_dt adds to the speeds so that a scene at rest gets a finite dt, m/s.
+SPEED_EPS = 1e-12
+#: Most steps one advance() launch takes (it is called again for the rest).
+ADVANCE_MAX_STEPS = 1 << 20
+#: Stands for "no bound" among advance()'s float64 arguments.
+_FAR = 1e300
+_ADV_NAMES = ("done", "bad", "collapsed", "limit")
+
+
+@dataclass(frozen=True)
+class Advance:
+    """What MPMSimulation.advance did: the time reached, the last dt (prev_dt when no step was
+    taken), the steps taken, their smallest and largest dt, and how it stopped ("done": t_next
+    reached; "bad": the last step left a non-finite particle; "collapsed": the CFL dt fell to the
+    floor, no step taken there; "limit": max_steps taken)."""
+
+    t: float
+    prev_dt: float | None
+    steps: int
+    dt_min: float
+    dt_max: float
+    status: str
+
 
 #: Fitted domain padding (fractions of the objects' largest extent): engine.domain's.
 DOMAIN_PAD_SIDE = _domain.PAD_SIDE
@@ -366,6 +391,13 @@ class MPMSimulation:
         particles of max(|v|, dx |C|_F), so that dt |C| <= cfl too and the update
         F <- (I + dt C) F never inverts F; also keeps the displacement from gravity and accel
         within cfl dx per step and the viscous diffusion limit."""
+        c2, cap = self._cfl_terms(control)
+        vmax = math.sqrt(max(self._v2, 0.0))
+        dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + SPEED_EPS)
+        return float(min(dt, cap))
+
+    def _cfl_terms(self, control: Control) -> tuple[float, float]:
+        """(c^2, the bound on dt from gravity, accel and viscosity) of max_dt."""
         E, nu, rho = control.E, control.nu, control.rho
         same = all(self._unchanged(k, getattr(control, k), self._c_raw[k]) for k in ("E", "nu", "rho"))
         same = same and self._unchanged("material", control.material, self._mat_last)
@@ -376,8 +408,6 @@ class MPMSimulation:
             c2 = max_wave_speed_sq(Es, nus, rhos, control.material, self._nu_factor(nu, nus))
             # the step that follows with this very control reuses the safe values and c2
             self._pending_c2 = ((E, nu, rho, control.material), (Es, nus, rhos), c2)
-        vmax = math.sqrt(max(self._v2, 0.0))
-        dt = self.cfl * self.dx / (math.sqrt(c2) + vmax + 1e-12)
         g = control.gravity
         if self._gn_obj is not g:
             self._gn_obj, self._gn = g, float(np.linalg.norm(np.asarray(g, dtype=np.float64)))
@@ -386,9 +416,15 @@ class MPMSimulation:
             acc += self._acc_max
         else:
             acc += float(np.sqrt(np.max(np.sum(np.asarray(control.accel) ** 2, axis=1))))
-        if acc > 0:
-            dt = min(dt, math.sqrt(2.0 * self.cfl * self.dx / acc))
-        return float(min(dt, self._visc_limit))
+        cap = math.sqrt(2.0 * self.cfl * self.dx / acc) if acc > 0 else math.inf
+        return c2, min(cap, self._visc_limit)
+
+    def _gravity(self, control: Control) -> tuple[float, float, float]:
+        g = control.gravity
+        if self._g_obj is not g:
+            gg = np.asarray(g, dtype=np.float64).reshape(3)
+            self._g_obj, self._g3 = g, (float(gg[0]), float(gg[1]), float(gg[2]))
+        return self._g3
 
     def step(self, control: Control, dt: float) -> None:
         """Advance by dt seconds with this step's control: one kernel launch (engine/mpm/solver.py
@@ -400,14 +436,62 @@ class MPMSimulation:
         has_imp = not self._impulse_zero(imp)
         if has_imp:
             s.imp.from_numpy(np.ascontiguousarray(imp, dtype=np.float32).reshape(self.n, 3))
-        g = control.gravity
-        if self._g_obj is not g:
-            gg = np.asarray(g, dtype=np.float64).reshape(3)
-            self._g_obj, self._g3 = g, (float(gg[0]), float(gg[1]), float(gg[2]))
+        g3 = self._gravity(control)
         has_rigid = int(s.has_rigid and self._n_rigid > 0)
-        r = s.step(dt, self._g3, self._box, self._has_accel, self._has_pin, has_rigid, has_imp)
+        r = s.step(dt, g3, self._box, self._has_accel, self._has_pin, has_rigid, has_imp)
         self._read(r)
         self.steps += 1
+
+    def can_advance(self, control: Control) -> bool:
+        """Whether advance() runs with this control: the one-thread CPU step (engine/mpm/solver.py
+        `steps`) and no impulse."""
+        return self.solver.can_advance() and self._impulse_zero(control.impulse)
+
+    def advance(
+        self,
+        control: Control,
+        t: float,
+        t_next: float,
+        prev_dt: float | None,
+        *,
+        growth: float,
+        dt_floor: float,
+        split_eps: float,
+        end_tol: float,
+        max_steps: int = ADVANCE_MAX_STEPS,
+    ) -> Advance:
+        """Steps with this one control from t towards t_next in one launch, each dt chosen on the
+        device as engine/rollout.py chooses it on the host (the trial min(t_next - t, growth x
+        the last dt) split evenly over the time left, and the CFL dt of max_dt where smaller; the
+        same float64 operations, so the same steps). Stops at t_next, after a step that leaves
+        a non-finite particle (status "bad"), before a step whose CFL dt is at or below dt_floor
+        ("collapsed": no step there), or after max_steps ("limit"). Only where
+        can_advance(control)."""
+        from .solver import ADV_DT_MAX, ADV_DT_MIN, ADV_PREV_DT, ADV_RED, ADV_STATUS, ADV_STEPS, ADV_T
+
+        s = self.solver
+        self._apply_control(control)
+        c2, cap = self._cfl_terms(control)
+        has_rigid = int(s.has_rigid and self._n_rigid > 0)
+        r = s.advance(
+            self._gravity(control), self._box, self._has_accel, self._has_pin, has_rigid,
+            self._v2, float(t), float(t_next), -1.0 if prev_dt is None else float(prev_dt), -1.0,
+            self.cfl * self.dx, math.sqrt(c2), min(cap, _FAR), float(dt_floor), float(growth),
+            float(split_eps), SPEED_EPS, float(end_tol), int(max_steps),
+        )  # fmt: skip
+        k = int(r[ADV_STEPS])
+        if k:
+            self._read(r[ADV_RED : ADV_RED + 8])
+            self.steps += k
+        status = _ADV_NAMES[int(r[ADV_STATUS])]
+        return Advance(
+            t=float(r[ADV_T]),
+            prev_dt=float(r[ADV_PREV_DT]) if k else prev_dt,
+            steps=k,
+            dt_min=float(r[ADV_DT_MIN]) if k else math.inf,
+            dt_max=float(r[ADV_DT_MAX]) if k else 0.0,
+            status=status,
+        )
 
     def _read(self, r=None) -> None:
         """Active box, max speed and the non-finite flag from the reductions r (read them from

@@ -18,7 +18,9 @@ One step (``MPMSimulation.step`` drives it):
 
 A step is ONE launch of the `step` kernel (its stages are separate loops, run in order; on the
 CPU two of them parallel, stress and G2P, the others on the launching thread; it returns the
-reductions), through a cached launch (engine/mpm/_launch.py). (A liquid beside other materials
+reductions), through a cached launch (engine/mpm/_launch.py). On the one-thread CPU path the
+`steps` kernel runs the same stages for a given dt, or for every step up to a frame time with
+each dt chosen on the device (MPMSimulation.advance). (A liquid beside other materials
 steps through engine/mpm/liquid.py's kernel, on the same marked blocks.) All arrays are
 Taichi ndarrays passed as arguments, so one compiled kernel serves every particle count and grid
 size (and Taichi's offline cache keeps it between runs). What a scene uses is a
@@ -943,6 +945,91 @@ def upload_prm(E: nd, nu: nd, rho: nd, prm: nd, n: ti.i32, one_thread: ti.templa
 
 
 # ---------------------------------------------------------------------- one step, one launch
+@ti.func
+def _step_body(
+    x: ti.template(),
+    v: ti.template(),
+    C: ti.template(),
+    F: ti.template(),
+    q: ti.template(),
+    rq: ti.template(),
+    vol0: ti.template(),
+    extra: ti.template(),
+    fric: ti.template(),
+    prm: ti.template(),
+    mat: ti.template(),
+    pin: ti.template(),
+    acc: ti.template(),
+    imp: ti.template(),
+    A: ti.template(),
+    P4: ti.template(),
+    grid: ti.template(),
+    gpin: ti.template(),
+    gmu: ti.template(),
+    geo: ti.template(),
+    body: ti.template(),
+    b_m: ti.template(),
+    b_mx: ti.template(),
+    b_mv: ti.template(),
+    b_L: ti.template(),
+    b_I: ti.template(),
+    b_pin: ti.template(),
+    b_c: ti.template(),
+    b_V: ti.template(),
+    b_W: ti.template(),
+    gblk: ti.template(),
+    n,
+    has_imp,
+    nb_rigid,
+    dt,
+    gx,
+    gy,
+    gz,
+    l0,
+    l1,
+    l2,
+    h0,
+    h1,
+    h2,
+    has_accel,
+    has_pin,
+    cfg: ti.template(),
+):
+    """One whole step (each stage is its own loop, run in order): the impulse (when has_imp),
+    clear, P2G (fused, or parallel stress + serial scatter with CFG_SERIAL), grid update, G2P,
+    the rigid projection (nb_rigid body slots when some particle is rigid, else 0). The
+    reductions accumulate in R_* (see _read_reductions)."""
+    if ti.static(not (cfg & CFG_SERIAL)):
+        _add_impulse(v, imp, n * has_imp)
+    # the grid is zero here: the blocks the last step used were cleared at its end
+    if ti.static(cfg & CFG_SERIAL):
+        _p2g_stress_imp(
+            v, C, F, q, rq, vol0, extra, prm, mat, acc, imp, A, P4, geo, n, dt, has_accel, has_imp, cfg
+        )
+        _p2g_scatter(x, A, P4, fric, pin, grid, gpin, gmu, gblk, geo, n, has_pin, cfg)
+    else:
+        _p2g(
+            x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, grid, gpin, gmu, gblk, geo, n, dt,
+            has_accel, has_pin, cfg,
+        )  # fmt: skip
+    _grid_update_blocks(grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
+    has_rigid = 0
+    if nb_rigid > 0:
+        has_rigid = 1
+    _g2p(x, v, C, mat, pin, grid, geo, n, dt, has_pin, has_rigid, cfg)
+    _clear_blocks(grid, gpin, gmu, gblk, cfg)
+    if ti.static(cfg & (1 << RIGID)):
+        n_r = n * has_rigid
+        serial = ti.static(bool(cfg & CFG_SERIAL))
+        _rigid_sums(
+            x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
+            n_r, nb_rigid, has_pin, serial,
+        )  # fmt: skip
+        _rigid_apply(
+            x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n_r, nb_rigid, dt, has_pin, serial
+        )
+
+
 @ti.kernel
 def step(
     x: nd,
@@ -993,40 +1080,175 @@ def step(
     has_pin: ti.i32,
     cfg: ti.template(),
 ) -> ti.types.vector(8, ti.f32):
-    """One whole step in one launch (each stage is its own parallel loop, run in order): the
-    impulse (when has_imp), clear, P2G (fused, or parallel stress + serial scatter
-    with CFG_SERIAL), grid update, G2P, the rigid projection (nb_rigid body slots when some
-    particle is rigid, else 0); returns the reductions (see _read_reductions) and resets them."""
-    if ti.static(not (cfg & CFG_SERIAL)):
-        _add_impulse(v, imp, n * has_imp)
-    # the grid is zero here: the blocks the last step used were cleared at its end
-    if ti.static(cfg & CFG_SERIAL):
-        _p2g_stress_imp(
-            v, C, F, q, rq, vol0, extra, prm, mat, acc, imp, A, P4, geo, n, dt, has_accel, has_imp, cfg
-        )
-        _p2g_scatter(x, A, P4, fric, pin, grid, gpin, gmu, gblk, geo, n, has_pin, cfg)
-    else:
-        _p2g(
-            x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, grid, gpin, gmu, gblk, geo, n, dt,
+    """One whole step in one launch (_step_body); returns the reductions (see _read_reductions)
+    and resets them."""
+    _step_body(
+        x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, imp, A, P4, grid, gpin, gmu, geo, body,
+        b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, gblk,
+        n, has_imp, nb_rigid, dt, gx, gy, gz, l0, l1, l2, h0, h1, h2, has_accel, has_pin, cfg,
+    )  # fmt: skip
+    return _read_reductions()
+
+
+# ---------------------------------------------------------------------- many steps, one launch
+#: Layout of the vector `steps` returns (float64): the time reached, the last dt, the steps
+#: taken, the smallest and largest dt, the status (ADV_*), then the last step's reductions as
+#: _read_reductions gives them (lo xyz, hi xyz, max |v|^2, non-finite).
+ADV_T, ADV_PREV_DT, ADV_STEPS, ADV_DT_MIN, ADV_DT_MAX, ADV_STATUS, ADV_RED = 0, 1, 2, 3, 4, 5, 6
+ADV_SIZE = 16
+ADV_DONE = 0  # reached t_next (or took its one fixed step)
+ADV_BAD = 1  # the last step left a non-finite particle
+ADV_COLLAPSED = 2  # the CFL dt fell to dt_floor or below: no step was taken there
+ADV_LIMIT = 3  # max_steps taken before t_next
+
+
+@ti.kernel
+def steps(
+    x: nd,
+    v: nd,
+    C: nd,
+    F: nd,
+    q: nd,
+    rq: nd,
+    vol0: nd,
+    extra: nd,
+    fric: nd,
+    prm: nd,
+    mat: nd,
+    pin: nd,
+    acc: nd,
+    imp: nd,
+    A: nd,
+    P4: nd,
+    grid: nd,
+    gpin: nd,
+    gmu: nd,
+    geo: nd,
+    body: nd,
+    b_m: nd,
+    b_mx: nd,
+    b_mv: nd,
+    b_L: nd,
+    b_I: nd,
+    b_pin: nd,
+    b_c: nd,
+    b_V: nd,
+    b_W: nd,
+    gblk: nd,
+    n: ti.i32,
+    has_imp: ti.i32,
+    nb_rigid: ti.i32,
+    gx: ti.f32,
+    gy: ti.f32,
+    gz: ti.f32,
+    l0: ti.i32,
+    l1: ti.i32,
+    l2: ti.i32,
+    h0: ti.i32,
+    h1: ti.i32,
+    h2: ti.i32,
+    has_accel: ti.i32,
+    has_pin: ti.i32,
+    v2: ti.f64,
+    t0: ti.f64,
+    t_next: ti.f64,
+    prev_dt: ti.f64,
+    fixed_dt: ti.f64,
+    cfl_dx: ti.f64,
+    c_speed: ti.f64,
+    dt_cap: ti.f64,
+    dt_floor: ti.f64,
+    growth: ti.f64,
+    split_eps: ti.f64,
+    speed_eps: ti.f64,
+    end_tol: ti.f64,
+    max_steps: ti.i32,
+    cfg: ti.template(),
+) -> ti.types.vector(ADV_SIZE, ti.f64):
+    """Steps with one control on the launching thread (CFG_ONE_THREAD), from t0 up to the frame
+    time t_next, each dt chosen on the device by the rule engine/rollout.py applies on the host,
+    in the same float64 operations (so the same dt): the trial min(time left, growth x the last
+    dt; prev_dt <= 0: none), split evenly over the time left; the CFL dt
+    min(cfl_dx / (c_speed + sqrt(v2) + speed_eps), dt_cap), v2 the last step's max speed^2; a
+    CFL dt at or below dt_floor stops before the step (ADV_COLLAPSED), a step that leaves a
+    non-finite particle stops after it (ADV_BAD). fixed_dt >= 0: one step of that dt instead
+    (the impulse only ever goes into the first step). The active box follows each step's reductions as
+    MPMSimulation._read derives it. Returns the ADV_* vector."""
+    t = t0
+    pdt = prev_dt
+    vv = v2
+    b = ti.Vector([l0, l1, l2])
+    e = ti.Vector([h0, h1, h2])
+    k = 0
+    status = ADV_DONE
+    dt_min = dt_cap
+    dt_max = ti.f64(0.0)
+    red = ti.Vector.zero(ti.f64, 8)
+    ti.loop_config(serialize=True)
+    for _s in range(max_steps):
+        dt = fixed_dt
+        remaining = t_next - t
+        if fixed_dt < 0.0:
+            if not (t < t_next - end_tol):
+                break
+            dt = remaining
+            if pdt > 0.0:
+                dt = ti.min(remaining, pdt * growth)
+            dt = remaining / ti.ceil(remaining / dt - split_eps)
+            dt_cfl = ti.min(cfl_dx / (c_speed + ti.sqrt(ti.max(vv, 0.0)) + speed_eps), dt_cap)
+            if not (dt_cfl > dt_floor):
+                status = ADV_COLLAPSED
+                break
+            if dt_cfl < dt:
+                dt = ti.min(remaining / ti.ceil(remaining / dt_cfl - split_eps), dt_cfl)
+        imp_now = 0
+        if k == 0:
+            imp_now = has_imp
+        _step_body(
+            x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, imp, A, P4, grid, gpin, gmu, geo, body,
+            b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, gblk,
+            n, imp_now, nb_rigid, ti.cast(dt, ti.f32), gx, gy, gz, b[0], b[1], b[2], e[0], e[1], e[2],
             has_accel, has_pin, cfg,
         )  # fmt: skip
-    _grid_update_blocks(grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
-    has_rigid = 0
-    if nb_rigid > 0:
-        has_rigid = 1
-    _g2p(x, v, C, mat, pin, grid, geo, n, dt, has_pin, has_rigid, cfg)
-    _clear_blocks(grid, gpin, gmu, gblk, cfg)
-    if ti.static(cfg & (1 << RIGID)):
-        n_r = n * has_rigid
-        serial = ti.static(bool(cfg & CFG_SERIAL))
-        _rigid_sums(
-            x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
-            n_r, nb_rigid, has_pin, serial,
-        )  # fmt: skip
-        _rigid_apply(
-            x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n_r, nb_rigid, dt, has_pin, serial
-        )
-    return _read_reductions()
+        r = _read_reductions()
+        for j in ti.static(range(8)):
+            red[j] = ti.cast(r[j], ti.f64)
+        k += 1
+        dt_min = ti.min(dt_min, dt)
+        dt_max = ti.max(dt_max, dt)
+        pdt = dt
+        vv = red[6]
+        empty = False
+        for d in ti.static(range(3)):
+            b[d] = ti.max(ti.cast(red[d], ti.i32) - 1, 0)
+            e[d] = ti.min(ti.cast(red[3 + d], ti.i32) + 4, grid.shape[d])
+            if e[d] <= b[d]:
+                empty = True
+        if empty:
+            b = ti.Vector([0, 0, 0])
+            e = ti.Vector([grid.shape[0], grid.shape[1], grid.shape[2]])
+        if fixed_dt < 0.0:
+            if remaining - dt > end_tol:
+                t = t + dt
+            else:
+                t = t_next
+        if red[7] > 0.0:
+            status = ADV_BAD
+            break
+        if fixed_dt >= 0.0:
+            break
+    if status == ADV_DONE and fixed_dt < 0.0 and t < t_next - end_tol:
+        status = ADV_LIMIT
+    out = ti.Vector.zero(ti.f64, ADV_SIZE)
+    out[ADV_T] = t
+    out[ADV_PREV_DT] = pdt
+    out[ADV_STEPS] = ti.cast(k, ti.f64)
+    out[ADV_DT_MIN] = dt_min
+    out[ADV_DT_MAX] = dt_max
+    out[ADV_STATUS] = ti.cast(status, ti.f64)
+    for j in ti.static(range(8)):
+        out[ADV_RED + j] = red[j]
+    return out
 
 
 @ti.kernel
@@ -1270,13 +1492,53 @@ class MPMSolver:
             32: int(bool(has_impulse)), 33: nb_rigid, 34: dt, 35: g[0], 36: g[1], 37: g[2],
             38: l0, 39: l1, 40: l2, 41: h0, 42: h1, 43: h2, 44: has_accel, 45: has_pin,
         }  # fmt: skip
-        if FLUID in self.materials and len(self.materials) > 1:  # two velocity fields: engine/mpm/liquid.py
+        if self._liquid_step():  # two velocity fields: engine/mpm/liquid.py
             if self.liquid is None:
                 from .liquid import LiquidStep
 
                 self.liquid = LiquidStep(self)
             return self.liquid.step(dt, g, box, has_accel, has_pin, has_rigid, has_impulse)
+        if self.can_advance():  # one step of the many-step kernel: one kernel compiled, not two
+            r = self.advance(
+                g, box, has_accel, has_pin, has_rigid, 0.0, 0.0, 0.0, -1.0, float(dt), 0.0, 0.0,
+                1.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1, has_impulse,
+            )  # fmt: skip
+            return r[ADV_RED : ADV_RED + 8]
         return self._launcher().launch(vals)
+
+    def can_advance(self) -> bool:
+        """Whether `advance` runs here: the one-thread CPU step (CFG_ONE_THREAD), not a liquid's."""
+        return bool(self.one_thread and self.serial_scatter) and not self._liquid_step()
+
+    def _liquid_step(self) -> bool:
+        return FLUID in self.materials and len(self.materials) > 1
+
+    def _steps_launcher(self):
+        la = self._launch.get("steps")
+        if la is None:
+            if not hasattr(self, "A"):
+                self.A = ti.Matrix.ndarray(3, 3, ti.f32, self.n)
+                self.P4 = ti.Vector.ndarray(4, ti.f32, self.n)
+            full = self._step_args(True)
+            args = full[:31] + [self.n, 0, 0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0]
+            args += [0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1, full[-1]]
+            la = self._launch["steps"] = CachedLaunch(steps, args)
+        return la
+
+    def advance(
+        self, g, box, has_accel, has_pin, has_rigid, v2, t0, t_next, prev_dt, fixed_dt, cfl_dx,
+        c_speed, dt_cap, dt_floor, growth, split_eps, speed_eps, end_tol, max_steps, has_impulse=False,
+    ):  # fmt: skip
+        """Steps of the `steps` kernel (only where can_advance()): returns its ADV_* vector."""
+        l0, l1, l2, h0, h1, h2 = box
+        nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
+        vals = {
+            32: int(bool(has_impulse)), 33: nb_rigid, 34: g[0], 35: g[1], 36: g[2], 37: l0, 38: l1,
+            39: l2, 40: h0, 41: h1, 42: h2, 43: has_accel, 44: has_pin, 45: v2, 46: t0, 47: t_next,
+            48: prev_dt, 49: fixed_dt, 50: cfl_dx, 51: c_speed, 52: dt_cap, 53: dt_floor,
+            54: growth, 55: split_eps, 56: speed_eps, 57: end_tol, 58: int(max_steps),
+        }  # fmt: skip
+        return self._steps_launcher().launch(vals)
 
     def set_prm(self, E, nu, rho) -> None:
         """Upload E, nu, rho ((N,) float32, C-contiguous) as the per-particle values."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from engine.control import StaticController
 from engine.mpm.boxes import make_scene
@@ -57,27 +58,34 @@ def test_mixed_rollout_matches_committed_reference():
     assert err <= POSITION_ATOL
 
 
-def test_cached_launch_matches_plain_call():
+def test_cached_launch_matches_plain_call(monkeypatch):
     """The same steps through the cached launch (its kept launch context on the CPU, and a fresh
     context per launch) and through Taichi's own kernel call (the fallback) give bit-identical
-    states, impulses and pins included."""
+    states, impulses and pins included; so do the one-step kernel and a step of the many-step
+    kernel (`steps`, the one-thread CPU path)."""
+    from engine.mpm.solver import MPMSolver
+
     p, f, sc = _scene()
     sim = make_simulation(p, f, sc)
+    assert sim.solver.can_advance(), "this scene should step through the many-step kernel"
     c = StaticController(p, f, sc).control(0.0, 0.0)
     imp = np.zeros((p.n, 3), np.float32)
     imp[p.object == 0] = (0.0, 0.0, 1.0)
     kick = type(c)(**{**c.__dict__, "impulse": imp})
     s0 = sim.get_state()
-    la = sim.solver._launcher()
-    assert la.reuse, "the CPU launch should keep its launch context"
     out = []
-    for fast, reuse in ((True, True), (True, False), (False, False)):
-        sim.set_state(s0)
-        la.fast, la.reuse = fast, reuse
-        for i in range(12):
-            sim.step(kick if i == 3 else c, sim.max_dt(c))
-        out.append(sim.get_state())
-        la.fast, la.reuse = True, True
+    for kernel in ("steps", "step"):
+        if kernel == "step":
+            monkeypatch.setattr(MPMSolver, "can_advance", lambda self: False)
+        la = sim.solver._steps_launcher() if kernel == "steps" else sim.solver._launcher()
+        assert la.reuse, "the CPU launch should keep its launch context"
+        for fast, reuse in ((True, True), (True, False), (False, False)):
+            sim.set_state(s0)
+            la.fast, la.reuse = fast, reuse
+            for i in range(12):
+                sim.step(kick if i == 3 else c, sim.max_dt(c))
+            out.append(sim.get_state())
+            la.fast, la.reuse = True, True
     for other in out[1:]:
         for k in ("x", "v", "C", "F", "q"):
             np.testing.assert_array_equal(out[0][k], other[k], err_msg=k)
@@ -106,3 +114,74 @@ def test_one_kernel_launch_per_step_and_no_reupload():
         assert counter.n == 3  # one upload, two steps
     finally:
         counter.close()
+
+
+class _HostLoop:
+    """A controller as it is, without static_control: the rollout then steps on the host."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def __getattr__(self, name):
+        if name == "static_control":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+
+def _poison(kind):
+    """An on_frame callback that, at frame 2, gives one particle a NaN velocity ("nan") or one so
+    fast that the CFL dt falls below the floor ("fast")."""
+
+    def on_frame(frame, t, sim):
+        if frame == 2:
+            st = sim.get_state()
+            st.v[0] = (np.nan, 0.0, 0.0) if kind == "nan" else (1e8, 0.0, 0.0)
+            sim.set_state(st)
+
+    return on_frame
+
+
+@pytest.mark.parametrize("poison", [None, "nan", "fast"])
+def test_advance_takes_the_host_loops_steps(poison):
+    """A rollout whose controller keeps one control (StaticController) takes the steps to a frame
+    in one launch (MPMSimulation.advance, dt chosen on the device); the host's loop over the same
+    controller takes the same steps: positions, step count and dt range equal bit for bit, the
+    checkpoints too, and a state made non-finite or too fast mid-rollout ends both at the same
+    step with the same report."""
+    p, f, sc = _scene()
+    runs = {}
+    for mode in ("advance", "host"):
+        sim = make_simulation(p, f, sc)
+        calls = []
+        inner = sim.advance
+
+        def counted(*a, _inner=inner, _calls=calls, **k):
+            _calls.append(1)
+            return _inner(*a, **k)
+
+        sim.advance = counted
+        ctl = StaticController(p, f, sc)
+        res = rollout(
+            sim,
+            ctl if mode == "advance" else _HostLoop(ctl),
+            0.1,
+            50.0,
+            checkpoint_every_frame=True,
+            on_frame=_poison(poison) if poison else None,
+        )
+        runs[mode] = (res, len(calls))
+        sim.close()
+    (a, n_adv), (h, n_host) = runs["advance"], runs["host"]
+    assert n_adv >= 3 and n_host == 0
+    np.testing.assert_array_equal(a.positions, h.positions)
+    for k in ("steps", "dt_min", "dt_max", "scale_min"):
+        assert a.stats[k] == h.stats[k], k
+    assert a.diverged == h.diverged
+    if poison is None:
+        assert a.diverged is None and a.stats["steps"] > 20
+        for ca, ch in zip(a.checkpoints, h.checkpoints, strict=True):
+            assert ca.frame == ch.frame and ca.prev_dt == ch.prev_dt
+            np.testing.assert_array_equal(ca.sim_state.x, ch.sim_state.x)
+    else:
+        reason = "non-finite particle state" if poison == "nan" else "time step collapsed"
+        assert a.diverged["frame"] == 3 and reason in a.diverged["reason"], a.diverged
