@@ -1285,6 +1285,27 @@ def rigid(
 
 
 # ---------------------------------------------------------------------- contacts
+# Two objects touch where a particle of one has a particle of the other in its cell or a
+# neighbouring one (about two cells apart at most): each cell keeps the lowest and the highest
+# object id of its particles (cell_lo, cell_hi), and each particle looks at its 27 cells. Only
+# the cells where two objects' cell boxes, grown by one cell, overlap can hold a touch, so only
+# those are filled and looked at (a cell anywhere else holds particles of at most one object,
+# or none near another), and they are emptied again afterwards: the cell arrays stay empty
+# between calls, and a call costs a pass over the particles plus work where objects are close,
+# not a pass over the whole box. The result is the same as filling every cell.
+@ti.func
+def _near_two(c, b_clo: ti.template(), b_chi: ti.template(), nb):
+    """Whether cell c lies in the grown cell boxes of at least two objects."""
+    k = 0
+    for b in range(nb):
+        if k < 2:
+            lo = b_clo[b] - 1
+            hi = b_chi[b] + 1
+            if lo[0] <= c[0] <= hi[0] and lo[1] <= c[1] <= hi[1] and lo[2] <= c[2] <= hi[2]:
+                k += 1
+    return k >= 2
+
+
 @ti.kernel
 def contacts(
     x: nd,
@@ -1293,25 +1314,18 @@ def contacts(
     cell_hi: nd,
     touch: nd,
     b_ground: nd,
+    b_clo: nd,
+    b_chi: nd,
     geo: nd,
-    l0: ti.i32,
-    l1: ti.i32,
-    l2: ti.i32,
-    h0: ti.i32,
-    h1: ti.i32,
-    h2: ti.i32,
     n: ti.i32,
     nb: ti.i32,
     z_touch: ti.f32,
     one_thread: ti.template(),
 ):
-    """Objects sharing a cell neighbourhood (within about two cells) touch; an object with a
-    particle below z_touch touches the ground. one_thread: every loop on the launching thread."""
-    if ti.static(one_thread):
-        ti.loop_config(serialize=True)
-    for i, j, k in ti.ndrange((l0, h0), (l1, h1), (l2, h2)):
-        cell_lo[i, j, k] = BIG
-        cell_hi[i, j, k] = -1
+    """touch[a, b] = 1 where objects a and b touch (see above), b_ground[b] = 1 where object b
+    has a particle below z_touch; b_clo, b_chi: each object's cell box (scratch). cell_lo and
+    cell_hi must be empty (BIG, -1) on entry, and are so again on return. one_thread: every loop
+    on the launching thread."""
     if ti.static(one_thread):
         ti.loop_config(serialize=True)
     for a, b in ti.ndrange(nb, nb):
@@ -1320,6 +1334,8 @@ def contacts(
         ti.loop_config(serialize=True)
     for b in range(nb):
         b_ground[b] = 0
+        b_clo[b] = ti.Vector([BIG, BIG, BIG])
+        b_chi[b] = ti.Vector([-BIG, -BIG, -BIG])
     origin = _origin(geo)
     inv_dx = geo[GEO_INV_DX]
     if ti.static(one_thread):
@@ -1327,24 +1343,46 @@ def contacts(
     for p in range(n):
         c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
         o = body[p]
-        ti.atomic_min(cell_lo[c], o)
-        ti.atomic_max(cell_hi[c], o)
+        for d in ti.static(range(3)):
+            ti.atomic_min(b_clo[o][d], c[d])
+            ti.atomic_max(b_chi[o][d], c[d])
         if x[p][2] < z_touch:
             b_ground[o] = 1
     if ti.static(one_thread):
         ti.loop_config(serialize=True)
     for p in range(n):
         c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
-        o = body[p]
-        for i, j, k in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-            nbc = c + ti.Vector([i, j, k])
-            lo = cell_lo[nbc]
-            hi = cell_hi[nbc]
-            if hi >= 0:
-                if lo != o:
-                    touch[o, lo] = 1
-                if hi != o:
-                    touch[o, hi] = 1
+        if _near_two(c, b_clo, b_chi, nb):
+            o = body[p]
+            ti.atomic_min(cell_lo[c], o)
+            ti.atomic_max(cell_hi[c], o)
+    if ti.static(one_thread):
+        ti.loop_config(serialize=True)
+    for p in range(n):
+        c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
+        if _near_two(c, b_clo, b_chi, nb):
+            o = body[p]
+            for i, j, k in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+                nbc = c + ti.Vector([i, j, k])
+                lo = cell_lo[nbc]
+                hi = cell_hi[nbc]
+                if hi >= 0:
+                    if lo != o:
+                        touch[o, lo] = 1
+                    if hi != o:
+                        touch[o, hi] = 1
+    # empty the filled cells again: each overlap of two grown boxes (a few cells when objects are
+    # apart: none)
+    ti.loop_config(serialize=True)
+    for a in range(nb):
+        for b in range(a + 1, nb):
+            lo = ti.max(b_clo[a], b_clo[b]) - 1
+            hi = ti.min(b_chi[a], b_chi[b]) + 1
+            for i in range(lo[0], hi[0] + 1):
+                for j in range(lo[1], hi[1] + 1):
+                    for k in range(lo[2], hi[2] + 1):
+                        cell_lo[i, j, k] = BIG
+                        cell_hi[i, j, k] = -1
 
 
 def one_thread_mode(n: int, serial: bool) -> bool:
@@ -1569,14 +1607,17 @@ class MPMSolver:
         if la is None:
             self.cell_lo = ti.ndarray(ti.i32, self.shape)
             self.cell_hi = ti.ndarray(ti.i32, self.shape)
+            self.cell_lo.fill(BIG)  # empty, and emptied again by every call
+            self.cell_hi.fill(-1)
             nb = self.n_bodies
             self._touch_np = np.zeros((nb, nb), np.int32)
             self._ground_np = np.zeros(nb, np.int32)
-            args = [self.x, self.body, self.cell_lo, self.cell_hi, self._touch_np, self._ground_np, self.geo]
-            args += [0, 0, 0, 1, 1, 1, self.n, nb, 0.0, bool(self.one_thread)]
+            self._cbox_lo = ti.Vector.ndarray(3, ti.i32, nb)
+            self._cbox_hi = ti.Vector.ndarray(3, ti.i32, nb)
+            args = [self.x, self.body, self.cell_lo, self.cell_hi, self._touch_np, self._ground_np]
+            args += [self._cbox_lo, self._cbox_hi, self.geo, self.n, nb, 0.0, bool(self.one_thread)]
             la = self._launch["contacts"] = CachedLaunch(contacts, args)
-        l0, l1, l2, h0, h1, h2 = box
-        la.launch({7: l0, 8: l1, 9: l2, 10: h0, 11: h1, 12: h2, 15: float(z_touch)})
+        la.launch({11: float(z_touch)})
         return self._touch_np, self._ground_np
 
     def destroy(self):

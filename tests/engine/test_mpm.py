@@ -684,3 +684,72 @@ def test_source_lookups_once_answer_as_taichis():
         return twice(y) + twice(1.0)
 
     assert k(3.0) == 8.0
+
+
+def _contacts_everywhere(x, body, origin, inv_dx, nb, z_touch):
+    """contacts() as defined, filling every cell: each cell's lowest and highest object id,
+    and each particle's 27 cells (numpy and dicts, float32 cell indices as the kernel's)."""
+    c = ((x.astype(np.float32) - origin) * inv_dx).astype(np.int32)
+    lo: dict = {}
+    hi: dict = {}
+    for ci, o in zip(map(tuple, c), body.tolist(), strict=True):
+        lo[ci] = min(lo.get(ci, o), o)
+        hi[ci] = max(hi.get(ci, o), o)
+    touch = np.zeros((nb, nb), np.int32)
+    offs = [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)]
+    for ci, o in zip(map(tuple, c), body.tolist(), strict=True):
+        for d in offs:
+            nbc = (ci[0] + d[0], ci[1] + d[1], ci[2] + d[2])
+            if nbc in hi:
+                if lo[nbc] != o:
+                    touch[o, lo[nbc]] = 1
+                if hi[nbc] != o:
+                    touch[o, hi[nbc]] = 1
+    ground = np.zeros(nb, np.int32)
+    np.maximum.at(ground, body, (x[:, 2] < z_touch).astype(np.int32))
+    return touch, ground
+
+
+def test_contacts_match_the_test_over_every_cell():
+    """contacts() fills and reads only the cells where two objects' cell boxes (grown by a cell)
+    overlap: the same touches and ground flags as the test over every cell, for objects apart,
+    near, interleaved (three in one cell) and on the ground, in consecutive calls (the cell
+    arrays are left empty for the next)."""
+    boxes = [
+        dict(name=f"o{i}", lo=(0.1 + 0.2 * i, 0.4, 0.3), hi=(0.2 + 0.2 * i, 0.5, 0.4), E=1e5, nu=0.3, rho=1000)
+        for i in range(4)
+    ]
+    p, f, sc, sim = _sim(boxes, 1 / 40, grid=16, domain=((0, 0, 0), (1, 1, 1)))
+    s = sim.solver
+    geo = s.geo.to_numpy()
+    origin, inv_dx = geo[0:3], geo[4]
+    lo_x, hi_x = np.asarray(s.x_min, np.float32), np.asarray(s.x_max, np.float32)
+    body = np.asarray(p.object, np.int32)
+    rng = np.random.default_rng(3)
+    z_touch = sim.dx + 0.5 * float(p.spacing)
+    seen_touch = seen_apart = seen_ground = 0
+    for trial in range(12):
+        kind = trial % 3
+        if kind == 0:  # interleaved: all four around one point
+            centres = np.tile(rng.uniform(0.3, 0.7, size=3) * np.array([1, 1, 0.3]), (4, 1))
+            spread = 0.03
+        elif kind == 1:  # near one another
+            centres = rng.uniform(0.35, 0.55, size=(4, 3)) * np.array([1, 1, 0.4])
+            spread = 0.05
+        else:  # apart: a row along x, 0.23 m (3.7 cells) between centres
+            centres = np.stack([np.linspace(0.15, 0.84, 4), np.full(4, 0.5), rng.uniform(0.02, 0.6, 4)], axis=1)
+            spread = 0.01
+        x = centres[body] + rng.normal(scale=spread, size=(p.n, 3))
+        x = np.clip(x, lo_x, hi_x).astype(np.float32)
+        st = sim.get_state()
+        st.x[:] = x
+        sim.set_state(st)
+        touch, ground = s.contacts(sim._box, z_touch)
+        ref_t, ref_g = _contacts_everywhere(x, body, origin, inv_dx, s.n_bodies, z_touch)
+        np.testing.assert_array_equal(touch, ref_t, err_msg=f"trial {trial}")
+        np.testing.assert_array_equal(ground, ref_g, err_msg=f"trial {trial}")
+        seen_touch += int(ref_t.any())
+        seen_apart += int(not ref_t.any())
+        seen_ground += int(ref_g.any())
+    assert seen_touch >= 4 and seen_apart >= 2 and seen_ground >= 2, (seen_touch, seen_apart, seen_ground)
+    assert (s.cell_lo.to_numpy() == (1 << 29)).all() and (s.cell_hi.to_numpy() == -1).all()
