@@ -1286,13 +1286,20 @@ def rigid(
 
 # ---------------------------------------------------------------------- contacts
 # Two objects touch where a particle of one has a particle of the other in its cell or a
-# neighbouring one (about two cells apart at most): each cell keeps the lowest and the highest
-# object id of its particles (cell_lo, cell_hi), and each particle looks at its 27 cells. Only
-# the cells where two objects' cell boxes, grown by one cell, overlap can hold a touch, so only
-# those are filled and looked at (a cell anywhere else holds particles of at most one object,
-# or none near another), and they are emptied again afterwards: the cell arrays stay empty
-# between calls, and a call costs a pass over the particles plus work where objects are close,
-# not a pass over the whole box. The result is the same as filling every cell.
+# neighbouring one (about two cells apart at most). Each cell keeps the highest object id of its
+# particles and either the lowest (a scene of more than MASK_BODIES objects) or the set of all
+# of them as a bit mask; a particle of object o touches the lowest and the highest object of each
+# of its 27 cells (other than o itself). With the masks this is found per cell, not per
+# particle: the objects of a cell touch the lowest and highest objects of its 27 cells (a
+# cell holds about eight particles in a filled object). Only the cells where two objects' cell
+# boxes, grown by one cell, overlap can hold a touch, so only those are filled and looked at (a
+# cell anywhere else holds particles of at most one object, and none near another), and they are
+# emptied again afterwards: the cell arrays stay empty between calls, and objects apart cost one
+# pass over the particles. The result is the same as the test per particle over every cell.
+#: Most objects (body slots) the per-cell test with bit masks takes (one i32 bit each).
+MASK_BODIES = 32
+
+
 @ti.func
 def _near_two(c, b_clo: ti.template(), b_chi: ti.template(), nb):
     """Whether cell c lies in the grown cell boxes of at least two objects."""
@@ -1316,16 +1323,19 @@ def contacts(
     b_ground: nd,
     b_clo: nd,
     b_chi: nd,
+    b_touch: nd,
     geo: nd,
     n: ti.i32,
     nb: ti.i32,
     z_touch: ti.f32,
     one_thread: ti.template(),
+    masks: ti.template(),
 ):
     """touch[a, b] = 1 where objects a and b touch (see above), b_ground[b] = 1 where object b
-    has a particle below z_touch; b_clo, b_chi: each object's cell box (scratch). cell_lo and
-    cell_hi must be empty (BIG, -1) on entry, and are so again on return. one_thread: every loop
-    on the launching thread."""
+    has a particle below z_touch; b_clo, b_chi: each object's cell box, b_touch: each object's
+    touches as a bit mask (scratch). masks: cell_lo holds bit masks (nb <= MASK_BODIES). cell_lo
+    and cell_hi must be empty on entry (0 with masks, else BIG; -1) and are so again on return.
+    one_thread: every loop over the particles on the launching thread."""
     if ti.static(one_thread):
         ti.loop_config(serialize=True)
     for a, b in ti.ndrange(nb, nb):
@@ -1334,6 +1344,7 @@ def contacts(
         ti.loop_config(serialize=True)
     for b in range(nb):
         b_ground[b] = 0
+        b_touch[b] = 0
         b_clo[b] = ti.Vector([BIG, BIG, BIG])
         b_chi[b] = ti.Vector([-BIG, -BIG, -BIG])
     origin = _origin(geo)
@@ -1354,25 +1365,57 @@ def contacts(
         c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
         if _near_two(c, b_clo, b_chi, nb):
             o = body[p]
-            ti.atomic_min(cell_lo[c], o)
+            if ti.static(masks):
+                ti.atomic_or(cell_lo[c], 1 << o)
+            else:
+                ti.atomic_min(cell_lo[c], o)
             ti.atomic_max(cell_hi[c], o)
-    if ti.static(one_thread):
+    if ti.static(masks):
+        # per cell, over the overlaps of two grown boxes (a cell in several is seen again: the
+        # same bits)
         ti.loop_config(serialize=True)
-    for p in range(n):
-        c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
-        if _near_two(c, b_clo, b_chi, nb):
-            o = body[p]
-            for i, j, k in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-                nbc = c + ti.Vector([i, j, k])
-                lo = cell_lo[nbc]
-                hi = cell_hi[nbc]
-                if hi >= 0:
-                    if lo != o:
-                        touch[o, lo] = 1
-                    if hi != o:
-                        touch[o, hi] = 1
-    # empty the filled cells again: each overlap of two grown boxes (a few cells when objects are
-    # apart: none)
+        for a in range(nb):
+            for b in range(a + 1, nb):
+                lo = ti.max(b_clo[a], b_clo[b]) - 1
+                hi = ti.min(b_chi[a], b_chi[b]) + 1
+                for i in range(lo[0], hi[0] + 1):
+                    for j in range(lo[1], hi[1] + 1):
+                        for k in range(lo[2], hi[2] + 1):
+                            m = cell_lo[i, j, k]
+                            if m != 0:
+                                near = 0  # the lowest and highest object of each of the 27 cells
+                                for di, dj, dk in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+                                    hn = cell_hi[i + di, j + dj, k + dk]
+                                    if hn >= 0:
+                                        mn = cell_lo[i + di, j + dj, k + dk]
+                                        near |= (mn & -mn) | (1 << hn)
+                                for o in range(nb):
+                                    if (m >> o) & 1:
+                                        b_touch[o] |= near
+        ti.loop_config(serialize=True)
+        for a, b in ti.ndrange(nb, nb):
+            if a != b and (b_touch[a] >> b) & 1:
+                touch[a, b] = 1
+    else:
+        if ti.static(one_thread):
+            ti.loop_config(serialize=True)
+        for p in range(n):
+            c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
+            if _near_two(c, b_clo, b_chi, nb):
+                o = body[p]
+                for i, j, k in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+                    nbc = c + ti.Vector([i, j, k])
+                    lo = cell_lo[nbc]
+                    hi = cell_hi[nbc]
+                    if hi >= 0:
+                        if lo != o:
+                            touch[o, lo] = 1
+                        if hi != o:
+                            touch[o, hi] = 1
+    # empty the filled cells again: each overlap of two grown boxes (none when objects are apart)
+    empty_lo = BIG
+    if ti.static(masks):
+        empty_lo = 0
     ti.loop_config(serialize=True)
     for a in range(nb):
         for b in range(a + 1, nb):
@@ -1381,7 +1424,7 @@ def contacts(
             for i in range(lo[0], hi[0] + 1):
                 for j in range(lo[1], hi[1] + 1):
                     for k in range(lo[2], hi[2] + 1):
-                        cell_lo[i, j, k] = BIG
+                        cell_lo[i, j, k] = empty_lo
                         cell_hi[i, j, k] = -1
 
 
@@ -1607,17 +1650,20 @@ class MPMSolver:
         if la is None:
             self.cell_lo = ti.ndarray(ti.i32, self.shape)
             self.cell_hi = ti.ndarray(ti.i32, self.shape)
-            self.cell_lo.fill(BIG)  # empty, and emptied again by every call
-            self.cell_hi.fill(-1)
             nb = self.n_bodies
+            masks = nb <= MASK_BODIES
+            self.cell_lo.fill(0 if masks else BIG)  # empty, and emptied again by every call
+            self.cell_hi.fill(-1)
             self._touch_np = np.zeros((nb, nb), np.int32)
             self._ground_np = np.zeros(nb, np.int32)
             self._cbox_lo = ti.Vector.ndarray(3, ti.i32, nb)
             self._cbox_hi = ti.Vector.ndarray(3, ti.i32, nb)
+            self._ctouch = ti.ndarray(ti.i32, nb)
             args = [self.x, self.body, self.cell_lo, self.cell_hi, self._touch_np, self._ground_np]
-            args += [self._cbox_lo, self._cbox_hi, self.geo, self.n, nb, 0.0, bool(self.one_thread)]
+            args += [self._cbox_lo, self._cbox_hi, self._ctouch, self.geo, self.n, nb, 0.0]
+            args += [bool(self.one_thread), masks]
             la = self._launch["contacts"] = CachedLaunch(contacts, args)
-        la.launch({11: float(z_touch)})
+        la.launch({12: float(z_touch)})
         return self._touch_np, self._ground_np
 
     def destroy(self):

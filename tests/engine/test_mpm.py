@@ -710,16 +710,22 @@ def _contacts_everywhere(x, body, origin, inv_dx, nb, z_touch):
     return touch, ground
 
 
-def test_contacts_match_the_test_over_every_cell():
+@pytest.mark.parametrize("masks", [True, False])
+def test_contacts_match_the_test_over_every_cell(masks, monkeypatch):
     """contacts() fills and reads only the cells where two objects' cell boxes (grown by a cell)
-    overlap: the same touches and ground flags as the test over every cell, for objects apart,
-    near, interleaved (three in one cell) and on the ground, in consecutive calls (the cell
-    arrays are left empty for the next)."""
+    overlap, per cell with bit masks of the objects (or per particle, past MASK_BODIES objects):
+    the same touches and ground flags as the test per particle over every cell, for objects
+    apart, near, interleaved (three in one cell) and on the ground, in consecutive calls (the
+    cell arrays are left empty for the next)."""
     boxes = [
         dict(name=f"o{i}", lo=(0.1 + 0.2 * i, 0.4, 0.3), hi=(0.2 + 0.2 * i, 0.5, 0.4), E=1e5, nu=0.3, rho=1000)
         for i in range(4)
     ]
     p, f, sc, sim = _sim(boxes, 1 / 40, grid=16, domain=((0, 0, 0), (1, 1, 1)))
+    import engine.mpm.solver as solver_mod  # after Taichi has started
+
+    if not masks:
+        monkeypatch.setattr(solver_mod, "MASK_BODIES", 0)
     s = sim.solver
     geo = s.geo.to_numpy()
     origin, inv_dx = geo[0:3], geo[4]
@@ -752,4 +758,5 @@ def test_contacts_match_the_test_over_every_cell():
         seen_apart += int(not ref_t.any())
         seen_ground += int(ref_g.any())
     assert seen_touch >= 4 and seen_apart >= 2 and seen_ground >= 2, (seen_touch, seen_apart, seen_ground)
-    assert (s.cell_lo.to_numpy() == (1 << 29)).all() and (s.cell_hi.to_numpy() == -1).all()
+    empty_lo = 0 if masks else solver_mod.BIG
+    assert (s.cell_lo.to_numpy() == empty_lo).all() and (s.cell_hi.to_numpy() == -1).all()
