@@ -414,6 +414,18 @@ def _speed(rep: dict) -> list[str]:
         ]
     elif d:
         lines += ["End to end: failed (see the JSON's `end_to_end.error`).", ""]
+    tl = rep.get("timeline")
+    if isinstance(tl, dict) and "ms_per_step" in tl:
+        lines += [
+            f"The demo with `{tl['timeline']}` for {tl['duration_s']:g} s through the viewer's checkpointed "
+            f"run (contacts looked at every step; fresh process, kernels cached): **{tl['ms_per_step']:.3f} "
+            f"ms a step** over {_num(tl.get('steps'))} steps, one `contacts()` call "
+            f"{tl['contacts_us']:.0f} us; the same scene without the timeline (the steps to each frame in "
+            f"one launch; the duck stays rubber) {tl['no_timeline_ms_per_step']:.3f} ms a step.",
+            "",
+        ]
+    elif isinstance(tl, dict):
+        lines += ["Timeline run: failed (see the JSON's `timeline.error`).", ""]
     sw = rep.get("sweep")
     if isinstance(sw, dict) and sw.get("runs"):
         ratio = sw.get("ratio")

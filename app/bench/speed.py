@@ -540,6 +540,49 @@ def end_to_end(out: Path, timeout: float = 600) -> dict:
     return res
 
 
+#: The timeline section: the default demo with this bundled timeline (a contact event), this long.
+TIMELINE_DEMO = "collapse_on_landing.yaml"
+TIMELINE_DURATION = 1.0
+#: Its child: the checkpointed run the viewer makes (contacts looked at every step), the same
+#: scene without the timeline, and contacts() alone on the state the run ends in.
+_TIMELINE_CODE = (
+    "import json, sys, time\n"
+    "from dataclasses import replace\n"
+    "from app.cli import DEFAULT_SCENE\n"
+    "from app.pipeline import fields_for, prepare\n"
+    "from app.run import load_inputs, run_rollout\n"
+    "tl, dur = DEFAULT_SCENE.parents[1] / 'timelines' / sys.argv[1], float(sys.argv[2])\n"
+    "inputs = load_inputs(DEFAULT_SCENE, tl)\n"
+    "prep = prepare(inputs.scene, timeline=inputs.timeline, progress=False)\n"
+    "fields, _ = fields_for(prep, None)\n"
+    "scene = replace(prep.scene, sim=replace(prep.scene.sim, duration=dur))\n"
+    "out = run_rollout(scene, prep.particles, fields, inputs.timeline, checkpoints=True)\n"
+    "st = out.result.stats\n"
+    "t = time.perf_counter()\n"
+    "for _ in range(500):\n"
+    "    out.sim.contacts()\n"
+    "c_us = (time.perf_counter() - t) / 500 * 1e6\n"
+    "plain = run_rollout(scene, prep.particles, fields, None)\n"
+    "ps = plain.result.stats\n"
+    "print(json.dumps({'timeline': sys.argv[1], 'duration_s': dur, 'steps': st['steps'],\n"
+    "  'rollout_s': st['wall_s'], 'ms_per_step': 1e3 * st['wall_s'] / st['steps'],\n"
+    "  'events': [e.get('t') for e in out.controller.events], 'contacts_us': c_us,\n"
+    "  'no_timeline_steps': ps['steps'], 'no_timeline_ms_per_step': 1e3 * ps['wall_s'] / ps['steps']}))\n"
+)
+
+
+def timeline_section(timeout: float = 600) -> dict:
+    """The default demo with TIMELINE_DEMO for TIMELINE_DURATION s through the viewer's
+    checkpointed run (contacts looked at every step, every contact recorded), in a fresh process
+    with cached kernels: time per step, the time of one contacts() call, and the same scene
+    without a timeline (its steps to a frame in one launch) for comparison."""
+    d, p, _, wall = _child(["-c", _TIMELINE_CODE, TIMELINE_DEMO, str(TIMELINE_DURATION)], timeout)
+    if d is None:
+        return {"error": (p.stderr or p.stdout)[-1500:], "returncode": p.returncode}
+    d["process_wall_s"] = wall
+    return d
+
+
 #: The predictor section's child: a two-part object of 10k points with the default scene's duck
 #: prompts (so their embeddings are cached); prints one JSON line.
 _PREDICTOR_CODE = (
@@ -840,6 +883,15 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
             )
         else:
             log(f"  end-to-end failed: {d.get('error', '')[-300:]}")
+        log(f"  the demo with {TIMELINE_DEMO} through the viewer's checkpointed run ...")
+        report["timeline"] = d = timeline_section()
+        if "ms_per_step" in d:
+            log(
+                f"  with {d['timeline']}: {d['ms_per_step']:.3f} ms/step over {d['steps']} steps, contacts "
+                f"{d['contacts_us']:.0f} us a call; without a timeline {d['no_timeline_ms_per_step']:.3f} ms/step"
+            )
+        else:
+            log(f"  timeline run failed: {d.get('error', '')[-300:]}")
         log("  predictor in a fresh process (first prediction, then per 10k points) ...")
         report["predictor"] = predictor_section()
         for be, r in report["predictor"]["backends"].items():
@@ -906,6 +958,13 @@ def table(report: dict) -> str:
         )
     elif d:
         lines.append("end-to-end demo: failed (see speed.json)")
+    d = report.get("timeline")
+    if d and "ms_per_step" in d:
+        lines.append(
+            f"demo with {d['timeline']} ({d['duration_s']:g} s, the viewer's checkpointed run): "
+            f"{d['ms_per_step']:.3f} ms/step over {d['steps']} steps, contacts() {d['contacts_us']:.0f} us "
+            f"a call; without the timeline {d['no_timeline_ms_per_step']:.3f} ms/step"
+        )
     for be, r in ((report.get("predictor") or {}).get("backends") or {}).items():
         if "ready_s" in r:
             lines.append(

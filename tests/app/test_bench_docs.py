@@ -170,6 +170,14 @@ def test_render_every_bench_from_its_json(tmp_path, capsys):
                 "report": {"compile_s": 2.6, "predict_s": 1.9, "steps": 8089, "particles": 5888},
                 "repeats_total_s": [60.2, 58.1, 57.9],
             },
+            "timeline": {
+                "timeline": "collapse_on_landing.yaml",
+                "duration_s": 1.0,
+                "steps": 4143,
+                "ms_per_step": 2.4872,
+                "contacts_us": 149.8,
+                "no_timeline_ms_per_step": 1.7208,
+            },
         },
     )
     row = {"kind": "open", "triangles": 69451, "particles": 50000, "spacing_mm": 2.5, "fill_s": 1.25}
@@ -207,6 +215,8 @@ def test_render_every_bench_from_its_json(tmp_path, capsys):
     assert "| 1.00e-08 | 6.70e-05 / 100 | 0.3 |" in md  # the solver's E' range of a case
     assert "max \\|x_ours - x_ref\\| (m)" in md
     assert "median of 3 repeats (60.2, 58.1, 57.9 s)" in md
+    assert "`collapse_on_landing.yaml` for 1 s" in md and "**2.487 ms a step** over 4,143 steps" in md
+    assert "call 150 us" in md and "without the timeline" in md and "1.721 ms a step" in md
     assert "**3.81**" in md and "**58.1 s**" in md and "| 50,653 | 5.6 | 1.47 | 3.81 |" in md
     assert "at 4,913 particles: **1.50**" in md
     assert "scene `mixed`: host overhead (fitted intercept) **0.6 ms/step**, 0.2 ms per 1,000" in md
