@@ -11,10 +11,15 @@ a step instead of two. A rollout resumed from a snapshot takes that bound from t
 A non-finite state stops the rollout without raising: the frames so far are kept and
 ``diverged`` says where and why.
 
-A controller whose control stays one and the same from now on (``static_control()`` returns
-it, and its begin_step and commit do nothing) lets a simulation that can (``can_advance(c)``)
-take the steps up to each frame in one call, ``advance``, which chooses each dt by the rule
-above in the same float64 operations: the same steps, without the host's work per step.
+A controller whose control stays one and the same for a while (``static_control()`` returns it
+while its begin_step and commit have nothing to do but log the step) lets a simulation that can
+(``can_advance(c)``) take the steps up to each frame in one call, ``advance``, which chooses
+each dt by the rule above in the same float64 operations: the same steps, without the host's
+work per step. ``static_limits()`` (optional) says where that ends: (t_limit, time_tol, watch),
+no step may start at or past t_limit (within time_tol), and, with watch = (allow_pair,
+allow_ground), none whose start finds a contact those do not allow; the advance stops before
+such a step and the host's loop takes it. ``commit_steps(step_t, step_dt)`` (optional) logs the
+steps taken.
 """
 
 from __future__ import annotations
@@ -183,6 +188,8 @@ def rollout(
 
     takes_cap = getattr(controller, "control_depends_on_dt", None) is not None
     static_control = getattr(controller, "static_control", None)
+    static_limits = getattr(controller, "static_limits", None)
+    commit_steps = getattr(controller, "commit_steps", None)
     can_advance = getattr(sim, "can_advance", None)
     depends_on_dt = getattr(controller, "control_depends_on_dt", None) or (lambda: False)
 
@@ -213,9 +220,10 @@ def rollout(
             if c is not None and static_control is not None and can_advance is not None:
                 # the same control to the end: the steps to the frame in one call (see above)
                 if static_control() is c and can_advance(c):
+                    t_limit, time_tol, watch = static_limits() if static_limits else (math.inf, 0.0, None)
                     a = sim.advance(
                         c, t, t_next, prev_dt, growth=DT_GROWTH, dt_floor=DT_FLOOR, split_eps=SPLIT_EPS,
-                        end_tol=end_tol,
+                        end_tol=end_tol, t_limit=t_limit, time_tol=time_tol, watch=watch,
                     )  # fmt: skip
                     if a.steps:
                         step += a.steps
@@ -223,6 +231,8 @@ def rollout(
                         stats["dt_max"] = max(stats["dt_max"], a.dt_max)
                         stats["scale_min"] = min(stats["scale_min"], float(c.scale))
                         t, prev_dt = a.t, a.prev_dt
+                        if commit_steps is not None:
+                            commit_steps(a.step_t, a.step_dt)
                     if a.status == "bad":
                         diverged = {
                             "step": step,
@@ -231,9 +241,10 @@ def rollout(
                             "reason": "non-finite particle state (NaN/inf)",
                         }
                         break
-                    if a.status != "collapsed":
+                    if a.status in ("done", "limit"):
                         continue
-                    # a collapsed CFL dt: the step below finds it again and reports it
+                    # a collapsed CFL dt (the step below finds it again and reports it), or the
+                    # controller has something to do at this step's start: the host's step
             controller.begin_step(t, sim)
             remaining = t_next - t
             dt = remaining if prev_dt is None else min(remaining, prev_dt * DT_GROWTH)

@@ -391,6 +391,66 @@ class TimelineController:
             out["g"] = self._g
         return out
 
+    def static_control(self) -> Control | None:
+        """The control of the steps from now on while nothing is smoothed and no impulse is due
+        (None otherwise): begin_step then has nothing to do until static_limits() says, and
+        commit only logs the step (engine/rollout.py)."""
+        if self._moving() or self._impulse is not self._zero3:
+            return None
+        return self.control(self._t, 0.0)
+
+    def static_limits(self) -> tuple[float, float, tuple[np.ndarray, np.ndarray] | None]:
+        """(t_limit, TIME_TOL, watch) of static_control(): the first time a timed keyframe is due
+        or a fired interval ends, and, while a contact keyframe is pending or contacts are
+        tracked, the contacts a step may start with and leave begin_step nothing to do:
+        (allow_pair (O, O), allow_ground (O,)) bool, False for a pending keyframe's trigger and,
+        when tracking, for a contact not recorded yet."""
+        t_limit = math.inf
+        pending_contact = []
+        for i, k in enumerate(self._kfs):
+            if not self._fired[i]:
+                if k.when is not None:
+                    pending_contact.append(i)
+                elif k.t is not None:
+                    t_limit = min(t_limit, float(k.t))
+            elif not self._ended[i] and k.is_interval:
+                t_limit = min(t_limit, self._end_time(i))
+        watch = None
+        if self.track_contacts or pending_contact:
+            n_obj = len(self.particles.object_names)
+            pair = np.ones((n_obj, n_obj), dtype=bool)
+            ground = np.ones(n_obj, dtype=bool)
+            if self.track_contacts:
+                pair[:] = False
+                ground[:] = False
+                for o, j in self.first_contact:
+                    if j < 0:
+                        ground[o] = True
+                    else:
+                        pair[o, j] = True
+            for i in pending_contact:
+                objs, other = self._triggers[i]  # type: ignore[misc]
+                if other < 0:
+                    ground[objs] = False
+                else:
+                    pair[objs, other] = False
+                    pair[other, objs] = False
+            watch = (pair, ground)
+        return t_limit, TIME_TOL, watch
+
+    def commit_steps(self, step_t, step_dt) -> None:
+        """commit() of each of these steps, taken with static_control()'s control."""
+        if not len(step_t):
+            return
+        t, dt = float(step_t[-1]), float(step_dt[-1])
+        c = self._cache[1] if self._cache is not None and self._cache[0] is None else self.control(t, dt)
+        self.scale_min = min(self.scale_min, c.scale)
+        self._trial = None
+        self._impulse = self._zero3
+        self._t = t + dt
+        self.step_t.extend(float(x) for x in step_t)
+        self.step_dt.extend(float(x) for x in step_dt)
+
     def control_depends_on_dt(self) -> bool:
         """Whether control(t, dt) depends on dt now (values are being smoothed)."""
         return self._moving()

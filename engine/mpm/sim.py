@@ -39,15 +39,16 @@ SPEED_EPS = 1e-12
 ADVANCE_MAX_STEPS = 1 << 20
 #: Stands for "no bound" among advance()'s float64 arguments.
 _FAR = 1e300
-_ADV_NAMES = ("done", "bad", "collapsed", "limit")
+_ADV_NAMES = ("done", "bad", "collapsed", "limit", "event")
 
 
 @dataclass(frozen=True)
 class Advance:
     """What MPMSimulation.advance did: the time reached, the last dt (prev_dt when no step was
-    taken), the steps taken, their smallest and largest dt, and how it stopped ("done": t_next
+    taken), the steps taken, their smallest and largest dt, how it stopped ("done": t_next
     reached; "bad": the last step left a non-finite particle; "collapsed": the CFL dt fell to the
-    floor, no step taken there; "limit": max_steps taken)."""
+    floor, no step taken there; "limit": max_steps taken; "event": the controller has something
+    to do at the next step's start, not taken), and each step's start time and dt (float64)."""
 
     t: float
     prev_dt: float | None
@@ -55,6 +56,8 @@ class Advance:
     dt_min: float
     dt_max: float
     status: str
+    step_t: np.ndarray
+    step_dt: np.ndarray
 
 
 #: Fitted domain padding (fractions of the objects' largest extent): engine.domain's.
@@ -459,31 +462,49 @@ class MPMSimulation:
         split_eps: float,
         end_tol: float,
         max_steps: int = ADVANCE_MAX_STEPS,
+        t_limit: float = math.inf,
+        time_tol: float = 0.0,
+        watch: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Advance:
         """Steps with this one control from t towards t_next in one launch, each dt chosen on the
         device as engine/rollout.py chooses it on the host (the trial min(t_next - t, growth x
         the last dt) split evenly over the time left, and the CFL dt of max_dt where smaller; the
         same float64 operations, so the same steps). Stops at t_next, after a step that leaves
         a non-finite particle (status "bad"), before a step whose CFL dt is at or below dt_floor
-        ("collapsed": no step there), or after max_steps ("limit"). Only where
-        can_advance(control)."""
+        ("collapsed": no step there), or after max_steps ("limit"; at most STEPS_LOG a call).
+        It also stops before a step ("event") that would start at or past t_limit (t_limit <=
+        t + time_tol max(1, |t|)), and, with watch = (allow_pair (O, O) bool, allow_ground (O,)
+        bool) over the scene's O objects, before a step whose start finds a contact (as
+        contacts() gives it) of objects a and b with allow_pair[a, b] False or of object b with
+        the ground with allow_ground[b] False. The steps' start times and dts come back in
+        step_t, step_dt. Only where can_advance(control)."""
         from .solver import ADV_DT_MAX, ADV_DT_MIN, ADV_PREV_DT, ADV_RED, ADV_STATUS, ADV_STEPS, ADV_T
 
         s = self.solver
         self._apply_control(control)
         c2, cap = self._cfl_terms(control)
         has_rigid = int(s.has_rigid and self._n_rigid > 0)
+        allow = None
+        if watch is not None:
+            nb, n_obj = s.n_bodies, len(self.particles.object_names)
+            pair = np.ones((nb, nb), np.int32)
+            pair[:n_obj, :n_obj] = np.asarray(watch[0], dtype=bool)
+            ground = np.ones(nb, np.int32)
+            ground[:n_obj] = np.asarray(watch[1], dtype=bool)
+            allow = (pair, ground)
         r = s.advance(
             self._gravity(control), self._box, self._has_accel, self._has_pin, has_rigid,
             self._v2, float(t), float(t_next), -1.0 if prev_dt is None else float(prev_dt), -1.0,
             self.cfl * self.dx, math.sqrt(c2), min(cap, _FAR), float(dt_floor), float(growth),
-            float(split_eps), SPEED_EPS, float(end_tol), int(max_steps),
+            float(split_eps), SPEED_EPS, float(end_tol), int(max_steps), False, min(float(t_limit), _FAR),
+            float(time_tol), allow, self._z_touch(), bool(self.scene.sim.ground),
         )  # fmt: skip
         k = int(r[ADV_STEPS])
         if k:
             self._read(r[ADV_RED : ADV_RED + 8])
             self.steps += k
         status = _ADV_NAMES[int(r[ADV_STATUS])]
+        step_t, step_dt = s.step_log(k)
         return Advance(
             t=float(r[ADV_T]),
             prev_dt=float(r[ADV_PREV_DT]) if k else prev_dt,
@@ -491,6 +512,8 @@ class MPMSimulation:
             dt_min=float(r[ADV_DT_MIN]) if k else math.inf,
             dt_max=float(r[ADV_DT_MAX]) if k else 0.0,
             status=status,
+            step_t=step_t,
+            step_dt=step_dt,
         )
 
     def _read(self, r=None) -> None:
@@ -554,12 +577,15 @@ class MPMSimulation:
         """False once a position or velocity is NaN/inf (checked in every G2P)."""
         return not self._bad
 
+    def _z_touch(self) -> float:
+        """Height below which a particle touches the ground, m: dx + spacing / 2."""
+        return self.dx + 0.5 * float(self.particles.spacing)
+
     def contacts(self) -> ContactInfo:
         """Per object: touching the ground (a particle within dx + spacing/2 of z = 0) and the
         objects whose particles are within about two grid cells."""
         s = self.solver
-        z_touch = self.dx + 0.5 * float(self.particles.spacing)
-        touch_all, ground_all = s.contacts(self._box, z_touch)
+        touch_all, ground_all = s.contacts(self._box, self._z_touch())
         n_obj = len(self.particles.object_names)
         ground = ground_all[:n_obj].astype(bool)
         if not self.scene.sim.ground:

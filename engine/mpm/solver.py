@@ -1100,6 +1100,16 @@ ADV_DONE = 0  # reached t_next (or took its one fixed step)
 ADV_BAD = 1  # the last step left a non-finite particle
 ADV_COLLAPSED = 2  # the CFL dt fell to dt_floor or below: no step was taken there
 ADV_LIMIT = 3  # max_steps taken before t_next
+ADV_EVENT = 4  # a step would start at or past t_limit, or with a contact not allowed: not taken
+#: Slots of the float64 values `steps` takes in one array (see there).
+F64_NAMES = (
+    "v2", "t0", "t_next", "prev_dt", "fixed_dt", "cfl_dx", "c_speed", "dt_cap", "dt_floor", "growth",
+    "split_eps", "speed_eps", "end_tol", "t_limit", "time_tol",
+)  # fmt: skip
+(
+    F64_V2, F64_T0, F64_T_NEXT, F64_PREV_DT, F64_FIXED_DT, F64_CFL_DX, F64_C_SPEED, F64_DT_CAP, F64_DT_FLOOR,
+    F64_GROWTH, F64_SPLIT_EPS, F64_SPEED_EPS, F64_END_TOL, F64_T_LIMIT, F64_TIME_TOL,
+) = range(len(F64_NAMES))  # fmt: skip
 
 
 @ti.kernel
@@ -1149,21 +1159,25 @@ def steps(
     h2: ti.i32,
     has_accel: ti.i32,
     has_pin: ti.i32,
-    v2: ti.f64,
-    t0: ti.f64,
-    t_next: ti.f64,
-    prev_dt: ti.f64,
-    fixed_dt: ti.f64,
-    cfl_dx: ti.f64,
-    c_speed: ti.f64,
-    dt_cap: ti.f64,
-    dt_floor: ti.f64,
-    growth: ti.f64,
-    split_eps: ti.f64,
-    speed_eps: ti.f64,
-    end_tol: ti.f64,
+    f64s: nd,
     max_steps: ti.i32,
+    watch: ti.i32,
+    ground_on: ti.i32,
+    z_touch: ti.f32,
+    allow_pair: nd,
+    allow_ground: nd,
+    log_t: nd,
+    log_dt: nd,
+    cell_lo: nd,
+    cell_hi: nd,
+    touch: nd,
+    c_ground: nd,
+    c_lo: nd,
+    c_hi: nd,
+    c_touch: nd,
+    nb_obj: ti.i32,
     cfg: ti.template(),
+    masks: ti.template(),
 ) -> ti.types.vector(ADV_SIZE, ti.f64):
     """Steps with one control on the launching thread (CFG_ONE_THREAD), from t0 up to the frame
     time t_next, each dt chosen on the device by the rule engine/rollout.py applies on the host,
@@ -1173,7 +1187,29 @@ def steps(
     CFL dt at or below dt_floor stops before the step (ADV_COLLAPSED), a step that leaves a
     non-finite particle stops after it (ADV_BAD). fixed_dt >= 0: one step of that dt instead
     (the impulse only ever goes into the first step). The active box follows each step's reductions as
-    MPMSimulation._read derives it. Returns the ADV_* vector."""
+    MPMSimulation._read derives it. The float64 values come in f64s (F64_*: v2, t0, t_next,
+    prev_dt, fixed_dt, cfl_dx, c_speed, dt_cap, dt_floor, growth, split_eps, speed_eps, end_tol,
+    t_limit, time_tol), keeping the kernel within Taichi's 64 arguments. Before each step (not with fixed_dt) the loop also stops
+    (ADV_EVENT) where the controller has something to do at the step's start: at or past t_limit
+    (t_limit <= t + time_tol max(1, |t|)), or, with watch, where the contacts at its start
+    (_contacts_body; ground ones only with ground_on) hold a touch of objects a, b (either way
+    round) with allow_pair[a, b] = 0 or a ground touch of b with allow_ground[b] = 0. Each step's
+    start time and dt go into log_t, log_dt (max_steps long). Returns the ADV_* vector."""
+    v2 = f64s[F64_V2]
+    t0 = f64s[F64_T0]
+    t_next = f64s[F64_T_NEXT]
+    prev_dt = f64s[F64_PREV_DT]
+    fixed_dt = f64s[F64_FIXED_DT]
+    cfl_dx = f64s[F64_CFL_DX]
+    c_speed = f64s[F64_C_SPEED]
+    dt_cap = f64s[F64_DT_CAP]
+    dt_floor = f64s[F64_DT_FLOOR]
+    growth = f64s[F64_GROWTH]
+    split_eps = f64s[F64_SPLIT_EPS]
+    speed_eps = f64s[F64_SPEED_EPS]
+    end_tol = f64s[F64_END_TOL]
+    t_limit = f64s[F64_T_LIMIT]
+    time_tol = f64s[F64_TIME_TOL]
     t = t0
     pdt = prev_dt
     vv = v2
@@ -1191,6 +1227,24 @@ def steps(
         if fixed_dt < 0.0:
             if not (t < t_next - end_tol):
                 break
+            if t_limit <= t + time_tol * ti.max(1.0, ti.abs(t)):
+                status = ADV_EVENT
+                break
+            if watch:
+                _contacts_body(
+                    x, body, cell_lo, cell_hi, touch, c_ground, c_lo, c_hi, c_touch, geo, n, nb_obj, z_touch,
+                    True, masks,
+                )  # fmt: skip
+                new_touch = False
+                for oa in range(nb_obj):
+                    if ground_on and c_ground[oa] and not allow_ground[oa]:
+                        new_touch = True
+                    for ob in range(nb_obj):
+                        if oa != ob and (touch[oa, ob] or touch[ob, oa]) and not allow_pair[oa, ob]:
+                            new_touch = True
+                if new_touch:
+                    status = ADV_EVENT
+                    break
             dt = remaining
             if pdt > 0.0:
                 dt = ti.min(remaining, pdt * growth)
@@ -1204,6 +1258,8 @@ def steps(
         imp_now = 0
         if k == 0:
             imp_now = has_imp
+        log_t[k] = t
+        log_dt[k] = dt
         _step_body(
             x, v, C, F, q, rq, vol0, extra, fric, prm, mat, pin, acc, imp, A, P4, grid, gpin, gmu, geo, body,
             b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, gblk,
@@ -1298,6 +1354,8 @@ def rigid(
 # pass over the particles. The result is the same as the test per particle over every cell.
 #: Most objects (body slots) the per-cell test with bit masks takes (one i32 bit each).
 MASK_BODIES = 32
+#: Most steps one launch of `steps` takes (the length of its log of step times).
+STEPS_LOG = 4096
 
 
 @ti.func
@@ -1328,6 +1386,28 @@ def contacts(
     n: ti.i32,
     nb: ti.i32,
     z_touch: ti.f32,
+    one_thread: ti.template(),
+    masks: ti.template(),
+):
+    """_contacts_body in one launch."""
+    _contacts_body(x, body, cell_lo, cell_hi, touch, b_ground, b_clo, b_chi, b_touch, geo, n, nb, z_touch, one_thread, masks)
+
+
+@ti.func
+def _contacts_body(
+    x: ti.template(),
+    body: ti.template(),
+    cell_lo: ti.template(),
+    cell_hi: ti.template(),
+    touch: ti.template(),
+    b_ground: ti.template(),
+    b_clo: ti.template(),
+    b_chi: ti.template(),
+    b_touch: ti.template(),
+    geo: ti.template(),
+    n,
+    nb,
+    z_touch,
     one_thread: ti.template(),
     masks: ti.template(),
 ):
@@ -1597,29 +1677,103 @@ class MPMSolver:
     def _steps_launcher(self):
         la = self._launch.get("steps")
         if la is None:
+            import numpy as np
+
             if not hasattr(self, "A"):
                 self.A = ti.Matrix.ndarray(3, 3, ti.f32, self.n)
                 self.P4 = ti.Vector.ndarray(4, ti.f32, self.n)
             full = self._step_args(True)
-            args = full[:31] + [self.n, 0, 0, 0.0, 0.0, 0.0, 0, 0, 0, 1, 1, 1, 0, 0]
-            args += [0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1, full[-1]]
+            nb = self.n_bodies
+            self._allow_pair = np.ones((nb, nb), np.int32)
+            self._allow_ground = np.ones(nb, np.int32)
+            self._log_t = np.zeros(STEPS_LOG, np.float64)
+            self._log_dt = np.zeros(STEPS_LOG, np.float64)
+            one = ti.ndarray(ti.i32, (1, 1, 1))  # the cell arrays until contacts are watched
+            self._steps_cells = False
+            self._f64s = np.zeros(len(F64_NAMES), np.float64)
+            vals = dict(
+                n=self.n, has_imp=0, nb_rigid=0, gx=0.0, gy=0.0, gz=0.0, l0=0, l1=0, l2=0, h0=1, h1=1,
+                h2=1, has_accel=0, has_pin=0, f64s=self._f64s, max_steps=1, watch=0,
+                ground_on=0, z_touch=0.0, allow_pair=self._allow_pair, allow_ground=self._allow_ground,
+                log_t=self._log_t, log_dt=self._log_dt, cell_lo=one, cell_hi=one,
+                touch=self._contact_outputs()[0], c_ground=self._contact_outputs()[1],
+                c_lo=self._contact_scratch()[0], c_hi=self._contact_scratch()[1],
+                c_touch=self._contact_scratch()[2], nb_obj=nb, cfg=full[-1], masks=self._mask_mode(),
+            )  # fmt: skip
+            names = [a.name for a in steps._primal.arguments]
+            self._steps_pos = {k: i for i, k in enumerate(names)}
+            args = full[:31] + [vals[k] for k in names[31:]]
             la = self._launch["steps"] = CachedLaunch(steps, args)
         return la
+
+    def _mask_mode(self) -> bool:
+        """Whether the contact test keeps bit masks of the objects per cell (decided once)."""
+        if not hasattr(self, "_masks"):
+            self._masks = self.n_bodies <= MASK_BODIES
+        return self._masks
+
+    def _contact_outputs(self):
+        """(touch (B, B), ground (B,)) int32 numpy arrays the contact tests write."""
+        if not hasattr(self, "_touch_np"):
+            import numpy as np
+
+            nb = self.n_bodies
+            self._touch_np = np.zeros((nb, nb), np.int32)
+            self._ground_np = np.zeros(nb, np.int32)
+        return self._touch_np, self._ground_np
+
+    def _contact_scratch(self):
+        """Per object: cell box low and high corners, touches as a bit mask (Taichi arrays)."""
+        if not hasattr(self, "_cbox_lo"):
+            nb = self.n_bodies
+            self._cbox_lo = ti.Vector.ndarray(3, ti.i32, nb)
+            self._cbox_hi = ti.Vector.ndarray(3, ti.i32, nb)
+            self._ctouch = ti.ndarray(ti.i32, nb)
+        return self._cbox_lo, self._cbox_hi, self._ctouch
+
+    def _contact_cells(self):
+        """The cell arrays of the contact test (allocated on first use, then always empty)."""
+        if self.cell_lo is None:
+            self.cell_lo = ti.ndarray(ti.i32, self.shape)
+            self.cell_hi = ti.ndarray(ti.i32, self.shape)
+            self.cell_lo.fill(0 if self._mask_mode() else BIG)
+            self.cell_hi.fill(-1)
+        return self.cell_lo, self.cell_hi
 
     def advance(
         self, g, box, has_accel, has_pin, has_rigid, v2, t0, t_next, prev_dt, fixed_dt, cfl_dx,
         c_speed, dt_cap, dt_floor, growth, split_eps, speed_eps, end_tol, max_steps, has_impulse=False,
+        t_limit=1e300, time_tol=0.0, watch=None, z_touch=0.0, ground_on=True,
     ):  # fmt: skip
-        """Steps of the `steps` kernel (only where can_advance()): returns its ADV_* vector."""
+        """Steps of the `steps` kernel (only where can_advance()): returns its ADV_* vector.
+        watch: None, or (allow_pair (B, B), allow_ground (B,)) to stop at a contact not allowed.
+        The steps' start times and dts are in log_t, log_dt (at most STEPS_LOG a call)."""
         l0, l1, l2, h0, h1, h2 = box
         nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
-        vals = {
-            32: int(bool(has_impulse)), 33: nb_rigid, 34: g[0], 35: g[1], 36: g[2], 37: l0, 38: l1,
-            39: l2, 40: h0, 41: h1, 42: h2, 43: has_accel, 44: has_pin, 45: v2, 46: t0, 47: t_next,
-            48: prev_dt, 49: fixed_dt, 50: cfl_dx, 51: c_speed, 52: dt_cap, 53: dt_floor,
-            54: growth, 55: split_eps, 56: speed_eps, 57: end_tol, 58: int(max_steps),
-        }  # fmt: skip
-        return self._steps_launcher().launch(vals)
+        la = self._steps_launcher()
+        vals = dict(
+            has_imp=int(bool(has_impulse)), nb_rigid=nb_rigid, gx=g[0], gy=g[1], gz=g[2], l0=l0, l1=l1,
+            l2=l2, h0=h0, h1=h1, h2=h2, has_accel=has_accel, has_pin=has_pin,
+            max_steps=min(int(max_steps), STEPS_LOG), watch=int(watch is not None),
+            ground_on=int(bool(ground_on)), z_touch=float(z_touch),
+        )  # fmt: skip
+        f = self._f64s  # the float64 values, in place (the launch holds the array's address)
+        f[:] = (
+            v2, t0, t_next, prev_dt, fixed_dt, cfl_dx, c_speed, dt_cap, dt_floor, growth, split_eps,
+            speed_eps, end_tol, t_limit, time_tol,
+        )  # fmt: skip
+        if watch is not None:
+            self._allow_pair[...] = watch[0]
+            self._allow_ground[...] = watch[1]
+            if not self._steps_cells:
+                vals["cell_lo"], vals["cell_hi"] = self._contact_cells()
+                self._steps_cells = True
+        pos = self._steps_pos
+        return la.launch({pos[k]: v for k, v in vals.items()})
+
+    def step_log(self, k: int):
+        """Start times and dts of the last advance()'s k steps (float64 copies)."""
+        return self._log_t[:k].copy(), self._log_dt[:k].copy()
 
     def set_prm(self, E, nu, rho) -> None:
         """Upload E, nu, rho ((N,) float32, C-contiguous) as the per-particle values."""
@@ -1648,20 +1802,12 @@ class MPMSolver:
 
         la = self._launch.get("contacts")
         if la is None:
-            self.cell_lo = ti.ndarray(ti.i32, self.shape)
-            self.cell_hi = ti.ndarray(ti.i32, self.shape)
             nb = self.n_bodies
-            masks = nb <= MASK_BODIES
-            self.cell_lo.fill(0 if masks else BIG)  # empty, and emptied again by every call
-            self.cell_hi.fill(-1)
-            self._touch_np = np.zeros((nb, nb), np.int32)
-            self._ground_np = np.zeros(nb, np.int32)
-            self._cbox_lo = ti.Vector.ndarray(3, ti.i32, nb)
-            self._cbox_hi = ti.Vector.ndarray(3, ti.i32, nb)
-            self._ctouch = ti.ndarray(ti.i32, nb)
-            args = [self.x, self.body, self.cell_lo, self.cell_hi, self._touch_np, self._ground_np]
-            args += [self._cbox_lo, self._cbox_hi, self._ctouch, self.geo, self.n, nb, 0.0]
-            args += [bool(self.one_thread), masks]
+            cell_lo, cell_hi = self._contact_cells()
+            touch, ground = self._contact_outputs()
+            c_lo, c_hi, c_touch = self._contact_scratch()
+            args = [self.x, self.body, cell_lo, cell_hi, touch, ground, c_lo, c_hi, c_touch, self.geo]
+            args += [self.n, nb, 0.0, bool(self.one_thread), self._mask_mode()]
             la = self._launch["contacts"] = CachedLaunch(contacts, args)
         la.launch({12: float(z_touch)})
         return self._touch_np, self._ground_np

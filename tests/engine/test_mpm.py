@@ -717,16 +717,20 @@ def test_contacts_match_the_test_over_every_cell(masks, monkeypatch):
     the same touches and ground flags as the test per particle over every cell, for objects
     apart, near, interleaved (three in one cell) and on the ground, in consecutive calls (the
     cell arrays are left empty for the next)."""
+    from engine.runtime import init_taichi
+
+    init_taichi("cpu")
+    import engine.mpm.solver as solver_mod  # once Taichi has started
+
+    if not masks:
+        monkeypatch.setattr(solver_mod, "MASK_BODIES", 0)
     boxes = [
         dict(name=f"o{i}", lo=(0.1 + 0.2 * i, 0.4, 0.3), hi=(0.2 + 0.2 * i, 0.5, 0.4), E=1e5, nu=0.3, rho=1000)
         for i in range(4)
     ]
     p, f, sc, sim = _sim(boxes, 1 / 40, grid=16, domain=((0, 0, 0), (1, 1, 1)))
-    import engine.mpm.solver as solver_mod  # after Taichi has started
-
-    if not masks:
-        monkeypatch.setattr(solver_mod, "MASK_BODIES", 0)
     s = sim.solver
+    assert s._mask_mode() == masks
     geo = s.geo.to_numpy()
     origin, inv_dx = geo[0:3], geo[4]
     lo_x, hi_x = np.asarray(s.x_min, np.float32), np.asarray(s.x_max, np.float32)

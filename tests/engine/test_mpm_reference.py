@@ -63,10 +63,10 @@ def test_cached_launch_matches_plain_call(monkeypatch):
     context per launch) and through Taichi's own kernel call (the fallback) give bit-identical
     states, impulses and pins included; so do the one-step kernel and a step of the many-step
     kernel (`steps`, the one-thread CPU path)."""
-    from engine.mpm.solver import MPMSolver
-
     p, f, sc = _scene()
     sim = make_simulation(p, f, sc)
+    from engine.mpm.solver import MPMSolver  # once Taichi has started
+
     assert sim.solver.can_advance(), "this scene should step through the many-step kernel"
     c = StaticController(p, f, sc).control(0.0, 0.0)
     imp = np.zeros((p.n, 3), np.float32)

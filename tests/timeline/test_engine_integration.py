@@ -155,3 +155,86 @@ def test_gravity_change_slows_fall(run_all):
     acc_after = (z[i + 3] - 2 * z[i + 2] + z[i + 1]) / dt**2
     assert -3.0 < acc_after < 0.5
     assert ctrl.current().gravity[2] == pytest.approx(-1.0)
+
+
+ADVANCE_TL = """
+keyframes:
+  - t: 0.03                      # smoothed: the host's steps until it settles
+    target: block
+    set: {E: 2.0e5}
+    tau: 0.002
+  - t: 0.06
+    target: block
+    impulse: [0, 0, 0.2]
+  - t: [0.02, 0.06]              # a pin over an interval
+    target: ball
+    pinned: true
+  - t: [0.0, 0.05]               # an acceleration over an interval
+    target: puck
+    acceleration: [0, 0, 15]
+  - t: 0.2
+    gravity: [0, 0, -4.0]
+  - when: {contact: block}       # contact events, found on the device between keyframes
+    target: jelly
+    set: {material: sand}
+  - when: {contact: ground}
+    target: ball
+    impulse: [0, 0, 0.3]
+"""
+
+ADVANCE_BOXES = [
+    {"name": "jelly", "lo": (-0.03, -0.03, 0.12), "hi": (0.03, 0.03, 0.17), "E": 2e4},
+    {"name": "block", "lo": (-0.03, -0.03, 0.0), "hi": (0.03, 0.03, 0.06), "E": 1e5},
+    {"name": "ball", "lo": (0.06, -0.02, 0.06), "hi": (0.1, 0.02, 0.1), "E": 5e4},
+    {"name": "puck", "lo": (0.13, -0.03, 0.0), "hi": (0.17, 0.01, 0.03), "E": 5e4},
+]
+
+
+@pytest.mark.parametrize("track", [False, True])
+def test_device_steps_between_keyframes_match_the_host_loop(tmp_path, track, monkeypatch):
+    """Between keyframes (nothing smoothed, no impulse due) the rollout takes the steps to each
+    frame in one launch, stopping where a timed keyframe or an interval's end is due or where a
+    contact event (or, when contacts are tracked, a contact not yet recorded) would fire: the
+    same steps, positions, fired keyframes and recorded contacts as the host's loop over every
+    step, bit for bit."""
+    import engine.mpm.sim as mpm_sim
+    from engine.rollout import rollout
+    from engine.simulation import make_simulation
+
+    p, f, s = make_boxes(ADVANCE_BOXES, h=H, sim=SimConfig(duration=0.25, fps=40, grid=32, c_max=C_MAX))
+    tl = load_timeline(write(tmp_path, ADVANCE_TL), s, p)
+    watched = []
+    inner = mpm_sim.MPMSimulation.advance
+
+    def counted(self, *a, **k):
+        watched.append(k.get("watch") is not None)
+        return inner(self, *a, **k)
+
+    monkeypatch.setattr(mpm_sim.MPMSimulation, "advance", counted)
+    runs = {}
+    for mode in ("device", "host"):
+        if mode == "host":
+            monkeypatch.setattr(TimelineController, "static_control", lambda self: None)
+        watched.clear()
+        sim = make_simulation(p, f, s, materials_used=tl.materials_used(), arch="cpu")
+        ctrl = TimelineController(tl, p, f, s, track_contacts=track)
+        res = rollout(sim, ctrl, s.sim.duration, s.sim.fps)
+        assert res.diverged is None
+        runs[mode] = (res, ctrl, list(watched))
+        sim.close()
+    (rd, cd, wd), (rh, ch, wh) = runs["device"], runs["host"]
+    # contacts watched on the device while an event is pending or contacts are tracked
+    assert len(wd) >= 5 and any(wd) and not wh, wd
+    assert all(wd) if track else not all(wd), wd
+    np.testing.assert_array_equal(rd.positions, rh.positions)
+    np.testing.assert_array_equal(rd.material, rh.material)
+    assert rd.stats["steps"] == rh.stats["steps"] and rd.stats["dt_min"] == rh.stats["dt_min"]
+    assert cd.step_t == ch.step_t and cd.step_dt == ch.step_dt
+    assert cd.first_contact == ch.first_contact
+    assert cd.fired() == ch.fired() and len(cd.fired()) == 7, cd.fired()
+    # both contact events fire between the timed keyframes at 0.06 and 0.2
+    hit = {e["index"]: e["t"] for e in cd.fired()}
+    assert 0.06 < hit[5] < hit[6] < 0.2, cd.fired()
+    assert cd.get_state()["t"] == ch.get_state()["t"]
+    if track:  # contacts first met between keyframes, recorded
+        assert (0, 1) in cd.first_contact and (0, 2) in cd.first_contact and len(cd.first_contact) >= 7
