@@ -888,7 +888,8 @@ def run_speed(quick: bool = False, out: Path | None = None, log=print, e2e: bool
         if "ms_per_step" in d:
             log(
                 f"  with {d['timeline']}: {d['ms_per_step']:.3f} ms/step over {d['steps']} steps, contacts "
-                f"{d['contacts_us']:.0f} us a call; without a timeline {d['no_timeline_ms_per_step']:.3f} ms/step"
+                f"{d['contacts_us']:.0f} us a call; without a timeline "
+                f"{d['no_timeline_ms_per_step']:.3f} ms/step"
             )
         else:
             log(f"  timeline run failed: {d.get('error', '')[-300:]}")

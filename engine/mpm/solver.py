@@ -1189,9 +1189,10 @@ def steps(
     (the impulse only ever goes into the first step). The active box follows each step's reductions as
     MPMSimulation._read derives it. The float64 values come in f64s (F64_*: v2, t0, t_next,
     prev_dt, fixed_dt, cfl_dx, c_speed, dt_cap, dt_floor, growth, split_eps, speed_eps, end_tol,
-    t_limit, time_tol), keeping the kernel within Taichi's 64 arguments. Before each step (not with fixed_dt) the loop also stops
-    (ADV_EVENT) where the controller has something to do at the step's start: at or past t_limit
-    (t_limit <= t + time_tol max(1, |t|)), or, with watch, where the contacts at its start
+    t_limit, time_tol), keeping the kernel within Taichi's 64 arguments. Before each step (not
+    with fixed_dt) the loop also stops (ADV_EVENT) where the controller has something to do at
+    the step's start: at or past t_limit (t_limit <= t + time_tol max(1, |t|)), or, with watch,
+    where the contacts at its start
     (_contacts_body; ground ones only with ground_on) hold a touch of objects a, b (either way
     round) with allow_pair[a, b] = 0 or a ground touch of b with allow_ground[b] = 0. Each step's
     start time and dt go into log_t, log_dt (max_steps long). Returns the ADV_* vector."""
@@ -1390,7 +1391,10 @@ def contacts(
     masks: ti.template(),
 ):
     """_contacts_body in one launch."""
-    _contacts_body(x, body, cell_lo, cell_hi, touch, b_ground, b_clo, b_chi, b_touch, geo, n, nb, z_touch, one_thread, masks)
+    _contacts_body(
+        x, body, cell_lo, cell_hi, touch, b_ground, b_clo, b_chi, b_touch, geo, n, nb, z_touch, one_thread,
+        masks,
+    )  # fmt: skip
 
 
 @ti.func
@@ -1798,8 +1802,6 @@ class MPMSolver:
     def contacts(self, box, z_touch):
         """Contacts at the current positions, one cached launch that writes straight into two
         numpy arrays: returns (touch (B, B) int32, ground (B,) int32), reused by the next call."""
-        import numpy as np
-
         la = self._launch.get("contacts")
         if la is None:
             nb = self.n_bodies

@@ -725,7 +725,7 @@ def test_contacts_match_the_test_over_every_cell(masks, monkeypatch):
     if not masks:
         monkeypatch.setattr(solver_mod, "MASK_BODIES", 0)
     boxes = [
-        dict(name=f"o{i}", lo=(0.1 + 0.2 * i, 0.4, 0.3), hi=(0.2 + 0.2 * i, 0.5, 0.4), E=1e5, nu=0.3, rho=1000)
+        dict(name=f"o{i}", lo=(0.1 + 0.2 * i, 0.4, 0.3), hi=(0.2 + 0.2 * i, 0.5, 0.4), E=1e5, nu=0.3, rho=1e3)
         for i in range(4)
     ]
     p, f, sc, sim = _sim(boxes, 1 / 40, grid=16, domain=((0, 0, 0), (1, 1, 1)))
@@ -747,7 +747,8 @@ def test_contacts_match_the_test_over_every_cell(masks, monkeypatch):
             centres = rng.uniform(0.35, 0.55, size=(4, 3)) * np.array([1, 1, 0.4])
             spread = 0.05
         else:  # apart: a row along x, 0.23 m (3.7 cells) between centres
-            centres = np.stack([np.linspace(0.15, 0.84, 4), np.full(4, 0.5), rng.uniform(0.02, 0.6, 4)], axis=1)
+            row = [np.linspace(0.15, 0.84, 4), np.full(4, 0.5), rng.uniform(0.02, 0.6, 4)]
+            centres = np.stack(row, axis=1)
             spread = 0.01
         x = centres[body] + rng.normal(scale=spread, size=(p.n, 3))
         x = np.clip(x, lo_x, hi_x).astype(np.float32)
