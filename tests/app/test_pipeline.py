@@ -100,22 +100,33 @@ def test_diverged_rollout_keeps_frames_and_exits_3(tmp_path, monkeypatch):
     real = simmod.make_simulation
 
     class Poisoned:
+        """The simulation, with one particle made NaN once 40 steps are taken (checked before a
+        step and before the steps to a frame taken in one call)."""
+
         def __init__(self, sim):
-            self._sim, self._steps = sim, 0
+            self._sim, self._done = sim, False
 
         def __getattr__(self, k):
             return getattr(self._sim, k)
 
+        def _poison(self):
+            if self._done or self._sim.steps < 40:
+                return
+            self._done = True
+            st = self._sim.get_state()
+            st["x"] = st["x"].copy()
+            st["x"][0] = np.nan
+            st["v"] = st["v"].copy()
+            st["v"][0] = np.nan
+            self._sim.set_state(st)
+
         def step(self, control, dt):
+            self._poison()
             self._sim.step(control, dt)
-            self._steps += 1
-            if self._steps == 40:
-                st = self._sim.get_state()
-                st["x"] = st["x"].copy()
-                st["x"][0] = np.nan
-                st["v"] = st["v"].copy()
-                st["v"][0] = np.nan
-                self._sim.set_state(st)
+
+        def advance(self, *a, **k):
+            self._poison()
+            return self._sim.advance(*a, **k)
 
     monkeypatch.setattr(simmod, "make_simulation", lambda *a, **k: Poisoned(real(*a, **k)))
     scene = small_scene(tmp_path, duration=0.5)
