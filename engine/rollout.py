@@ -53,6 +53,15 @@ TRIAL_MARGIN = 0.99
 PREV_DT_KEY = "rollout_prev_dt"
 
 
+#: The reason a rollout stopped when a particle's position or velocity became NaN or infinite.
+NON_FINITE_STATE = "non-finite particle state (NaN/inf)"
+
+
+def _diverged(step: int, t: float, frame: int, reason: str) -> dict:
+    """RolloutResult.diverged: the steps taken, the time and frame reached, why it stopped."""
+    return {"step": step, "time": t, "frame": frame, "reason": reason}
+
+
 def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(float(x)) else float(x)
 
@@ -234,12 +243,7 @@ def rollout(
                         if commit_steps is not None:
                             commit_steps(a.step_t, a.step_dt)
                     if a.status == "bad":
-                        diverged = {
-                            "step": step,
-                            "time": t,
-                            "frame": f,
-                            "reason": "non-finite particle state (NaN/inf)",
-                        }
+                        diverged = _diverged(step, t, f, NON_FINITE_STATE)
                         break
                     if a.status in ("done", "limit"):
                         continue
@@ -258,17 +262,12 @@ def rollout(
             dt = remaining / math.ceil(remaining / dt - SPLIT_EPS)  # no sliver at the frame's end
             c = controller.control(t, dt)
             if c is not checked and not _finite_control(c):
-                diverged = {"step": step, "time": t, "frame": f, "reason": "non-finite control values"}
+                diverged = _diverged(step, t, f, "non-finite control values")
                 break
             checked = c  # the same Control object handed again is not checked again
             dt_cfl = sim.max_dt(c)
             if not (dt_cfl > DT_FLOOR) or not math.isfinite(dt_cfl):
-                diverged = {
-                    "step": step,
-                    "time": t,
-                    "frame": f,
-                    "reason": f"time step collapsed (CFL dt {dt_cfl:.3g} s)",
-                }
+                diverged = _diverged(step, t, f, f"time step collapsed (CFL dt {dt_cfl:.3g} s)")
                 break
             if dt_cfl < dt:
                 # even split of the time left to the frame, no step above the CFL dt
@@ -287,12 +286,7 @@ def rollout(
             t = t + dt if remaining - dt > end_tol else t_next
             prev_dt = dt
             if not sim.finite():
-                diverged = {
-                    "step": step,
-                    "time": t,
-                    "frame": f,
-                    "reason": "non-finite particle state (NaN/inf)",
-                }
+                diverged = _diverged(step, t, f, NON_FINITE_STATE)
                 break
         if diverged is not None:
             break
