@@ -226,6 +226,9 @@ def rollout(
         t_next = float(frame_t[f])
         end_tol = END_TOL * max(1.0, t_next)
         while t < t_next - end_tol:
+            if not sim.finite():  # made so outside a step (a state set): never step it
+                diverged = _diverged(step, t, f, NON_FINITE_STATE)
+                break
             if c is not None and static_control is not None and can_advance is not None:
                 # the same control to the end: the steps to the frame in one call (see above)
                 if static_control() is c and can_advance(c):
@@ -242,7 +245,7 @@ def rollout(
                         t, prev_dt = a.t, a.prev_dt
                         if commit_steps is not None:
                             commit_steps(a.step_t, a.step_dt)
-                    if a.status == "bad":
+                    if a.status == "bad" or not sim.finite():
                         diverged = _diverged(step, t, f, NON_FINITE_STATE)
                         break
                     if a.status in ("done", "limit"):

@@ -431,7 +431,9 @@ class MPMSimulation:
 
     def step(self, control: Control, dt: float) -> None:
         """Advance by dt seconds with this step's control: one kernel launch (engine/mpm/solver.py
-        `step`), which also returns the reductions the next max_dt needs. No I/O."""
+        `step`), which also returns the reductions the next max_dt needs. No I/O. A state with
+        a non-finite particle (finite() False) is not stepped: FloatingPointError."""
+        self._check_finite()
         s = self.solver
         self._apply_control(control)
         dt = float(dt)
@@ -444,6 +446,15 @@ class MPMSimulation:
         r = s.step(dt, g3, self._box, self._has_accel, self._has_pin, has_rigid, has_imp)
         self._read(r)
         self.steps += 1
+
+    def _check_finite(self) -> None:
+        """A particle at a NaN position has no grid cell: stepping it would write outside the
+        grid."""
+        if self._bad:
+            raise FloatingPointError(
+                "the state has a non-finite particle position or velocity (finite() is False): "
+                "it cannot be stepped; restore a finite state (set_state) first"
+            )
 
     def can_advance(self, control: Control) -> bool:
         """Whether advance() runs with this control: the one-thread CPU step (engine/mpm/solver.py
@@ -480,6 +491,7 @@ class MPMSimulation:
         step_t, step_dt. Only where can_advance(control)."""
         from .solver import ADV_DT_MAX, ADV_DT_MIN, ADV_PREV_DT, ADV_RED, ADV_STATUS, ADV_STEPS, ADV_T
 
+        self._check_finite()
         s = self.solver
         self._apply_control(control)
         c2, cap = self._cfl_terms(control)
@@ -583,10 +595,13 @@ class MPMSimulation:
 
     def contacts(self) -> ContactInfo:
         """Per object: touching the ground (a particle within dx + spacing/2 of z = 0) and the
-        objects whose particles are within about two grid cells."""
+        objects whose particles are within about two grid cells. A state with a non-finite
+        particle (finite() False) touches nothing: its cells are not defined."""
+        n_obj = len(self.particles.object_names)
+        if self._bad:
+            return ContactInfo(ground=np.zeros(n_obj, bool), touching=[set() for _ in range(n_obj)])
         s = self.solver
         touch_all, ground_all = s.contacts(self._box, self._z_touch())
-        n_obj = len(self.particles.object_names)
         ground = ground_all[:n_obj].astype(bool)
         if not self.scene.sim.ground:
             ground[:] = False

@@ -100,8 +100,8 @@ def test_diverged_rollout_keeps_frames_and_exits_3(tmp_path, monkeypatch):
     real = simmod.make_simulation
 
     class Poisoned:
-        """The simulation, with one particle made NaN once 40 steps are taken (checked before a
-        step and before the steps to a frame taken in one call)."""
+        """The simulation, with one particle made NaN once 40 steps are taken (checked after a
+        step and after the steps to a frame taken in one call)."""
 
         def __init__(self, sim):
             self._sim, self._done = sim, False
@@ -121,12 +121,13 @@ def test_diverged_rollout_keeps_frames_and_exits_3(tmp_path, monkeypatch):
             self._sim.set_state(st)
 
         def step(self, control, dt):
-            self._poison()
             self._sim.step(control, dt)
+            self._poison()
 
         def advance(self, *a, **k):
+            out = self._sim.advance(*a, **k)
             self._poison()
-            return self._sim.advance(*a, **k)
+            return out
 
     monkeypatch.setattr(simmod, "make_simulation", lambda *a, **k: Poisoned(real(*a, **k)))
     scene = small_scene(tmp_path, duration=0.5)

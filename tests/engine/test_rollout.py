@@ -235,3 +235,25 @@ def test_changing_stiffness_every_step_stays_within_cfl():
     assert c_last == pytest.approx(30.0, rel=1e-3)  # capped by the bound
     assert r.stats["scale_min"] < 1e-2
     assert r.stats["dt_min"] < 0.6 * r.stats["dt_max"]
+
+
+def test_a_non_finite_state_is_never_stepped():
+    """A state made non-finite outside a step (set_state) is not stepped, which would write
+    outside the grid: step() and advance() refuse it, contacts() finds nothing, and a rollout
+    from it stops at once with the frame it starts from kept."""
+    p, f, sc = _small(E=1e5)
+    sim = MPMSimulation(p, f, sc, arch="cpu")
+    ctl = StaticController(p, f, sc)
+    st = sim.get_state()
+    st.x[0] = np.nan
+    sim.set_state(st)
+    assert not sim.finite()
+    c = ctl.control(0.0, 0.0)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        sim.step(c, 1e-4)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        sim.advance(c, 0.0, 0.05, None, growth=1.5, dt_floor=1e-9, split_eps=1e-9, end_tol=1e-12)
+    assert not any(sim.contacts().touching[0]) and not sim.contacts().ground.any()
+    r = rollout(sim, ctl, 0.1, 20, start_state=(0, st, {}))
+    assert r.diverged is not None and r.diverged["step"] == 0 and "non-finite" in r.diverged["reason"]
+    assert r.positions.shape[0] == 1
