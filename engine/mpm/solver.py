@@ -1233,8 +1233,8 @@ def steps(
                 break
             if watch:
                 _contacts_body(
-                    x, body, cell_lo, cell_hi, touch, c_ground, c_lo, c_hi, c_touch, geo, n, nb_obj, z_touch,
-                    True, masks,
+                    x, body, cell_lo, cell_hi, touch, c_ground, c_lo, c_hi, c_touch, allow_pair, geo, n,
+                    nb_obj, z_touch, True, masks,
                 )  # fmt: skip
                 new_touch = False
                 for oa in range(nb_obj):
@@ -1372,6 +1372,39 @@ def _near_two(c, b_clo: ti.template(), b_chi: ti.template(), nb):
     return k >= 2
 
 
+@ti.func
+def _near(c, b_clo: ti.template(), b_chi: ti.template(), nb, allow: ti.template(), masks: ti.template()):
+    """Whether cell c lies in the grown cell boxes of two objects whose touch is looked for:
+    with masks, a pair (a, b) with allow[a, b] or allow[b, a] 0 (every pair of other objects
+    when nothing is allowed); else any two objects (_near_two)."""
+    r = False
+    if ti.static(masks):
+        m = 0  # the objects whose grown box holds c
+        for b in range(nb):
+            lo = b_clo[b] - 1
+            hi = b_chi[b] + 1
+            if lo[0] <= c[0] <= hi[0] and lo[1] <= c[1] <= hi[1] and lo[2] <= c[2] <= hi[2]:
+                m |= 1 << b
+        if m & (m - 1):  # two or more
+            for a in range(nb):
+                if (m >> a) & 1:
+                    for b in range(nb):
+                        if b != a and (m >> b) & 1 and not (allow[a, b] and allow[b, a]):
+                            r = True
+    else:
+        r = _near_two(c, b_clo, b_chi, nb)
+    return r
+
+
+@ti.func
+def _looked_at(a, b, allow: ti.template(), masks: ti.template()):
+    """Whether the pair's overlap is part of the test's cells (see _near)."""
+    r = True
+    if ti.static(masks):
+        r = not (allow[a, b] and allow[b, a])
+    return r
+
+
 @ti.kernel
 def contacts(
     x: nd,
@@ -1383,6 +1416,7 @@ def contacts(
     b_clo: nd,
     b_chi: nd,
     b_touch: nd,
+    allow: nd,
     geo: nd,
     n: ti.i32,
     nb: ti.i32,
@@ -1392,8 +1426,8 @@ def contacts(
 ):
     """_contacts_body in one launch."""
     _contacts_body(
-        x, body, cell_lo, cell_hi, touch, b_ground, b_clo, b_chi, b_touch, geo, n, nb, z_touch, one_thread,
-        masks,
+        x, body, cell_lo, cell_hi, touch, b_ground, b_clo, b_chi, b_touch, allow, geo, n, nb, z_touch,
+        one_thread, masks,
     )  # fmt: skip
 
 
@@ -1408,6 +1442,7 @@ def _contacts_body(
     b_clo: ti.template(),
     b_chi: ti.template(),
     b_touch: ti.template(),
+    allow: ti.template(),
     geo: ti.template(),
     n,
     nb,
@@ -1417,9 +1452,12 @@ def _contacts_body(
 ):
     """touch[a, b] = 1 where objects a and b touch (see above), b_ground[b] = 1 where object b
     has a particle below z_touch; b_clo, b_chi: each object's cell box, b_touch: each object's
-    touches as a bit mask (scratch). masks: cell_lo holds bit masks (nb <= MASK_BODIES). cell_lo
-    and cell_hi must be empty on entry (0 with masks, else BIG; -1) and are so again on return.
-    one_thread: every loop over the particles on the launching thread."""
+    touches as a bit mask (scratch). allow (B, B): with masks, the pairs with allow[a, b] and
+    allow[b, a] both 1 are not looked for (their cells are left out unless another pair needs
+    them, and their touch may then be missed); all 0: every pair. masks: cell_lo holds bit masks
+    (nb <= MASK_BODIES). cell_lo and cell_hi must be empty on entry (0 with masks, else BIG; -1)
+    and are so again on return. one_thread: every loop over the particles on the launching
+    thread."""
     if ti.static(one_thread):
         ti.loop_config(serialize=True)
     for a, b in ti.ndrange(nb, nb):
@@ -1447,7 +1485,7 @@ def _contacts_body(
         ti.loop_config(serialize=True)
     for p in range(n):
         c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
-        if _near_two(c, b_clo, b_chi, nb):
+        if _near(c, b_clo, b_chi, nb, allow, masks):
             o = body[p]
             if ti.static(masks):
                 ti.atomic_or(cell_lo[c], 1 << o)
@@ -1462,6 +1500,8 @@ def _contacts_body(
             for b in range(a + 1, nb):
                 lo = ti.max(b_clo[a], b_clo[b]) - 1
                 hi = ti.min(b_chi[a], b_chi[b]) + 1
+                if not _looked_at(a, b, allow, masks):
+                    hi = lo - 1  # (the loops below run over nothing)
                 for i in range(lo[0], hi[0] + 1):
                     for j in range(lo[1], hi[1] + 1):
                         for k in range(lo[2], hi[2] + 1):
@@ -1485,7 +1525,7 @@ def _contacts_body(
             ti.loop_config(serialize=True)
         for p in range(n):
             c = ti.cast((x[p] - origin) * inv_dx, ti.i32)
-            if _near_two(c, b_clo, b_chi, nb):
+            if _near_two(c, b_clo, b_chi, nb):  # (no masks: every pair)
                 o = body[p]
                 for i, j, k in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
                     nbc = c + ti.Vector([i, j, k])
@@ -1505,6 +1545,8 @@ def _contacts_body(
         for b in range(a + 1, nb):
             lo = ti.max(b_clo[a], b_clo[b]) - 1
             hi = ti.min(b_chi[a], b_chi[b]) + 1
+            if not _looked_at(a, b, allow, masks):
+                hi = lo - 1
             for i in range(lo[0], hi[0] + 1):
                 for j in range(lo[1], hi[1] + 1):
                     for k in range(lo[2], hi[2] + 1):
@@ -1804,14 +1846,17 @@ class MPMSolver:
         numpy arrays: returns (touch (B, B) int32, ground (B,) int32), reused by the next call."""
         la = self._launch.get("contacts")
         if la is None:
+            import numpy as np
+
             nb = self.n_bodies
             cell_lo, cell_hi = self._contact_cells()
             touch, ground = self._contact_outputs()
             c_lo, c_hi, c_touch = self._contact_scratch()
-            args = [self.x, self.body, cell_lo, cell_hi, touch, ground, c_lo, c_hi, c_touch, self.geo]
-            args += [self.n, nb, 0.0, bool(self.one_thread), self._mask_mode()]
+            self._allow_none = np.zeros((nb, nb), np.int32)  # every pair looked for
+            args = [self.x, self.body, cell_lo, cell_hi, touch, ground, c_lo, c_hi, c_touch]
+            args += [self._allow_none, self.geo, self.n, nb, 0.0, bool(self.one_thread), self._mask_mode()]
             la = self._launch["contacts"] = CachedLaunch(contacts, args)
-        la.launch({12: float(z_touch)})
+        la.launch({13: float(z_touch)})
         return self._touch_np, self._ground_np
 
     def destroy(self):
