@@ -35,8 +35,6 @@ from .slots import (
 
 #: The term max_dt adds to the speeds so that a scene at rest gets a finite dt, m/s.
 SPEED_EPS = 1e-12
-#: Most steps one advance() launch takes (it is called again for the rest).
-ADVANCE_MAX_STEPS = 1 << 20
 #: Stands for "no bound" among advance()'s float64 arguments.
 _FAR = 1e300
 _ADV_NAMES = ("done", "bad", "collapsed", "limit", "event")
@@ -472,7 +470,7 @@ class MPMSimulation:
         dt_floor: float,
         split_eps: float,
         end_tol: float,
-        max_steps: int = ADVANCE_MAX_STEPS,
+        max_steps: int | None = None,
         t_limit: float = math.inf,
         time_tol: float = 0.0,
         watch: tuple[np.ndarray, np.ndarray] | None = None,
@@ -482,14 +480,24 @@ class MPMSimulation:
         the last dt) split evenly over the time left, and the CFL dt of max_dt where smaller; the
         same float64 operations, so the same steps). Stops at t_next, after a step that leaves
         a non-finite particle (status "bad"), before a step whose CFL dt is at or below dt_floor
-        ("collapsed": no step there), or after max_steps ("limit"; at most STEPS_LOG a call).
+        ("collapsed": no step there), or after max_steps ("limit"; None and at most: the
+        solver's STEPS_LOG).
         It also stops before a step ("event") that would start at or past t_limit (t_limit <=
         t + time_tol max(1, |t|)), and, with watch = (allow_pair (O, O) bool, allow_ground (O,)
         bool) over the scene's O objects, before a step whose start finds a contact (as
         contacts() gives it) of objects a and b with allow_pair[a, b] False or of object b with
         the ground with allow_ground[b] False. The steps' start times and dts come back in
         step_t, step_dt. Only where can_advance(control)."""
-        from .solver import ADV_DT_MAX, ADV_DT_MIN, ADV_PREV_DT, ADV_RED, ADV_STATUS, ADV_STEPS, ADV_T
+        from .solver import (
+            ADV_DT_MAX,
+            ADV_DT_MIN,
+            ADV_PREV_DT,
+            ADV_RED,
+            ADV_STATUS,
+            ADV_STEPS,
+            ADV_T,
+            STEPS_LOG,
+        )
 
         self._check_finite()
         s = self.solver
@@ -508,8 +516,9 @@ class MPMSimulation:
             self._gravity(control), self._box, self._has_accel, self._has_pin, has_rigid,
             self._v2, float(t), float(t_next), -1.0 if prev_dt is None else float(prev_dt), -1.0,
             self.cfl * self.dx, math.sqrt(c2), min(cap, _FAR), float(dt_floor), float(growth),
-            float(split_eps), SPEED_EPS, float(end_tol), int(max_steps), False, min(float(t_limit), _FAR),
-            float(time_tol), allow, self._z_touch(), bool(self.scene.sim.ground),
+            float(split_eps), SPEED_EPS, float(end_tol), STEPS_LOG if max_steps is None else int(max_steps),
+            False, min(float(t_limit), _FAR), float(time_tol), allow, self._z_touch(),
+            bool(self.scene.sim.ground),
         )  # fmt: skip
         k = int(r[ADV_STEPS])
         if k:
@@ -601,7 +610,7 @@ class MPMSimulation:
         if self._bad:
             return ContactInfo(ground=np.zeros(n_obj, bool), touching=[set() for _ in range(n_obj)])
         s = self.solver
-        touch_all, ground_all = s.contacts(self._box, self._z_touch())
+        touch_all, ground_all = s.contacts(self._z_touch())
         ground = ground_all[:n_obj].astype(bool)
         if not self.scene.sim.ground:
             ground[:] = False

@@ -1693,12 +1693,6 @@ class MPMSolver:
 
     def step(self, dt, g, box, has_accel, has_pin, has_rigid, has_impulse=False):
         """One step, one launch; returns the reductions (lo xyz, hi xyz, max speed^2, bad)."""
-        l0, l1, l2, h0, h1, h2 = box
-        nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
-        vals = {
-            32: int(bool(has_impulse)), 33: nb_rigid, 34: dt, 35: g[0], 36: g[1], 37: g[2],
-            38: l0, 39: l1, 40: l2, 41: h0, 42: h1, 43: h2, 44: has_accel, 45: has_pin,
-        }  # fmt: skip
         if self._liquid_step():  # two velocity fields: engine/mpm/liquid.py
             if self.liquid is None:
                 from .liquid import LiquidStep
@@ -1711,6 +1705,12 @@ class MPMSolver:
                 1.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1, has_impulse,
             )  # fmt: skip
             return r[ADV_RED : ADV_RED + 8]
+        l0, l1, l2, h0, h1, h2 = box
+        nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
+        vals = {
+            32: int(bool(has_impulse)), 33: nb_rigid, 34: dt, 35: g[0], 36: g[1], 37: g[2],
+            38: l0, 39: l1, 40: l2, 41: h0, 42: h1, 43: h2, 44: has_accel, 45: has_pin,
+        }  # fmt: skip
         return self._launcher().launch(vals)
 
     def can_advance(self) -> bool:
@@ -1735,6 +1735,8 @@ class MPMSolver:
             self._log_t = np.zeros(STEPS_LOG, np.float64)
             self._log_dt = np.zeros(STEPS_LOG, np.float64)
             one = ti.ndarray(ti.i32, (1, 1, 1))  # the cell arrays until contacts are watched
+            touch, ground = self._contact_outputs()
+            c_lo, c_hi, c_touch = self._contact_scratch()
             self._steps_cells = False
             self._f64s = np.zeros(len(F64_NAMES), np.float64)
             vals = dict(
@@ -1742,9 +1744,8 @@ class MPMSolver:
                 h2=1, has_accel=0, has_pin=0, f64s=self._f64s, max_steps=1, watch=0,
                 ground_on=0, z_touch=0.0, allow_pair=self._allow_pair, allow_ground=self._allow_ground,
                 log_t=self._log_t, log_dt=self._log_dt, cell_lo=one, cell_hi=one,
-                touch=self._contact_outputs()[0], c_ground=self._contact_outputs()[1],
-                c_lo=self._contact_scratch()[0], c_hi=self._contact_scratch()[1],
-                c_touch=self._contact_scratch()[2], nb_obj=nb, cfg=full[-1], masks=self._mask_mode(),
+                touch=touch, c_ground=ground, c_lo=c_lo, c_hi=c_hi, c_touch=c_touch, nb_obj=nb,
+                cfg=full[-1], masks=self._mask_mode(),
             )  # fmt: skip
             names = [a.name for a in steps._primal.arguments]
             self._steps_pos = {k: i for i, k in enumerate(names)}
@@ -1841,7 +1842,7 @@ class MPMSolver:
             self.geo, self.n, self.n_bodies, dt, has_pin,
         )  # fmt: skip
 
-    def contacts(self, box, z_touch):
+    def contacts(self, z_touch):
         """Contacts at the current positions, one cached launch that writes straight into two
         numpy arrays: returns (touch (B, B) int32, ground (B,) int32), reused by the next call."""
         la = self._launch.get("contacts")

@@ -755,7 +755,7 @@ def test_contacts_match_the_test_over_every_cell(masks, monkeypatch):
         st = sim.get_state()
         st.x[:] = x
         sim.set_state(st)
-        touch, ground = s.contacts(sim._box, z_touch)
+        touch, ground = s.contacts(z_touch)
         ref_t, ref_g = _contacts_everywhere(x, body, origin, inv_dx, s.n_bodies, z_touch)
         np.testing.assert_array_equal(touch, ref_t, err_msg=f"trial {trial}")
         np.testing.assert_array_equal(ground, ref_g, err_msg=f"trial {trial}")
