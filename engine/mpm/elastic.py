@@ -52,28 +52,38 @@ def quat_to_mat(q):
 
 
 @ti.func
-def extract_rotation(A, q0):
-    """Unit quaternion of the rotation closest to A (the maximizer of tr(R^T A)), iterated from
-    the guess q0 by q <- rot(|omega|, omega / |omega|) q until |omega| < ROT_TOL.
+def rotation_of(A, q0):
+    """(q, R): the unit quaternion of the rotation closest to A (the maximizer of tr(R^T A)) and
+    its matrix R, iterated from the guess q0 by q <- rot(|omega|, omega / |omega|) q until
+    |omega| < ROT_TOL.
 
     With B = A R(q)^T, g = sum_i r_i x a_i (r_i, a_i the columns of R(q) and A) is the gradient
     of tr(R^T A) in omega and H = tr(B) I - sym(B) its Hessian. Far from the solution (or where
     H is not positive definite) the step is Müller et al.'s omega = g / |tr B|, which always
     converges but only linearly (near the identity each step leaves a third of the error).
     Within NEWTON_RADIUS of the solution it is Newton's omega = H^-1 g, which converges
-    quadratically: a step smaller than NEWTON_LAST leaves an error below ROT_TOL and ends it."""
-    q = q0 / q0.norm()
+    quadratically: a step smaller than NEWTON_LAST leaves an error below ROT_TOL and ends it.
+
+    The tests on |omega| are made on squares (no square root), small turns use the series of
+    sin and cos in |omega|^2, and q is normalized once at the end (each turn is a unit
+    quaternion to float32 rounding): the usual warm-started call, a Newton step and the check
+    after it, takes no square root or division but the Newton step's 1 / det H."""
+    q = q0
+    qq = q0.dot(q0)
+    if ti.abs(qq - 1.0) > 1e-5:  # the quaternions kept in the state are unit already
+        q = q0 / ti.sqrt(qq)
+    R = quat_to_mat(q)
     for _ in range(ROT_ITERS):
-        R = quat_to_mat(q)
         B = A @ R.transpose()
         g = ti.Vector([B[2, 1] - B[1, 2], B[0, 2] - B[2, 0], B[1, 0] - B[0, 1]])
         tr = B[0, 0] + B[1, 1] + B[2, 2]
-        omega = g / (ti.abs(tr) + 1e-9)
-        w = omega.norm()
-        if w < ROT_TOL:
+        d = ti.abs(tr) + 1e-9
+        gg = g.dot(g)  # |omega|^2 d^2 for Müller's step omega = g / d
+        if gg < (ROT_TOL * ROT_TOL) * (d * d):
             break
+        omega = g / d
         last = False
-        if w < NEWTON_RADIUS:
+        if gg < (NEWTON_RADIUS * NEWTON_RADIUS) * (d * d):
             h00 = tr - B[0, 0]
             h11 = tr - B[1, 1]
             h22 = tr - B[2, 2]
@@ -88,37 +98,40 @@ def extract_rotation(A, q0):
             c22 = h00 * h11 - h01 * h01
             det = h00 * c00 + h01 * c01 + h02 * c02
             if h00 > 0.0 and c22 > 0.0 and det > 0.0:  # H positive definite
-                omega = (
-                    ti.Vector(
-                        [
-                            c00 * g[0] + c01 * g[1] + c02 * g[2],
-                            c01 * g[0] + c11 * g[1] + c12 * g[2],
-                            c02 * g[0] + c12 * g[1] + c22 * g[2],
-                        ]
-                    )
-                    / det
-                )
-                w = omega.norm()
-                last = w < NEWTON_LAST
-        axis = omega / w
-        h = 0.5 * w
-        s = 0.0
+                omega = ti.Vector(
+                    [
+                        c00 * g[0] + c01 * g[1] + c02 * g[2],
+                        c01 * g[0] + c11 * g[1] + c12 * g[2],
+                        c02 * g[0] + c12 * g[1] + c22 * g[2],
+                    ]
+                ) * (1.0 / det)
+                last = omega.dot(omega) < NEWTON_LAST * NEWTON_LAST
+        w2 = omega.dot(omega)
+        # the turn by |omega| about omega: (cos h, sin h omega / |omega|) with h = |omega| / 2
+        dv = ti.Vector([0.0, 0.0, 0.0])
         dw = 0.0
-        if h < 1e-2:  # the usual warm-started case: the series are exact to float32 there
-            h2 = h * h
-            s = h * (1.0 - h2 * (1.0 / 6.0))
+        if w2 < 4e-4:  # h < 1e-2, the usual warm-started case: the series are exact to float32
+            h2 = 0.25 * w2
+            dv = omega * (0.5 * (1.0 - h2 * (1.0 / 6.0)))
             dw = 1.0 - 0.5 * h2 * (1.0 - h2 * (1.0 / 12.0))
         else:
-            s = ti.sin(h)
-            dw = ti.cos(h)
-        dv = axis * s
+            w = ti.sqrt(w2)
+            dv = omega * (ti.sin(0.5 * w) / w)
+            dw = ti.cos(0.5 * w)
         qv = ti.Vector([q[1], q[2], q[3]])
         nw = dw * q[0] - dv.dot(qv)
         nv = dw * qv + q[0] * dv + dv.cross(qv)
         q = ti.Vector([nw, nv[0], nv[1], nv[2]])
-        q = q / q.norm()
+        R = quat_to_mat(q)
         if last:
             break
+    return q / q.norm(), R
+
+
+@ti.func
+def extract_rotation(A, q0):
+    """The unit quaternion of ``rotation_of``."""
+    q, _R = rotation_of(A, q0)
     return q
 
 
@@ -157,8 +170,7 @@ def kirchhoff(F, mu, la, q0):
     q = q0
     R = ti.Matrix.identity(ti.f32, 3)
     if J > J_FAST_MIN:
-        q = extract_rotation(F, q0)
-        R = quat_to_mat(q)
+        q, R = rotation_of(F, q0)
     else:
         U, _sig, V = ti.svd(F)
         R = U @ V.transpose()
@@ -185,8 +197,7 @@ def update(F, mu, la, q0):
     q = q0
     R = ti.Matrix.identity(ti.f32, 3)
     if J > J_FAST_MIN:
-        q = extract_rotation(F, q0)
-        R = quat_to_mat(q)
+        q, R = rotation_of(F, q0)
     else:
         U, sig, V = ti.svd(F)
         for d in ti.static(range(3)):

@@ -126,7 +126,7 @@ def _speed2(vp, Cp, dx):
     particle speed alone, particles stopped by the ground right after an impact keep the
     impact's large C while their speed, and so the CFL, relaxes: dt |C| > 1 turned F inside out
     every step, with a growing |det F|, until the state blew up.)"""
-    cn = ti.sqrt(
+    c2 = (
         Cp[0, 0] * Cp[0, 0]
         + Cp[0, 1] * Cp[0, 1]
         + Cp[0, 2] * Cp[0, 2]
@@ -137,8 +137,7 @@ def _speed2(vp, Cp, dx):
         + Cp[2, 1] * Cp[2, 1]
         + Cp[2, 2] * Cp[2, 2]
     )
-    s = ti.max(ti.sqrt(vp.dot(vp)), dx * cn)
-    return s * s
+    return ti.max(vp.dot(vp), (dx * dx) * c2)  # the larger square: no square roots
 
 
 @ti.func
