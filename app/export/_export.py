@@ -115,6 +115,32 @@ def choose_camera(
     return default_camera(lo, hi, width, height), "default framing of the rollout's bounding box"
 
 
+#: Freed memory glibc's malloc keeps for reuse during an export (see keep_freed_memory).
+MALLOC_KEEP_BYTES = 256 << 20
+#: Blocks up to this size come from malloc's heap, not from mappings of their own.
+MALLOC_HEAP_BLOCK_BYTES = 32 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc keep the frames' memory between frames: a frame's arrays (several MB
+    each at 1280 x 704) are over malloc's mmap threshold, so each came as fresh pages that the
+    system faulted in and zeroed again and went back to it when freed, about a third of a
+    frame's render time. Blocks up to MALLOC_HEAP_BLOCK_BYTES come from the heap instead, and up
+    to MALLOC_KEEP_BYTES of freed memory stay with it (mallopt's M_MMAP_THRESHOLD and
+    M_TRIM_THRESHOLD, for the rest of the process). Returns whether it took effect (False where
+    the C library is not glibc)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    ok = mallopt(m_mmap_threshold, MALLOC_HEAP_BLOCK_BYTES) == 1
+    return bool(mallopt(m_trim_threshold, MALLOC_KEEP_BYTES) == 1 and ok)
+
+
 def render_videos(
     traj: Trajectory,
     video: Path,
@@ -136,6 +162,7 @@ def render_videos(
     from ._blobs import TrajectoryDrawer, blob_radius_px, pick_track_points, visible_points
     from ._video import CONTROL_PRESET, VideoWriter
 
+    keep_freed_memory()
     W, H = size
     if stretch:
         t_out = traj.times[0] + np.linspace(0.0, traj.duration, frames)

@@ -73,6 +73,11 @@ class SplatRenderer:
         n = (self.width + 2 * self._pad) * (self.height + 2 * self._pad)
         self._zbuf = np.full(n, np.inf, dtype=np.float32)
         self._wbuf = np.full(n, -1, dtype=np.int64)
+        # empty frames, copied for each render (a copy is a memcpy; filling an (H, W, 3) array
+        # from a 3-byte colour goes pixel by pixel)
+        self._depth0 = np.full((self.height, self.width), np.inf, dtype=np.float32)
+        self._rgb0 = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._rgb0[...] = np.asarray(self.background, dtype=np.uint8)
 
     def render(self, x: np.ndarray, colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Render points x (N, 3) m with colours (N, 3) uint8.
@@ -102,9 +107,8 @@ class SplatRenderer:
             off = dy.astype(np.int64) * Wp + dx
             pix_parts.append((base[sel, None] + off[None, :]).ravel())
             src_parts.append(np.repeat(sel, off.size))
-        depth = np.full((H, W), np.inf, dtype=np.float32)
-        rgb = np.empty((H, W, 3), dtype=np.uint8)
-        rgb[...] = np.asarray(self.background, dtype=np.uint8)
+        depth = self._depth0.copy()
+        rgb = self._rgb0.copy()
         if pix_parts:
             zbuf, wbuf = self._zbuf, self._wbuf
             pix = np.concatenate(pix_parts)

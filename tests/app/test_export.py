@@ -199,6 +199,32 @@ def test_zbuffer_nearest_wins_regardless_of_order():
     assert g[16, 16, 0] > 128 and g[0, 0, 0] == 0
 
 
+def test_each_render_is_a_new_frame_on_the_background():
+    """The writers keep the arrays handed to them: every render returns frames of its own, on
+    the background colour, and leaves the renderer's empty frames empty."""
+    cam = Camera((0.0, -2.0, 0.0), (0.0, 0.0, 0.0), 40.0)
+    r = SplatRenderer(cam, 32, 24, splat_radius=0.02, background=(10, 20, 30))
+    pts = np.zeros((1, 3), np.float32)
+    a_rgb, a_depth = r.render(pts, np.full((1, 3), 255, np.uint8))
+    b_rgb, b_depth = r.render(pts + np.float32([0.3, 0, 0]), np.full((1, 3), 128, np.uint8))
+    for a, b in ((a_rgb, b_rgb), (a_depth, b_depth)):
+        assert not np.shares_memory(a, b)
+    assert tuple(a_rgb[12, 16]) == (255, 255, 255) and tuple(b_rgb[12, 16]) == (10, 20, 30)
+    assert tuple(a_rgb[0, 0]) == (10, 20, 30) and np.isinf(a_depth[0, 0])
+    again = r.render(np.full((1, 3), 50.0, np.float32), np.full((1, 3), 7, np.uint8))
+    assert (again[0] == np.array([10, 20, 30], np.uint8)).all() and np.isinf(again[1]).all()
+
+
+def test_export_keeps_freed_memory_on_glibc():
+    import platform
+
+    from app.export._export import keep_freed_memory
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt is glibc's")
+    assert keep_freed_memory()
+
+
 def test_splat_grows_when_near():
     pts = np.zeros((1, 3), np.float32)
     col = np.array([[200, 200, 200]], np.uint8)
