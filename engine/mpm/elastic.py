@@ -67,7 +67,8 @@ def rotation_of(A, q0):
     The tests on |omega| are made on squares (no square root), small turns use the series of
     sin and cos in |omega|^2, and q is normalized once at the end (each turn is a unit
     quaternion to float32 rounding): the usual warm-started call, a Newton step and the check
-    after it, takes no square root or division but the Newton step's 1 / det H."""
+    after it, takes the Newton step's 1 / det H and the final normalization's square root and
+    division."""
     q = q0
     qq = q0.dot(q0)
     if ti.abs(qq - 1.0) > 1e-5:  # the quaternions kept in the state are unit already
@@ -81,8 +82,8 @@ def rotation_of(A, q0):
         gg = g.dot(g)  # |omega|^2 d^2 for Müller's step omega = g / d
         if gg < (ROT_TOL * ROT_TOL) * (d * d):
             break
-        omega = g / d
-        last = False
+        omega = ti.Vector([0.0, 0.0, 0.0])
+        newton = False
         if gg < (NEWTON_RADIUS * NEWTON_RADIUS) * (d * d):
             h00 = tr - B[0, 0]
             h11 = tr - B[1, 1]
@@ -105,8 +106,11 @@ def rotation_of(A, q0):
                         c02 * g[0] + c12 * g[1] + c22 * g[2],
                     ]
                 ) * (1.0 / det)
-                last = omega.dot(omega) < NEWTON_LAST * NEWTON_LAST
+                newton = True
+        if not newton:
+            omega = g / d
         w2 = omega.dot(omega)
+        last = newton and w2 < NEWTON_LAST * NEWTON_LAST
         # the turn by |omega| about omega: (cos h, sin h omega / |omega|) with h = |omega| / 2
         dv = ti.Vector([0.0, 0.0, 0.0])
         dw = 0.0
