@@ -855,10 +855,5 @@ class LiquidStep:
 
             self._launch = CachedLaunch(liquid_step, self._args())
         s = self.s
-        l0, l1, l2, h0, h1, h2 = box
         nb_rigid = s.n_bodies if (has_rigid and s.has_rigid) else 0
-        vals = {
-            45: int(bool(has_impulse)), 46: nb_rigid, 47: dt, 48: g[0], 49: g[1], 50: g[2],
-            51: l0, 52: l1, 53: l2, 54: h0, 55: h1, 56: h2, 57: has_accel, 58: has_pin,
-        }  # fmt: skip
-        return self._launch.launch(vals)
+        return self._launch.launch(S.step_values(45, has_impulse, nb_rigid, dt, g, box, has_accel, has_pin))

@@ -1553,6 +1553,14 @@ def _contacts_body(
                         cell_hi[i, j, k] = -1
 
 
+def step_values(first: int, has_impulse, nb_rigid: int, dt, g, box, has_accel, has_pin) -> dict:
+    """The per-step scalar arguments of a one-step kernel (`step`, the liquid's `liquid_step`),
+    keyed by argument slot from `first` on: has_imp, nb_rigid, dt, gravity, the box, has_accel,
+    has_pin."""
+    vals = [int(bool(has_impulse)), nb_rigid, dt, g[0], g[1], g[2], *box, has_accel, has_pin]
+    return {first + i: v for i, v in enumerate(vals)}
+
+
 def one_thread_mode(n: int, serial: bool) -> bool:
     """Whether a CPU solver of n particles runs its step on one thread: PHYSCHOREO_MPM_ONE_THREAD
     "1" always, "0" never, unset up to ONE_THREAD_MAX_PARTICLES. Only the CPU path (serial
@@ -1704,13 +1712,8 @@ class MPMSolver:
                 1.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1, has_impulse,
             )  # fmt: skip
             return r[ADV_RED : ADV_RED + 8]
-        l0, l1, l2, h0, h1, h2 = box
         nb_rigid = self.n_bodies if (has_rigid and self.has_rigid) else 0
-        vals = {
-            32: int(bool(has_impulse)), 33: nb_rigid, 34: dt, 35: g[0], 36: g[1], 37: g[2],
-            38: l0, 39: l1, 40: l2, 41: h0, 42: h1, 43: h2, 44: has_accel, 45: has_pin,
-        }  # fmt: skip
-        return self._launcher().launch(vals)
+        return self._launcher().launch(step_values(32, has_impulse, nb_rigid, dt, g, box, has_accel, has_pin))
 
     def can_advance(self) -> bool:
         """Whether `advance` runs here: the one-thread CPU step (CFG_ONE_THREAD), not a liquid's."""
