@@ -23,9 +23,12 @@ gives the same results, only slower.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+
+_UNSET = object()
 
 
 class CachedLaunch:
@@ -48,6 +51,7 @@ class CachedLaunch:
         self.fast = False
         self.reuse = False
         self._ctx: Any = None
+        self._last: dict[int, Any] = {}  # the scalars the kept context holds, by position
         self._ret_n = 0
         self._ret_float = True
         try:
@@ -155,26 +159,39 @@ class CachedLaunch:
         ctx = self._ctx
         if ctx is None:
             ctx = self._t_kernel.make_launch_context()
+            self._last = {}
             for i, kind, idx in self._slots:
-                self._set(ctx, kind, idx, self.args[i], i)
+                v = self.args[i]
+                self._set(ctx, kind, idx, v, i)
+                if kind in ("f", "i"):
+                    self._last[i] = v
             self._ctx = ctx
         elif values:
             slot_of = self._slot_of
+            last = self._last
             for i, v in values.items():
                 kind, idx = slot_of[i]
+                if kind in ("f", "i"):
+                    # the kept context holds the scalar set last: set only a new value (a setter
+                    # call costs about a microsecond, a launch sets a dozen scalars)
+                    prev = last.get(i, _UNSET)
+                    if prev == v and (v != 0 or math.copysign(1.0, v) == math.copysign(1.0, prev)):
+                        continue  # (0.0 and -0.0 compare equal but are different arguments)
+                    last[i] = v
                 self._set(ctx, kind, idx, v, i)
         self._prog.launch_kernel(self._compiled, ctx)
         return ctx
 
     # ------------------------------------------------------------------ call
-    def launch(self, values: dict[int, Any] | None = None) -> tuple | None:
-        """Launch with the arguments in `values` replaced (by position)."""
+    def launch(self, values: dict[int, Any] | None = None, result: bool = True) -> tuple | None:
+        """Launch with the arguments in `values` replaced (by position). ``result=False``: the
+        kernel's return value is not read (None is returned; the fast paths skip the read)."""
         if values:
             for i, v in values.items():
                 self.args[i] = v
         if self.fast and self.reuse:
             ctx = self._launch_kept(values)
-            return self._result(ctx)
+            return self._result(ctx) if result else None
         if not self.fast:
             out = self.kernel(*self.args)
             if out is None:
@@ -191,7 +208,7 @@ class CachedLaunch:
         for i, kind, idx in self._slots:
             self._set(ctx, kind, idx, self.args[i], i, host=False)
         self._prog.launch_kernel(self._compiled, ctx)
-        return self._result(ctx)
+        return self._result(ctx) if result else None
 
     def _result(self, ctx: Any) -> tuple | None:
         if not self._ret_n:

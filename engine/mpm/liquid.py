@@ -534,6 +534,26 @@ def _jbar(
                 jset[p] = -1.0  # left to the particle's own J: restart from it when it takes part
 
 
+#: The liquid step's sections (0 the constitutive update after the J-bar pass, 1 the scatter,
+#: 2 the node passes, 3 G2P, 4 clearing the grid and the rigid bodies), grouped into the kernels
+#: a step launches in turn: the same loops in the same order as one kernel, so the same results
+#: bit for bit. Taichi's optimization passes take time that grows faster than a kernel's size:
+#: the default scene with liquefy_on_collision.yaml compiled its step as one kernel in about
+#: 155 s on two cores the first time, as these two in 69 s (36.5 / 32.1 s; as five, 28 s), the
+#: positions of 2,434 steps equal bit for bit. A second launch a step costs about 20-25 us (a
+#: launch with no particles); ten interleaved 0.3 s rollouts of that scene in one process took
+#: the same time a step either way (median ratio 0.997). PHYSCHOREO_LIQUID_ONE_KERNEL=1
+#: compiles one kernel.
+LIQUID_STAGES = ((0, 1), (2, 3, 4))
+ONE_KERNEL = ((0, 1, 2, 3, 4),)
+
+
+def liquid_stages() -> tuple[tuple[int, ...], ...]:
+    """The kernels of a liquid step: LIQUID_STAGES, or one kernel with
+    PHYSCHOREO_LIQUID_ONE_KERNEL=1."""
+    return ONE_KERNEL if os.environ.get("PHYSCHOREO_LIQUID_ONE_KERNEL", "") == "1" else LIQUID_STAGES
+
+
 @ti.kernel
 def liquid_step(
     x: nd,
@@ -596,10 +616,12 @@ def liquid_step(
     has_accel: ti.i32,
     has_pin: ti.i32,
     cfg: ti.template(),
+    stage: ti.template(),
 ) -> ti.types.vector(8, ti.f32):
-    """One step of a scene with a liquid (module docstring); returns the solver's reductions.
-    Every grid array is zero at the start: P2G marks the blocks its particles touch (gblk), the
-    node passes visit the marked blocks, and the step clears them at its end."""
+    """The sections of one step of a scene with a liquid (module docstring) in the bit mask
+    `stage` (LIQUID_STAGES); the one with section 4 returns the solver's reductions, the others
+    zeros. Every grid array is zero at the start: P2G marks the blocks its particles touch
+    (gblk), the node passes visit the marked blocks, and the step clears them at its end."""
     origin = S._origin(geo)
     dx = geo[S.GEO_DX]
     inv_dx = geo[S.GEO_INV_DX]
@@ -610,150 +632,160 @@ def liquid_step(
     has_rigid = 0
     if nb_rigid > 0:
         has_rigid = 1
-    if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+    if ti.static((stage >> 0) & 1):  # the constitutive update (after the J-bar pass)
+        if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+            if ti.static(cfg & S.CFG_ONE_THREAD):
+                ti.loop_config(serialize=True)
+            for b in range(nb_rigid):
+                r_m[b] = 0.0
+        if ti.static(cfg & CFG_JBAR):
+            _jbar(x, C, F, vol0, extra, prm, mat, jown, jset, gj, n, dt, origin, dx, inv_dx, cfg)
+        # P2G: constitutive update in parallel, then the scatter, each particle to its own field
         if ti.static(cfg & S.CFG_ONE_THREAD):
             ti.loop_config(serialize=True)
-        for b in range(nb_rigid):
-            r_m[b] = 0.0
-    if ti.static(cfg & CFG_JBAR):
-        _jbar(x, C, F, vol0, extra, prm, mat, jown, jset, gj, n, dt, origin, dx, inv_dx, cfg)
-    # P2G: constitutive update in parallel, then the scatter, each particle to its own field
-    if ti.static(cfg & S.CFG_ONE_THREAD):
-        ti.loop_config(serialize=True)
-    for p in range(n):
-        if has_imp:
-            v[p] += imp[p]
-        affine, mv, mass = S._constitutive(
-            p, v, C, F, q, rq, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
-        )
-        A[p] = affine
-        P4[p] = ti.Vector([mv[0], mv[1], mv[2], mass])
-    if ti.static(cfg & CFG_SERIAL):
-        ti.loop_config(serialize=True)
-    for p in range(n):
-        pv = P4[p]
-        mv = ti.Vector([pv[0], pv[1], pv[2]])
-        fl = False
-        if ti.static(cfg & CFG_TWO_FIELD):
-            fl = mat[p] == FLUID
-        base, fxp, w = _weights(x[p], origin, inv_dx)
-        if fl:
-            S._scatter_fast(
-                p, x[p], A[p], mv, pv[3], fric, pin, grid_f, gpin, gmu_f, gblk, origin, dx, inv_dx,
-                ground_g, has_pin, cfg,
-            )  # fmt: skip
-            mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
-            for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
-                offset = ti.Vector([a, b, c])
-                weight = w[a][0] * w[b][1] * w[c][2]
-                if ti.static(cfg & (1 << RIGID)):  # with the first moment of the mass (2c)
-                    wm = weight * pv[3]
-                    d = fxp - ti.cast(offset, ti.f32)
-                    gvisc[base + offset] += ti.Vector([weight * mvisc, wm * d[0], wm * d[1], wm * d[2]])
-                else:
-                    gvisc[base + offset][0] += weight * mvisc
-            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
-                _scatter_old(p, base, fxp, w, v, C, pv[3], gvo, dx)
-        else:
-            S._scatter_fast(
-                p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, gblk, origin, dx, inv_dx, ground_g,
-                has_pin, cfg,
-            )  # fmt: skip
-            if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
-                if has_rigid and mat[p] == RIGID:
-                    _scatter_rigid(p, x[p], pv[3], body, grig, gbid, r_m, origin, inv_dx)
-    gl = ti.static(grid_f if cfg & CFG_TWO_FIELD else grid)
-    if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
-        # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
-        # the FLIP increment is measured from it
-        _each_node(gblk, shape, _flip_node, (gl, gvo), False, cfg)
-    if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
-        if has_rigid:
-            _rigid_response(
-                grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, gblk, nb_rigid, lo, hi, dx, dt, cfg
-            )  # fmt: skip
-    if ti.static(cfg & CFG_TWO_FIELD):
-        # the contact (module docstring, 2)
-        _each_node(
-            gblk,
-            shape,
-            _contact_node,
-            (grid, grid_f, gvisc, grig, gbid, r_dv, lo, hi, has_rigid, dx, dt, cfg),
-            False,
-            cfg,
-        )
-    S._grid_update_blocks(grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg)
-    if ti.static(cfg & CFG_TWO_FIELD):
-        S._grid_update_blocks(
-            grid_f, gpin, gmu_f, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg
-        )  # fmt: skip
-    # G2P, each particle from its own field
-    if ti.static(cfg & S.CFG_ONE_THREAD):
-        ti.loop_config(serialize=True)
-    for p in range(n):
-        xp = x[p]
-        base, fx, w = _weights(xp, origin, inv_dx)
-        fl = False
-        if ti.static(cfg & CFG_TWO_FIELD):
-            fl = mat[p] == FLUID
-        # v = sum w v_i, C = 4/dx (sum w v_i o^T - v fx^T), o the node's integer offset (as
-        # solver._g2p)
-        new_v = ti.Vector.zero(ti.f32, 3)
-        mo = ti.Matrix.zero(ti.f32, 3, 3)  # sum w v_i o^T, column by column
-        old_v = ti.Vector.zero(ti.f32, 3)
-        for i in ti.static(range(3)):
-            for j in ti.static(range(3)):
-                wij = w[i][0] * w[j][1]
-                for k in ti.static(range(3)):
-                    offset = ti.Vector([i, j, k])
-                    weight = wij * w[k][2]
-                    node = grid[base + offset]
-                    if ti.static(cfg & CFG_TWO_FIELD):
-                        if fl:
-                            node = grid_f[base + offset]
-                    wv = weight * ti.Vector([node[0], node[1], node[2]])
-                    new_v += wv
-                    mo += wv.outer_product(ti.Vector([float(i), float(j), float(k)]))
-                    if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
-                        if fl:
-                            old_v += weight * gvo[base + offset]
-        new_C = (4.0 * inv_dx) * (mo - new_v.outer_product(fx))
-        move_v = new_v  # particles move with the grid's velocity (the FLIP part only in v)
-        if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+        for p in range(n):
+            if has_imp:
+                v[p] += imp[p]
+            affine, mv, mass = S._constitutive(
+                p, v, C, F, q, rq, vol0, extra, prm, mat, acc, inv_dx, dt, has_accel, cfg
+            )
+            A[p] = affine
+            P4[p] = ti.Vector([mv[0], mv[1], mv[2], mass])
+    if ti.static((stage >> 1) & 1):  # the scatter (P2G), each particle to its own field
+        if ti.static(cfg & CFG_SERIAL):
+            ti.loop_config(serialize=True)
+        for p in range(n):
+            pv = P4[p]
+            mv = ti.Vector([pv[0], pv[1], pv[2]])
+            fl = False
+            if ti.static(cfg & CFG_TWO_FIELD):
+                fl = mat[p] == FLUID
+            base, fxp, w = _weights(x[p], origin, inv_dx)
             if fl:
-                new_v += FLIP * (v[p] - old_v)
-        pinned = 0
-        if has_pin:
-            pinned = pin[p]
-        if pinned:
-            new_v = ti.Vector.zero(ti.f32, 3)
-            new_C = ti.Matrix.zero(ti.f32, 3, 3)
-        v[p] = new_v
-        C[p] = new_C
-        rigid = 0
-        if ti.static(cfg & (1 << RIGID)):
+                S._scatter_fast(
+                    p, x[p], A[p], mv, pv[3], fric, pin, grid_f, gpin, gmu_f, gblk, origin, dx, inv_dx,
+                    ground_g, has_pin, cfg,
+                )  # fmt: skip
+                mvisc = pv[3] * extra[p][EX_VISCOSITY]  # mass x viscosity
+                for a, b, c in ti.static(ti.ndrange(3, 3, 3)):
+                    offset = ti.Vector([a, b, c])
+                    weight = w[a][0] * w[b][1] * w[c][2]
+                    if ti.static(cfg & (1 << RIGID)):  # with the first moment of the mass (2c)
+                        wm = weight * pv[3]
+                        d = fxp - ti.cast(offset, ti.f32)
+                        gvisc[base + offset] += ti.Vector([weight * mvisc, wm * d[0], wm * d[1], wm * d[2]])
+                    else:
+                        gvisc[base + offset][0] += weight * mvisc
+                if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                    _scatter_old(p, base, fxp, w, v, C, pv[3], gvo, dx)
+            else:
+                S._scatter_fast(
+                    p, x[p], A[p], mv, pv[3], fric, pin, grid, gpin, gmu, gblk, origin, dx, inv_dx, ground_g,
+                    has_pin, cfg,
+                )  # fmt: skip
+                if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
+                    if has_rigid and mat[p] == RIGID:
+                        _scatter_rigid(p, x[p], pv[3], body, grig, gbid, r_m, origin, inv_dx)
+    if ti.static((stage >> 2) & 1):  # the node passes
+        gl = ti.static(grid_f if cfg & CFG_TWO_FIELD else grid)
+        if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+            # the liquid's transferred velocity, before any force (stress, gravity, contact, walls):
+            # the FLIP increment is measured from it
+            _each_node(gblk, shape, _flip_node, (gl, gvo), False, cfg)
+        if ti.static((cfg & CFG_TWO_FIELD) != 0 and (cfg & (1 << RIGID)) != 0):
             if has_rigid:
-                rigid = mat[p] == RIGID
-        if not rigid:
-            if not pinned:
-                xp = S._clamp_x(xp + dt * move_v, geo)
-                x[p] = xp
-            S._reduce(xp, S._speed2(new_v, new_C, dx), origin, inv_dx)
-    # every grid array back to zero on the blocks this step used, and their marks
-    _each_node(
-        gblk, shape, _clear_node, (grid, gpin, gmu, grid_f, gvisc, gvo, gmu_f, grig, gbid, gj, cfg), True, cfg
-    )  # fmt: skip
-    if ti.static(cfg & (1 << RIGID)):
-        n_r = n * has_rigid
-        serial = ti.static(bool(cfg & (CFG_SERIAL | S.CFG_ONE_THREAD)))  # as the main step's
-        S._rigid_sums(
-            x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
-            n_r, nb_rigid, has_pin, serial,
+                _rigid_response(
+                    grid, grid_f, gvisc, grig, gbid, r_m, r_A, r_b, r_dv, gblk, nb_rigid, lo, hi, dx, dt, cfg
+                )  # fmt: skip
+        if ti.static(cfg & CFG_TWO_FIELD):
+            # the contact (module docstring, 2)
+            _each_node(
+                gblk,
+                shape,
+                _contact_node,
+                (grid, grid_f, gvisc, grig, gbid, r_dv, lo, hi, has_rigid, dx, dt, cfg),
+                False,
+                cfg,
+            )
+        S._grid_update_blocks(
+            grid, gpin, gmu, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg
         )  # fmt: skip
-        S._rigid_apply(
-            x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n_r, nb_rigid, dt, has_pin, serial
+        if ti.static(cfg & CFG_TWO_FIELD):
+            S._grid_update_blocks(
+                grid_f, gpin, gmu_f, gblk, geo, l0, l1, l2, h0, h1, h2, dt, gx, gy, gz, has_pin, cfg
+            )  # fmt: skip
+    if ti.static((stage >> 3) & 1):  # G2P, each particle from its own field
+        if ti.static(cfg & S.CFG_ONE_THREAD):
+            ti.loop_config(serialize=True)
+        for p in range(n):
+            xp = x[p]
+            base, fx, w = _weights(xp, origin, inv_dx)
+            fl = False
+            if ti.static(cfg & CFG_TWO_FIELD):
+                fl = mat[p] == FLUID
+            # v = sum w v_i, C = 4/dx (sum w v_i o^T - v fx^T), o the node's integer offset (as
+            # solver._g2p)
+            new_v = ti.Vector.zero(ti.f32, 3)
+            mo = ti.Matrix.zero(ti.f32, 3, 3)  # sum w v_i o^T, column by column
+            old_v = ti.Vector.zero(ti.f32, 3)
+            for i in ti.static(range(3)):
+                for j in ti.static(range(3)):
+                    wij = w[i][0] * w[j][1]
+                    for k in ti.static(range(3)):
+                        offset = ti.Vector([i, j, k])
+                        weight = wij * w[k][2]
+                        node = grid[base + offset]
+                        if ti.static(cfg & CFG_TWO_FIELD):
+                            if fl:
+                                node = grid_f[base + offset]
+                        wv = weight * ti.Vector([node[0], node[1], node[2]])
+                        new_v += wv
+                        mo += wv.outer_product(ti.Vector([float(i), float(j), float(k)]))
+                        if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                            if fl:
+                                old_v += weight * gvo[base + offset]
+            new_C = (4.0 * inv_dx) * (mo - new_v.outer_product(fx))
+            move_v = new_v  # particles move with the grid's velocity (the FLIP part only in v)
+            if ti.static(FLIP > 0.0 and (cfg & CFG_TWO_FIELD) != 0):
+                if fl:
+                    new_v += FLIP * (v[p] - old_v)
+            pinned = 0
+            if has_pin:
+                pinned = pin[p]
+            if pinned:
+                new_v = ti.Vector.zero(ti.f32, 3)
+                new_C = ti.Matrix.zero(ti.f32, 3, 3)
+            v[p] = new_v
+            C[p] = new_C
+            rigid = 0
+            if ti.static(cfg & (1 << RIGID)):
+                if has_rigid:
+                    rigid = mat[p] == RIGID
+            if not rigid:
+                if not pinned:
+                    xp = S._clamp_x(xp + dt * move_v, geo)
+                    x[p] = xp
+                S._reduce(xp, S._speed2(new_v, new_C, dx), origin, inv_dx)
+    if ti.static((stage >> 4) & 1):  # clearing the grid, the rigid bodies
+        # every grid array back to zero on the blocks this step used, and their marks
+        _each_node(
+            gblk, shape, _clear_node, (grid, gpin, gmu, grid_f, gvisc, gvo, gmu_f, grig, gbid, gj, cfg),
+            True, cfg,
         )  # fmt: skip
-    return S._read_reductions()
+        if ti.static(cfg & (1 << RIGID)):
+            n_r = n * has_rigid
+            serial = ti.static(bool(cfg & (CFG_SERIAL | S.CFG_ONE_THREAD)))  # as the main step's
+            S._rigid_sums(
+                x, v, prm, vol0, mat, body, pin, b_m, b_mx, b_mv, b_L, b_I, b_pin, b_c, b_V, b_W, C, geo,
+                n_r, nb_rigid, has_pin, serial,
+            )  # fmt: skip
+            S._rigid_apply(
+                x, v, C, mat, body, pin, b_c, b_V, b_W, b_mx, b_mv, geo, n_r, nb_rigid, dt, has_pin, serial
+            )  # fmt: skip
+    out = ti.Vector.zero(ti.f32, 8)
+    if ti.static((stage >> 4) & 1):
+        out = S._read_reductions()
+    return out
 
 
 #: J-bar is on by default for the liquids it helps (module docstring, 4): the viscous ones, grid
@@ -849,11 +881,18 @@ class LiquidStep:
         ]  # fmt: skip
 
     def step(self, dt, g, box, has_accel, has_pin, has_rigid, has_impulse=False):
-        """One step, one launch; returns the reductions (lo xyz, hi xyz, max speed^2, bad)."""
+        """One step, a launch per stage; returns the reductions (lo xyz, hi xyz, max speed^2,
+        bad)."""
         if self._launch is None:
             from ._launch import CachedLaunch
 
-            self._launch = CachedLaunch(liquid_step, self._args())
+            self._launch = [
+                CachedLaunch(liquid_step, [*self._args(), sum(1 << k for k in group)])
+                for group in liquid_stages()
+            ]
         s = self.s
         nb_rigid = s.n_bodies if (has_rigid and s.has_rigid) else 0
-        return self._launch.launch(S.step_values(45, has_impulse, nb_rigid, dt, g, box, has_accel, has_pin))
+        vals = S.step_values(45, has_impulse, nb_rigid, dt, g, box, has_accel, has_pin)
+        for la in self._launch[:-1]:
+            la.launch(vals, result=False)
+        return self._launch[-1].launch(vals)

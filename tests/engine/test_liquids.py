@@ -305,3 +305,44 @@ def test_rigid_body_stays_whole_at_a_wall(axis):
     d0 = np.linalg.norm(x0 - x0.mean(0), axis=1)
     d1 = np.linalg.norm(x1 - x1.mean(0), axis=1)
     assert np.abs(d1 - d0).max() < 1e-5, np.abs(d1 - d0).max()
+
+
+def test_liquid_stages_cover_every_section_once(monkeypatch):
+    """The kernels of a liquid step take the step's five sections in order, each once (so the
+    step is the one kernel's, loop for loop); PHYSCHOREO_LIQUID_ONE_KERNEL=1 makes it one."""
+    from engine.mpm import liquid as L
+
+    for env, n_kernels in (("", len(L.LIQUID_STAGES)), ("1", 1)):
+        monkeypatch.setenv("PHYSCHOREO_LIQUID_ONE_KERNEL", env)
+        groups = L.liquid_stages()
+        assert len(groups) == n_kernels
+        flat = [k for g in groups for k in g]
+        assert flat == [0, 1, 2, 3, 4]  # every section once, in order
+        assert 4 in groups[-1]  # the last kernel returns the reductions
+
+
+@pytest.mark.slow
+def test_staged_liquid_step_equals_one_kernel(monkeypatch):
+    """The step launched as LIQUID_STAGES kernels and as one kernel give the same state bit for
+    bit (an elastic ball shot into a blob of liquid; slow: the one kernel compiles for about a
+    minute)."""
+    dom = ((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1))
+    cfg = sim_config(grid=16, domain=dom, ground=False, gravity=(0.0, 0.0, -9.81), c_max=10.0)
+    boxes = [
+        Box("water", (-0.04, -0.04, -0.04), (0.04, 0.04, 0.04), "fluid", 2e6, 0.3, 1000.0, carve=True),
+        Box("ball", (-0.065, -0.02, -0.02), (-0.025, 0.02, 0.02), "elastic", 1e6, 0.3, 3000.0, shape="ball"),
+    ]
+    states = []
+    for env in ("", "1"):
+        monkeypatch.setenv("PHYSCHOREO_LIQUID_ONE_KERNEL", env)
+        b = build(boxes, cfg, 0.2 / 16 / 2)
+        try:
+            v0 = np.zeros_like(b.particles.x)
+            v0[b.particles.object == 1, 0] = 1.0
+            r = run(b, 0.03, 50.0, v0=v0)
+            assert r.finite
+            states.append(b.sim.get_state())
+        finally:
+            b.close()
+    for k in ("x", "v", "C", "F"):
+        np.testing.assert_array_equal(states[0][k], states[1][k], err_msg=k)
